@@ -1,0 +1,444 @@
+"""TOML → `Scene`: parse, check every key against the format, fill nothing the
+scene model does not default itself.
+
+Each table has a schema: key → a checker that turns the TOML value into the model's
+type or raises `SceneError` with the key path and what is allowed. Keys that are
+left out are left out of the record's constructor, so the model's defaults apply.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Any, Callable
+
+from .errors import SceneError, did_you_mean
+from .model import (
+    BSDFS, CULLS, LIGHT_SPACES, MAX_LIGHTS, SHADINGS, SHADOWS, SHAPES, SPECULAR_FORMS,
+    Camera, Light, LightModel, Material, Object, Reference, Render, Scene,
+)
+
+MAX_RESOLUTION = 16384  # per side; more is surely a typo
+MAX_SUPERSAMPLING = 16
+MAX_SHADOW_MAP = 16384
+MAX_TESSELLATION = 2048
+
+
+class _Ctx:
+    """Where we are: the file and the key path, for error messages."""
+
+    def __init__(self, file: Path | None):
+        self.file = file
+
+    def error(self, key: str, problem: str, allowed: str = "") -> SceneError:
+        return SceneError(problem, file=self.file, key=key, allowed=allowed)
+
+
+Checker = Callable[[_Ctx, str, Any], Any]
+
+
+def _type_name(v: Any) -> str:
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+            list: "an array", dict: "a table"}.get(type(v), type(v).__name__)
+
+
+def _number(ctx: _Ctx, key: str, v: Any, *, lo=None, hi=None, allowed="a number") -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ctx.error(key, f"expected a number, got {_type_name(v)} {v!r}", allowed)
+    v = float(v)
+    if not math.isfinite(v):
+        raise ctx.error(key, f"{v} is not a finite number", allowed)
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise ctx.error(key, f"{v:g} is out of range", allowed)
+    return v
+
+
+def number(lo=None, hi=None, allowed=None, *, lo_open=False) -> Checker:
+    text = allowed or (
+        f"a number {'>' if lo_open else '≥'} {lo:g}" if hi is None and lo is not None
+        else f"a number in [{lo:g}, {hi:g}]" if lo is not None else "a finite number")
+
+    def check(ctx, key, v):
+        x = _number(ctx, key, v, lo=lo, hi=hi, allowed=text)
+        if lo_open and x <= lo:
+            raise ctx.error(key, f"{x:g} is out of range", text)
+        return x
+    return check
+
+
+def integer(lo: int, hi: int, allowed=None) -> Checker:
+    text = allowed or f"an integer in [{lo}, {hi}]"
+
+    def check(ctx, key, v):
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ctx.error(key, f"expected an integer, got {_type_name(v)} {v!r}", text)
+        if not lo <= v <= hi:
+            raise ctx.error(key, f"{v} is out of range", text)
+        return v
+    return check
+
+
+def boolean(ctx, key, v):
+    if not isinstance(v, bool):
+        raise ctx.error(key, f"expected true or false, got {_type_name(v)} {v!r}", "true, false")
+    return v
+
+
+def text(ctx, key, v):
+    if not isinstance(v, str):
+        raise ctx.error(key, f"expected a string, got {_type_name(v)} {v!r}", "a string")
+    return v
+
+
+def choice(options) -> Checker:
+    allowed = ", ".join(f'"{o}"' for o in options)
+
+    def check(ctx, key, v):
+        if not isinstance(v, str):
+            raise ctx.error(key, f"expected a string, got {_type_name(v)} {v!r}", allowed)
+        if v not in options:
+            raise ctx.error(key, f'"{v}" is not one of them{did_you_mean(v, options)}', allowed)
+        return v
+    return check
+
+
+def vector(n: int | tuple[int, ...], *, lo=None, what="numbers") -> Checker:
+    lengths = (n,) if isinstance(n, int) else n
+    allowed = " or ".join(str(k) for k in lengths) + f" {what}"
+    if lo is not None:
+        allowed += f", each ≥ {lo:g}"
+
+    def check(ctx, key, v):
+        if not isinstance(v, list):
+            raise ctx.error(key, f"expected an array, got {_type_name(v)} {v!r}", allowed)
+        if len(v) not in lengths:
+            raise ctx.error(key, f"has {len(v)} elements", allowed)
+        out = []
+        for i, x in enumerate(v):
+            x = _number(ctx, f"{key}[{i}]", x, allowed=allowed)
+            if lo is not None and x < lo:
+                raise ctx.error(f"{key}[{i}]", f"{x:g} is negative" if lo == 0 else
+                                f"{x:g} is out of range", allowed)
+            out.append(x)
+        return tuple(out)
+    return check
+
+
+color = vector(3, lo=0.0, what="non-negative numbers (linear RGB)")
+point = vector(3)
+
+
+def position(ctx, key, v):
+    p = vector((3, 4))(ctx, key, v)
+    if len(p) == 3:
+        p = (*p, 1.0)
+    if p[3] not in (0.0, 1.0):
+        # OpenGL accepts any w; the format keeps the two cases it names, and a
+        # homogeneous point is divided out here so the renderers see w ∈ {0, 1}.
+        p = (p[0] / p[3], p[1] / p[3], p[2] / p[3], 1.0)
+    if p[3] == 0.0 and p[:3] == (0.0, 0.0, 0.0):
+        raise ctx.error(key, "a directional light needs a direction (xyz is zero)",
+                        "a non-zero xyz when w = 0")
+    return p
+
+
+def direction(ctx, key, v):
+    d = point(ctx, key, v)
+    if d == (0.0, 0.0, 0.0):
+        raise ctx.error(key, "is the zero vector", "a non-zero direction")
+    return d
+
+
+def spot_cutoff(ctx, key, v):
+    c = _number(ctx, key, v, allowed="a number in [0, 90], or 180")
+    if not (0.0 <= c <= 90.0 or c == 180.0):
+        raise ctx.error(key, f"{c:g} is out of range (OpenGL raises GL_INVALID_VALUE)",
+                        "a number in [0, 90], or 180 (not a spot light)")
+    return c
+
+
+def resolution(ctx, key, v):
+    allowed = f"two integers [width, height], each in [1, {MAX_RESOLUTION}]"
+    if not isinstance(v, list) or len(v) != 2:
+        raise ctx.error(key, f"expected [width, height], got {v!r}", allowed)
+    for i, x in enumerate(v):
+        if isinstance(x, bool) or not isinstance(x, int):
+            raise ctx.error(f"{key}[{i}]", f"expected an integer, got {_type_name(x)} {x!r}", allowed)
+        if not 1 <= x <= MAX_RESOLUTION:
+            raise ctx.error(f"{key}[{i}]", f"{x} is out of range", allowed)
+    return (v[0], v[1])
+
+
+def scale(ctx, key, v):
+    allowed = "one number or three, none zero"
+    s = (_number(ctx, key, v, allowed=allowed),) * 3 if not isinstance(v, list) else \
+        vector(3, what="numbers, none zero")(ctx, key, v)
+    if any(x == 0.0 for x in s):
+        raise ctx.error(key, "a zero scale flattens the object (its normals are undefined)", allowed)
+    return s
+
+
+def rotations(ctx, key, v):
+    allowed = "an array of [angle, x, y, z] steps (glRotatef), with a non-zero axis"
+    if not isinstance(v, list):
+        raise ctx.error(key, f"expected an array, got {_type_name(v)} {v!r}", allowed)
+    if len(v) == 4 and all(not isinstance(x, list) for x in v):
+        v = [v]  # a single step written without the outer brackets
+    steps = []
+    for i, step in enumerate(v):
+        r = vector(4)(ctx, f"{key}[{i}]", step)
+        if r[1:] == (0.0, 0.0, 0.0):
+            raise ctx.error(f"{key}[{i}]", "the rotation axis is zero", allowed)
+        steps.append(r)
+    return tuple(steps)
+
+
+def normals(ctx, key, v):
+    allowed = '"smooth", "faceted", or a crease angle in degrees in [0, 180]'
+    if isinstance(v, str):
+        if v not in ("smooth", "faceted"):
+            raise ctx.error(key, f'"{v}" is not one of them{did_you_mean(v, ("smooth", "faceted"))}', allowed)
+        return v
+    return _number(ctx, key, v, lo=0.0, hi=180.0, allowed=allowed)
+
+
+SCHEMAS: dict[str, dict[str, Checker]] = {
+    "camera": {
+        "eye": point, "target": point, "up": direction,
+        "fov": number(0.0, 179.0, "a number of degrees in (0, 179]"),
+        "resolution": resolution,
+        "near": number(0.0, None, "a number > 0", lo_open=True),
+        "far": number(0.0, None, "a number > 0", lo_open=True),
+        "background": color,
+    },
+    "light_model": {
+        "ambient": color, "local_viewer": boolean, "two_side": boolean,
+        "separate_specular": boolean, "specular": choice(SPECULAR_FORMS),
+    },
+    "lights": {
+        "position": position, "space": choice(LIGHT_SPACES),
+        "ambient": color, "diffuse": color, "specular": color,
+        "attenuation": vector(3, lo=0.0, what="numbers (constant, linear, quadratic)"),
+        "spot_direction": direction,
+        "spot_exponent": number(0.0, 128.0),
+        "spot_cutoff": spot_cutoff,
+        "radius": number(0.0),
+    },
+    "materials": {
+        "ambient": color, "diffuse": color, "specular": color, "emission": color,
+        "shininess": number(0.0, 128.0),
+        "alpha": number(0.0, 1.0),
+        "back": text,
+    },
+    "objects": {
+        "shape": choice(SHAPES), "material": text, "name": text,
+        "translate": point, "rotate": rotations, "scale": scale,
+        "tessellation": integer(1, MAX_TESSELLATION),
+        "normals": normals, "shading": choice(SHADINGS), "cast_shadows": boolean,
+        "file": text, "vertices": None, "faces": None,  # checked with the object
+    },
+    "render": {
+        "shading": choice(SHADINGS), "shadows": choice(SHADOWS),
+        "shadow_map_size": integer(1, MAX_SHADOW_MAP),
+        "shadow_bias": number(0.0), "shadow_slope_bias": number(0.0),
+        "shadow_pcf": integer(1, 64),
+        "supersampling": integer(1, MAX_SUPERSAMPLING),
+        "cull": choice(CULLS),
+    },
+    "reference": {
+        "spp": integer(1, 1 << 20),
+        "max_depth": integer(-1, 1024, "-1 (unbounded) or a depth ≥ 1"),
+        "bsdf": choice(BSDFS),
+        "seed": integer(0, 2**31 - 1),
+        "target_error": number(0.0, 1.0, "a relative error in (0, 1]", lo_open=True),
+        "time_budget": number(0.0, None, "a number of seconds > 0", lo_open=True),
+    },
+}
+TOP_LEVEL = ("name", "description", "camera", "light_model", "lights", "materials",
+             "objects", "render", "reference")
+
+
+def _table(ctx: _Ctx, key: str, value: Any, schema: dict[str, Checker],
+           required: tuple[str, ...] = ()) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise ctx.error(key, f"expected a table, got {_type_name(value)} {value!r}",
+                        f"a table with keys {', '.join(schema)}")
+    out = {}
+    for k, v in value.items():
+        path = f"{key}.{k}" if key else k
+        if k not in schema:
+            raise ctx.error(path, f"unknown key{did_you_mean(k, schema)}", ", ".join(schema))
+        if schema[k] is not None:
+            out[k] = schema[k](ctx, path, v)
+    for k in required:
+        if k not in value:
+            raise ctx.error(f"{key}.{k}", "is required", "")
+    return out
+
+
+def _array_of_tables(ctx: _Ctx, key: str, value: Any) -> list:
+    if not isinstance(value, list) or not all(isinstance(t, dict) for t in value):
+        raise ctx.error(key, f"expected an array of tables ([[{key}]]), got {_type_name(value)}",
+                        f"[[{key}]] tables")
+    return value
+
+
+def _inline_mesh(ctx: _Ctx, key: str, raw: dict) -> tuple[tuple, tuple]:
+    if "vertices" not in raw or "faces" not in raw:
+        raise ctx.error(key, "an inline mesh needs both vertices and faces", "vertices = [[x, y, z], ...], faces = [[i, j, k], ...]")
+    vs, fs = raw["vertices"], raw["faces"]
+    if not isinstance(vs, list) or not vs:
+        raise ctx.error(f"{key}.vertices", "expected a non-empty array of [x, y, z]", "[[x, y, z], ...]")
+    vertices = tuple(point(ctx, f"{key}.vertices[{i}]", v) for i, v in enumerate(vs))
+    if not isinstance(fs, list) or not fs:
+        raise ctx.error(f"{key}.faces", "a mesh with no triangles", "a non-empty array of faces [i, j, k, ...]")
+    faces = []
+    allowed = f"arrays of at least 3 vertex indices in [0, {len(vertices) - 1}]"
+    for i, f in enumerate(fs):
+        path = f"{key}.faces[{i}]"
+        if not isinstance(f, list) or len(f) < 3:
+            raise ctx.error(path, f"expected a polygon of ≥ 3 indices, got {f!r}", allowed)
+        for j, idx in enumerate(f):
+            if isinstance(idx, bool) or not isinstance(idx, int):
+                raise ctx.error(f"{path}[{j}]", f"expected an integer index, got {idx!r}", allowed)
+            if not 0 <= idx < len(vertices):
+                raise ctx.error(f"{path}[{j}]", f"index {idx} is outside the {len(vertices)} vertices", allowed)
+        faces.append(tuple(f))
+    return vertices, tuple(faces)
+
+
+def _mesh_file(ctx: _Ctx, key: str, name: str, base: Path) -> Path:
+    path = (base / name).resolve() if not Path(name).is_absolute() else Path(name)
+    if path.suffix.lower() not in (".obj", ".ply", ".stl"):
+        raise ctx.error(key, f'"{name}" is not a mesh file', "a .obj, .ply or .stl file")
+    if not path.is_file():
+        raise ctx.error(key, f'mesh file "{name}" not found (looked for {path})', "an existing .obj, .ply or .stl file, relative to the scene file")
+    try:
+        with open(path, "rb") as f:
+            f.read(1)
+    except OSError as e:
+        raise ctx.error(key, f'mesh file "{name}" cannot be read: {e.strerror}', "a readable file") from None
+    return path
+
+
+def _object(ctx: _Ctx, key: str, raw: dict, base: Path, index: int) -> Object:
+    d = _table(ctx, key, raw, SCHEMAS["objects"], required=("shape",))
+    d.setdefault("name", f"objects[{index}]")
+    if d["shape"] == "mesh":
+        has_file, has_inline = "file" in d, "vertices" in raw or "faces" in raw
+        if has_file == has_inline:
+            raise ctx.error(key, "a mesh object needs either file or vertices and faces (not both)",
+                            'file = "mesh.ply", or vertices = [...] with faces = [...]')
+        if has_file:
+            d["file"] = _mesh_file(ctx, f"{key}.file", d["file"], base)
+        else:
+            d["vertices"], d["faces"] = _inline_mesh(ctx, key, raw)
+    else:
+        for k in ("file", "vertices", "faces"):
+            if k in raw:
+                raise ctx.error(f"{key}.{k}", f'only a "mesh" object has {k}', 'shape = "mesh"')
+    return Object(**d)
+
+
+def _check_camera(ctx: _Ctx, cam: Camera) -> None:
+    import numpy as np
+
+    view = np.subtract(cam.target, cam.eye)
+    if not np.linalg.norm(view) > 0:
+        raise ctx.error("camera.target", "equals camera.eye: the camera looks nowhere",
+                        "a target different from the eye")
+    cross = np.linalg.norm(np.cross(view / np.linalg.norm(view), np.asarray(cam.up) / np.linalg.norm(cam.up)))
+    if cross < 1e-6:
+        raise ctx.error("camera.up", "is parallel to the view direction (target − eye)",
+                        "an up vector not parallel to target − eye")
+    if cam.near >= cam.far:
+        raise ctx.error("camera.near", f"near = {cam.near:g} is not less than far = {cam.far:g}",
+                        "0 < near < far")
+
+
+def parse(text_: str, *, file: Path | str | None = None, name: str | None = None) -> Scene:
+    """Validate a scene given as TOML text. Mesh files are relative to `file`'s folder."""
+    file = Path(file) if file is not None else None
+    ctx = _Ctx(file)
+    try:
+        raw = tomllib.loads(text_)
+    except tomllib.TOMLDecodeError as e:
+        line = getattr(e, "lineno", None)
+        if line is None:
+            import re
+            m = re.search(r"line (\d+)", str(e))
+            line = int(m.group(1)) if m else None
+        raise SceneError(f"TOML syntax error: {e}", file=file, line=line,
+                         allowed="TOML (https://toml.io)") from None
+    for k in raw:
+        if k not in TOP_LEVEL:
+            raise ctx.error(k, f"unknown key{did_you_mean(k, TOP_LEVEL)}", ", ".join(TOP_LEVEL))
+    base = file.parent if file is not None else Path.cwd()
+
+    top: dict[str, Any] = {}
+    for k in ("name", "description"):
+        if k in raw:
+            top[k] = text(ctx, k, raw[k])
+    top.setdefault("name", file.stem if file is not None else (name or "scene"))
+
+    if "camera" not in raw:
+        raise ctx.error("camera", "is required", "[camera] with eye and target")
+    cam = Camera(**_table(ctx, "camera", raw["camera"], SCHEMAS["camera"], required=("eye", "target")))
+    _check_camera(ctx, cam)
+
+    lm = LightModel(**_table(ctx, "light_model", raw.get("light_model", {}), SCHEMAS["light_model"]))
+
+    lights_raw = _array_of_tables(ctx, "lights", raw.get("lights", []))
+    if len(lights_raw) > MAX_LIGHTS:
+        raise ctx.error("lights", f"{len(lights_raw)} lights declared", f"at most {MAX_LIGHTS} (GL_LIGHT0 .. GL_LIGHT7)")
+    lights = tuple(Light(**_table(ctx, f"lights[{i}]", t, SCHEMAS["lights"])) for i, t in enumerate(lights_raw))
+
+    mats_raw = raw.get("materials", {})
+    if not isinstance(mats_raw, dict):
+        raise ctx.error("materials", f"expected a table of named materials, got {_type_name(mats_raw)}", "[materials.NAME] tables")
+    materials = {n: Material(name=n, **_table(ctx, f"materials.{n}", t, SCHEMAS["materials"]))
+                 for n, t in mats_raw.items()}
+    for n, m in materials.items():
+        if m.back is not None and m.back not in materials:
+            raise ctx.error(f"materials.{n}.back", f'unknown material "{m.back}"{did_you_mean(m.back, materials)}',
+                            ", ".join(f'"{k}"' for k in materials))
+
+    if "objects" not in raw:
+        raise ctx.error("objects", "at least one object is required", "[[objects]] tables")
+    objs_raw = _array_of_tables(ctx, "objects", raw["objects"])
+    if not objs_raw:
+        raise ctx.error("objects", "at least one object is required", "[[objects]] tables")
+    objects = tuple(_object(ctx, f"objects[{i}]", t, base, i) for i, t in enumerate(objs_raw))
+    for i, o in enumerate(objects):
+        if o.material is not None and o.material not in materials:
+            allowed = ", ".join(f'"{k}"' for k in materials) or "none are defined: add [materials.NAME]"
+            raise ctx.error(f"objects[{i}].material", f'unknown material "{o.material}"{did_you_mean(o.material, materials)}', allowed)
+
+    render = Render(**_table(ctx, "render", raw.get("render", {}), SCHEMAS["render"]))
+    reference = Reference(**_table(ctx, "reference", raw.get("reference", {}), SCHEMAS["reference"]))
+
+    return Scene(camera=cam, objects=objects, light_model=lm, lights=lights, materials=materials,
+                 render=render, reference=reference, path=file, source=text_, **top)
+
+
+def load(path: str | Path) -> Scene:
+    """Read and validate a scene file. Raises `SceneError` on any problem."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise SceneError("scene file not found", file=path, allowed="a path to a .toml scene file") from None
+    except IsADirectoryError:
+        raise SceneError("is a folder, not a scene file", file=path, allowed="a .toml scene file") from None
+    except OSError as e:
+        raise SceneError(f"cannot be read: {e.strerror}", file=path, allowed="a readable .toml file") from None
+    try:
+        text_ = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise SceneError(f"is not UTF-8 text ({e.reason} at byte {e.start})", file=path,
+                         allowed="a UTF-8 TOML file") from None
+    return parse(text_, file=path)
+
+
+__all__ = ["load", "parse", "SCHEMAS"]

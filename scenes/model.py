@@ -1,0 +1,270 @@
+"""The scene model: one frozen, validated description both renderers read.
+
+Every default of the scene format lives here and nowhere else: they are OpenGL's
+defaults (OpenGL 2.1 §2.14, table 6.9–6.11), or the format's own where OpenGL has
+none. The loader (`scenes.loader`) fills these records from TOML; renderers only
+read them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+Vec3 = tuple[float, float, float]
+Vec4 = tuple[float, float, float, float]
+
+SHADINGS = ("flat", "smooth", "phong")
+SHAPES = ("sphere", "cube", "plane", "cylinder", "cone", "torus", "teapot", "mesh")
+SHADOWS = ("none", "map")
+CULLS = ("none", "back", "front")
+SPECULAR_FORMS = ("blinn", "phong")
+LIGHT_SPACES = ("world", "camera")
+BSDFS = ("physical", "gl")
+MAX_LIGHTS = 8  # GL_MAX_LIGHTS in every fixed-function implementation
+
+
+@dataclass(frozen=True)
+class Camera:
+    """gluLookAt(eye, target, up) and gluPerspective(fov, w/h, near, far)."""
+
+    eye: Vec3
+    target: Vec3
+    up: Vec3 = (0.0, 1.0, 0.0)
+    fov: float = 40.0  # vertical, degrees (gluPerspective's fovy)
+    resolution: tuple[int, int] = (320, 240)  # width, height
+    near: float = 0.1
+    far: float = 100.0
+    background: Vec3 = (0.0, 0.0, 0.0)  # linear RGB
+
+    @property
+    def width(self) -> int:
+        return self.resolution[0]
+
+    @property
+    def height(self) -> int:
+        return self.resolution[1]
+
+    @property
+    def aspect(self) -> float:
+        return self.resolution[0] / self.resolution[1]
+
+    def eye_from_world(self) -> np.ndarray:
+        """The 4×4 view matrix of gluLookAt (camera at the origin looking down −z)."""
+        eye = np.asarray(self.eye, float)
+        f = np.asarray(self.target, float) - eye
+        f /= np.linalg.norm(f)
+        s = np.cross(f, np.asarray(self.up, float))
+        s /= np.linalg.norm(s)
+        u = np.cross(s, f)
+        m = np.eye(4)
+        m[0, :3], m[1, :3], m[2, :3] = s, u, -f
+        m[:3, 3] = -m[:3, :3] @ eye
+        return m
+
+    def clip_from_eye(self) -> np.ndarray:
+        """The 4×4 projection matrix of gluPerspective."""
+        f = 1.0 / np.tan(np.radians(self.fov) / 2.0)
+        n, fa = self.near, self.far
+        m = np.zeros((4, 4))
+        m[0, 0] = f / self.aspect
+        m[1, 1] = f
+        m[2, 2] = (fa + n) / (n - fa)
+        m[2, 3] = 2.0 * fa * n / (n - fa)
+        m[3, 2] = -1.0
+        return m
+
+
+@dataclass(frozen=True)
+class LightModel:
+    """glLightModel."""
+
+    ambient: Vec3 = (0.2, 0.2, 0.2)  # GL_LIGHT_MODEL_AMBIENT
+    local_viewer: bool = False  # GL_LIGHT_MODEL_LOCAL_VIEWER
+    two_side: bool = False  # GL_LIGHT_MODEL_TWO_SIDE
+    separate_specular: bool = False  # GL_LIGHT_MODEL_COLOR_CONTROL = GL_SEPARATE_SPECULAR_COLOR
+    specular: Literal["blinn", "phong"] = "blinn"  # n·h (OpenGL) or r·v (the lecture)
+
+
+@dataclass(frozen=True)
+class Light:
+    """glLight. A light the scene declares shines: diffuse and specular default to 1
+    (OpenGL's defaults for GL_LIGHT0)."""
+
+    position: Vec4 = (0.0, 0.0, 1.0, 0.0)  # w = 0: directional, xyz towards the light
+    space: Literal["world", "camera"] = "world"
+    ambient: Vec3 = (0.0, 0.0, 0.0)
+    diffuse: Vec3 = (1.0, 1.0, 1.0)
+    specular: Vec3 = (1.0, 1.0, 1.0)
+    attenuation: Vec3 = (1.0, 0.0, 0.0)  # kc, kl, kq
+    spot_direction: Vec3 = (0.0, 0.0, -1.0)
+    spot_exponent: float = 0.0
+    spot_cutoff: float = 180.0
+    radius: float = 0.0  # reference only: > 0 is a spherical area light of the same power
+
+    @property
+    def directional(self) -> bool:
+        return self.position[3] == 0.0
+
+    @property
+    def spot(self) -> bool:
+        return self.spot_cutoff != 180.0 and not self.directional
+
+    @property
+    def attenuated(self) -> bool:
+        return not self.directional and self.attenuation != (1.0, 0.0, 0.0)
+
+    def position_in(self, eye_from_world: np.ndarray) -> np.ndarray:
+        """The light's homogeneous position in eye space (glLightfv(GL_POSITION) is
+        transformed by the modelview current when it is set)."""
+        p = np.asarray(self.position, float)
+        return p if self.space == "camera" else eye_from_world @ p
+
+    def spot_direction_in(self, eye_from_world: np.ndarray) -> np.ndarray:
+        d = np.asarray(self.spot_direction, float)
+        return d if self.space == "camera" else eye_from_world[:3, :3] @ d
+
+
+@dataclass(frozen=True)
+class Material:
+    """glMaterial, front (and back through `back`)."""
+
+    name: str = "default"
+    ambient: Vec3 = (0.2, 0.2, 0.2)
+    diffuse: Vec3 = (0.8, 0.8, 0.8)
+    specular: Vec3 = (0.0, 0.0, 0.0)
+    shininess: float = 0.0
+    emission: Vec3 = (0.0, 0.0, 0.0)
+    alpha: float = 1.0
+    back: str | None = None  # name of the back-face material; None: itself
+
+    @property
+    def emissive(self) -> bool:
+        return any(c > 0.0 for c in self.emission)
+
+    @property
+    def transparent(self) -> bool:
+        return self.alpha < 1.0
+
+
+DEFAULT_MATERIAL = Material()
+
+
+@dataclass(frozen=True)
+class Object:
+    """One drawable: a built-in shape, a mesh file or an inline mesh, with its
+    modelling transform (glTranslate · glRotate steps · glScale)."""
+
+    shape: str
+    material: str | None = None  # None: OpenGL's default material
+    translate: Vec3 = (0.0, 0.0, 0.0)
+    rotate: tuple[Vec4, ...] = ()  # glRotatef(angle_deg, x, y, z) steps, in order
+    scale: Vec3 = (1.0, 1.0, 1.0)
+    tessellation: int = 32
+    normals: str | float | None = None  # "smooth" | "faceted" | crease angle; None: the shape's own
+    shading: str | None = None  # overrides [render].shading
+    cast_shadows: bool = True
+    file: Path | None = None  # shape = "mesh": a file, absolute
+    vertices: tuple[Vec3, ...] | None = None  # shape = "mesh": inline
+    faces: tuple[tuple[int, ...], ...] | None = None
+    name: str = ""  # "objects[i]" unless given
+
+    @property
+    def normal_mode(self) -> str | float:
+        """How normals are made: the format's default is smooth for built-in shapes;
+        a mesh file's own normals are kept unless `normals` is set."""
+        if self.normals is not None:
+            return self.normals
+        return "file" if self.shape == "mesh" and self.file is not None else "smooth"
+
+    def world_from_object(self) -> np.ndarray:
+        """translate · rotate₁ · rotate₂ … · scale, as OpenGL composes it (the last
+        call is applied to the vertices first)."""
+        m = np.eye(4)
+        m[:3, 3] = self.translate
+        for angle, *axis in self.rotate:
+            m = m @ rotation(angle, axis)
+        return m @ np.diag([*self.scale, 1.0])
+
+
+def rotation(angle_deg: float, axis) -> np.ndarray:
+    """glRotatef's matrix (OpenGL 2.1 §2.11.2): counter-clockwise about `axis`."""
+    a = np.asarray(axis, float)
+    x, y, z = a / np.linalg.norm(a)
+    c, s = np.cos(np.radians(angle_deg)), np.sin(np.radians(angle_deg))
+    r = np.eye(4)
+    r[:3, :3] = [
+        [x * x * (1 - c) + c, x * y * (1 - c) - z * s, x * z * (1 - c) + y * s],
+        [y * x * (1 - c) + z * s, y * y * (1 - c) + c, y * z * (1 - c) - x * s],
+        [x * z * (1 - c) - y * s, y * z * (1 - c) + x * s, z * z * (1 - c) + c],
+    ]
+    return r
+
+
+@dataclass(frozen=True)
+class Render:
+    """The local model's settings; command-line options override them."""
+
+    shading: Literal["flat", "smooth", "phong"] = "smooth"
+    shadows: Literal["none", "map"] = "none"
+    shadow_map_size: int = 1024
+    shadow_bias: float = 0.0005  # constant, light-space depth in [0, 1]
+    shadow_slope_bias: float = 1.0  # glPolygonOffset factor
+    shadow_pcf: int = 1  # filter width in texels; 1 = none
+    supersampling: int = 1  # n × n samples per pixel
+    cull: Literal["none", "back", "front"] = "none"
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The path tracer's settings; command-line options override them."""
+
+    spp: int = 256
+    max_depth: int = -1  # -1: unbounded (Russian roulette); 2: direct light only
+    bsdf: Literal["physical", "gl"] = "physical"
+    seed: int = 0
+    target_error: float | None = None  # relative standard error of the mean; stop when met
+    time_budget: float | None = None  # seconds; stop when spent
+
+
+@dataclass(frozen=True)
+class Scene:
+    camera: Camera
+    objects: tuple[Object, ...]
+    name: str = "scene"
+    description: str = ""
+    light_model: LightModel = LightModel()
+    lights: tuple[Light, ...] = ()
+    materials: dict[str, Material] = field(default_factory=dict)
+    render: Render = Render()
+    reference: Reference = Reference()
+    path: Path | None = None  # the file it came from
+    source: str = ""  # the file's text, as written
+
+    def material_of(self, obj: Object) -> Material:
+        return DEFAULT_MATERIAL if obj.material is None else self.materials[obj.material]
+
+    def back_material_of(self, obj: Object) -> Material:
+        """The material of back faces under two-sided lighting."""
+        front = self.material_of(obj)
+        return front if front.back is None else self.materials[front.back]
+
+    def shading_of(self, obj: Object) -> str:
+        return obj.shading or self.render.shading
+
+    def replace(self, **changes) -> "Scene":
+        """A copy with top-level fields replaced; nested records with
+        `dataclasses.replace` (e.g. `scene.replace(render=replace(scene.render, ...))`)."""
+        return dataclasses.replace(self, **changes)
+
+    def __hash__(self) -> int:  # materials is a dict; identity is enough for caches
+        return id(self)
+
+
+def replace(record, **changes):
+    """`dataclasses.replace`, re-exported for nested records."""
+    return dataclasses.replace(record, **changes)
