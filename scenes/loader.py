@@ -332,6 +332,9 @@ def _object(ctx: _Ctx, key: str, raw: dict, base: Path, index: int) -> Object:
                             'file = "mesh.ply", or vertices = [...] with faces = [...]')
         if has_file:
             d["file"] = _mesh_file(ctx, f"{key}.file", d["file"], base)
+            from .geometry import read_mesh_file  # a file that is no mesh fails here, at load
+
+            read_mesh_file(d["file"], key=f"{key}.file", scene_file=ctx.file)
         else:
             d["vertices"], d["faces"] = _inline_mesh(ctx, key, raw)
     else:
