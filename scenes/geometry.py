@@ -165,9 +165,21 @@ def _merge_points(p: np.ndarray, f: np.ndarray, tol: float) -> tuple[np.ndarray,
 
 @functools.lru_cache(maxsize=32)
 def _read_mesh_cached(path: str, mtime: float):
+    import logging
+    import warnings
+
     import pyvista as pv
 
-    mesh = pv.read(path)
+    # A file that is no mesh makes VTK log and warn; turn that into one error.
+    logging.getLogger().disabled, was = True, logging.getLogger().disabled
+    try:
+        with pv.vtk_verbosity("off"), warnings.catch_warnings():
+            warnings.simplefilter("error")
+            mesh = pv.read(path)
+    except Warning as w:
+        raise ValueError(str(w).split("\n")[0]) from None
+    finally:
+        logging.getLogger().disabled = was
     if hasattr(mesh, "combine"):  # a MultiBlock (e.g. an OBJ with groups)
         mesh = mesh.combine()
     surf = mesh.extract_surface(algorithm="dataset_surface") if not isinstance(mesh, pv.PolyData) else mesh

@@ -1,0 +1,255 @@
+"""`lightgap`: the command line.
+
+Bad input (a scene that does not validate, a bad option) ends with a one-paragraph
+message on stderr and exit status 2, never a traceback. Each verb's work lives in
+its own module; this file only parses arguments and dispatches.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from scenes import SceneError
+
+
+class UsageError(Exception):
+    """A bad command-line value that argparse cannot catch by itself."""
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a number ≥ 1, got {v}")
+    return v
+
+
+def _nonneg_int(text: str) -> int:
+    v = int(text) if text.lstrip("-").isdigit() else None
+    if v is None or v < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number ≥ 0, got {text!r}")
+    return v
+
+
+def _depth(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected -1 or a depth ≥ 1, got {text!r}") from None
+    if v == 0 or v < -1:
+        raise argparse.ArgumentTypeError(f"expected -1 (unbounded) or a depth ≥ 1, got {v}")
+    return v
+
+
+def _fraction(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0 < v <= 1:
+        raise argparse.ArgumentTypeError(f"expected a relative error in (0, 1], got {v}")
+    return v
+
+
+def _load(path: str):
+    """A scene file, or a built-in scene's name."""
+    import scenes
+
+    p = Path(path)
+    if not p.exists() and not p.suffix:
+        for b in scenes.builtin_scenes():
+            if b.stem == path:
+                p = b
+                break
+    return scenes.load(p)
+
+
+# -- verbs ---------------------------------------------------------------------
+
+
+def cmd_scenes(args) -> int:
+    import scenes
+
+    paths = scenes.builtin_scenes()
+    if not paths:
+        print("no built-in scenes found", file=sys.stderr)
+        return 1
+    width = max(len(p.stem) for p in paths)
+    for p in paths:
+        s = scenes.load(p)
+        first = " ".join(s.description.split()) or "(no description)"
+        print(f"{s.name:<{width}}  {first}")
+    return 0
+
+
+def cmd_validate(args) -> int:
+    import scenes
+
+    bad = 0
+    for path in args.paths:
+        try:
+            s = _load(path)
+            from scenes.geometry import build
+
+            geom = build(s)
+            print(f"ok     {path}  ({len(s.objects)} objects, {geom.triangle_count} triangles, {len(s.lights)} lights)")
+        except SceneError as e:
+            bad += 1
+            print(f"error  {e.message()}", file=sys.stderr)
+    _ = scenes
+    return 2 if bad else 0
+
+
+def cmd_render(args) -> int:
+    scene = _load(args.scene)
+    out = Path(args.output)
+    if out.suffix.lower() != ".exr":
+        raise UsageError(f"-o {args.output}: the output must be an .exr file (the .png preview is written beside it)")
+    t0 = time.perf_counter()
+    if args.renderer == "phong":
+        import phong
+
+        frame = phong.render(scene, shading=args.shading, shadows=args.shadows, supersampling=args.supersampling)
+    elif args.renderer == "opengl":
+        from phong import opengl
+
+        if args.shadows == "map":
+            raise UsageError("--shadows map: the opengl backend draws fixed-function OpenGL, which has no shadow maps")
+        frame = opengl.render(scene, shading=args.shading, supersampling=args.supersampling)
+    else:
+        import reference
+
+        frame = reference.render(scene, spp=args.spp, max_depth=args.max_depth, bsdf=args.bsdf,
+                                 seed=args.seed, target_error=args.target_error,
+                                 time_budget=args.time_budget, progress=True)
+    exr, png = frame.write(out)
+    took = time.perf_counter() - t0
+    print(f"{scene.name}: {args.renderer} {frame.width}×{frame.height} in {took:.2f} s → {exr}, {png}")
+    return 0
+
+
+def cmd_export(args) -> int:
+    from reference.export import export_mitsuba
+
+    scene = _load(args.scene)
+    notes = export_mitsuba(scene, Path(args.output), portable=args.portable)
+    print(f"{scene.name}: wrote {args.output}")
+    for n in notes or ():
+        print(f"  note: {n}")
+    return 0
+
+
+def cmd_doctor(args) -> int:
+    from scenes import runtime
+
+    info = runtime.report()
+    width = max(len(k) for k in info)
+    for k, v in info.items():
+        print(f"{k:<{width}}  {v}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from reports.compare import run_compare
+
+    return run_compare(args)
+
+
+def cmd_report(args) -> int:
+    from reports.batch import run_report
+
+    return run_report(args)
+
+
+def cmd_check(args) -> int:
+    from reports.check import run_check
+
+    return run_check(args)
+
+
+# -- the parser ----------------------------------------------------------------
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="lightgap",
+        description="Render one scene two ways — OpenGL's local illumination model and a Mitsuba 3 "
+                    "path-traced reference — and show where and why they differ.")
+    sub = p.add_subparsers(dest="verb", metavar="VERB", required=True)
+
+    s = sub.add_parser("render", help="render one scene to OUT.exr (+ OUT.png preview)")
+    s.add_argument("scene", help="a scene file, or a built-in scene's name")
+    s.add_argument("--renderer", choices=("phong", "opengl", "reference"), default="phong")
+    s.add_argument("--shading", choices=("flat", "smooth", "phong"))
+    s.add_argument("--shadows", choices=("none", "map"))
+    s.add_argument("--supersampling", type=_positive_int, metavar="N")
+    s.add_argument("--spp", type=_positive_int, metavar="N")
+    s.add_argument("--max-depth", type=_depth, metavar="D")
+    s.add_argument("--bsdf", choices=("gl", "physical"))
+    s.add_argument("--target-error", type=_fraction, metavar="E")
+    s.add_argument("--time-budget", type=float, metavar="SECONDS")
+    s.add_argument("--seed", type=_nonneg_int, metavar="S")
+    s.add_argument("-o", "--output", required=True, metavar="OUT.exr")
+    s.set_defaults(run=cmd_render)
+
+    s = sub.add_parser("compare", help="render both, print the metrics, write DIR/index.html")
+    s.add_argument("scene")
+    s.add_argument("-o", "--output", metavar="DIR")
+    s.add_argument("--spp", type=_positive_int, metavar="N")
+    s.add_argument("--quick", action="store_true", help="fewer samples, smaller sweeps (said on the page)")
+    s.set_defaults(run=cmd_compare)
+
+    s = sub.add_parser("report", help="the batch HTML report (default: the built-in suite → out/report)")
+    s.add_argument("scenes", nargs="*", metavar="SCENE|DIR")
+    s.add_argument("-o", "--output", default="out/report", metavar="DIR")
+    s.add_argument("--jobs", type=_positive_int, default=1, metavar="N")
+    s.add_argument("--quick", action="store_true")
+    s.set_defaults(run=cmd_report)
+
+    s = sub.add_parser("check", help="compare fresh renders with stored baselines")
+    s.add_argument("scenes", nargs="*", metavar="SCENE|DIR")
+    s.add_argument("--baseline", required=True, metavar="DIR")
+    s.add_argument("--update", action="store_true", help="write the baselines instead of checking")
+    s.set_defaults(run=cmd_check)
+
+    s = sub.add_parser("scenes", help="list the built-in scene suite")
+    s.set_defaults(run=cmd_scenes)
+
+    s = sub.add_parser("validate", help="check scene files; exit 2 if any is bad")
+    s.add_argument("paths", nargs="+", metavar="PATH")
+    s.set_defaults(run=cmd_validate)
+
+    s = sub.add_parser("export-mitsuba", help="write the reference's scene as Mitsuba XML + PLY meshes")
+    s.add_argument("scene")
+    s.add_argument("-o", "--output", required=True, metavar="scene.xml")
+    s.add_argument("--portable", action="store_true",
+                   help="map the BSDFs to Mitsuba's built-in plugins (diffuse, roughplastic)")
+    s.set_defaults(run=cmd_export)
+
+    s = sub.add_parser("doctor", help="what was found: Mitsuba variant, libLLVM, OpenGL/EGL, GPU")
+    s.set_defaults(run=cmd_doctor)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except SceneError as e:
+        print(f"lightgap {args.verb}: {e.message()}", file=sys.stderr)
+        return 2
+    except UsageError as e:
+        print(f"lightgap {args.verb}: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("lightgap: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
