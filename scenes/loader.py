@@ -16,7 +16,7 @@ from typing import Any, Callable
 from .errors import SceneError, did_you_mean
 from .model import (
     BSDFS, CULLS, LIGHT_SPACES, MAX_LIGHTS, SHADINGS, SHADOWS, SHAPES, SPECULAR_FORMS,
-    Camera, Light, LightModel, Material, Object, Reference, Render, Scene,
+    Camera, Light, LightModel, Material, Object, Reference, Render, Scene, Sweep,
 )
 
 MAX_RESOLUTION = 16384  # per side; more is surely a typo
@@ -256,7 +256,8 @@ SCHEMAS: dict[str, dict[str, Checker]] = {
     },
 }
 TOP_LEVEL = ("name", "description", "camera", "light_model", "lights", "materials",
-             "objects", "render", "reference")
+             "objects", "render", "reference", "sweeps")
+SWEEP_KEYS = ("key", "values", "label", "seeds")
 
 
 def _table(ctx: _Ctx, key: str, value: Any, schema: dict[str, Checker],
@@ -360,12 +361,9 @@ def _check_camera(ctx: _Ctx, cam: Camera) -> None:
                         "0 < near < far")
 
 
-def parse(text_: str, *, file: Path | str | None = None, name: str | None = None) -> Scene:
-    """Validate a scene given as TOML text. Mesh files are relative to `file`'s folder."""
-    file = Path(file) if file is not None else None
-    ctx = _Ctx(file)
+def _toml(text_: str, file: Path | None) -> dict:
     try:
-        raw = tomllib.loads(text_)
+        return tomllib.loads(text_)
     except tomllib.TOMLDecodeError as e:
         line = getattr(e, "lineno", None)
         if line is None:
@@ -374,6 +372,77 @@ def parse(text_: str, *, file: Path | str | None = None, name: str | None = None
             line = int(m.group(1)) if m else None
         raise SceneError(f"TOML syntax error: {e}", file=file, line=line,
                          allowed="TOML (https://toml.io)") from None
+
+
+def parse(text_: str, *, file: Path | str | None = None, name: str | None = None) -> Scene:
+    """Validate a scene given as TOML text. Mesh files are relative to `file`'s folder."""
+    file = Path(file) if file is not None else None
+    return _from_dict(_toml(text_, file), file=file, text_=text_, name=name)
+
+
+def _sweep(ctx: _Ctx, key: str, raw: dict, scene_raw: dict, file: Path | None) -> Sweep:
+    for k in raw:
+        if k not in SWEEP_KEYS:
+            raise ctx.error(f"{key}.{k}", f"unknown key{did_you_mean(k, SWEEP_KEYS)}", ", ".join(SWEEP_KEYS))
+    for k in ("key", "values"):
+        if k not in raw:
+            raise ctx.error(f"{key}.{k}", "is required", "")
+    target = text(ctx, f"{key}.key", raw["key"])
+    values = raw["values"]
+    if not isinstance(values, list) or not values:
+        raise ctx.error(f"{key}.values", "expected a non-empty array of values", f"values for {target}")
+    for i, v in enumerate(values):  # every value must make a valid scene
+        try:
+            _from_dict(_set_key(scene_raw, target, v, ctx, f"{key}.key"), file=file, text_="",
+                       sweeps=False)
+        except SceneError as e:
+            raise ctx.error(f"{key}.values[{i}]", f"{v!r} for {target} is not valid: {e.problem}",
+                            e.allowed) from None
+    seeds = integer(1, 64)(ctx, f"{key}.seeds", raw["seeds"]) if "seeds" in raw else 1
+    label = text(ctx, f"{key}.label", raw["label"]) if "label" in raw else ""
+    return Sweep(key=target, values=tuple(values), label=label, seeds=seeds)
+
+
+def _set_key(raw: dict, path: str, value: Any, ctx: _Ctx | None = None, where: str = "") -> dict:
+    """A deep copy of the raw TOML dict with the key path (`objects[0].tessellation`) set."""
+    import copy
+    import re
+
+    out = copy.deepcopy(raw)
+    parts = [(m.group(1), m.group(2)) for m in re.finditer(r"([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?", path)]
+    if not parts or ".".join(p + (f"[{i}]" if i else "") for p, i in parts) != path:
+        raise (ctx or _Ctx(None)).error(where, f'"{path}" is not a key path', 'e.g. "render.shadow_bias" or "objects[0].tessellation"')
+    node = out
+    for n, (name, idx) in enumerate(parts):
+        last = n == len(parts) - 1
+        if idx is not None and idx != "":
+            lst = node.get(name)
+            if not isinstance(lst, list) or int(idx) >= len(lst):
+                raise (ctx or _Ctx(None)).error(where, f'"{path}": {name}[{idx}] does not exist', "a key path into this scene")
+            if last:
+                lst[int(idx)] = value
+            else:
+                node = lst[int(idx)]
+        elif last:
+            node[name] = value
+        else:
+            node = node.setdefault(name, {})
+            if not isinstance(node, dict):
+                raise (ctx or _Ctx(None)).error(where, f'"{path}": {name} is not a table', "a key path into this scene")
+    return out
+
+
+def with_value(scene: Scene, key: str, value: Any) -> Scene:
+    """The scene with one key path set to a value, validated as a file would be
+    (a sweep's variant)."""
+    raw = _toml(scene.source, scene.path)
+    s = _from_dict(_set_key(raw, key, value), file=scene.path, text_=scene.source, sweeps=False)
+    return s.replace(name=scene.name, sweeps=())
+
+
+def _from_dict(raw: dict, *, file: Path | None, text_: str, name: str | None = None,
+               sweeps: bool = True) -> Scene:
+    ctx = _Ctx(file)
     for k in raw:
         if k not in TOP_LEVEL:
             raise ctx.error(k, f"unknown key{did_you_mean(k, TOP_LEVEL)}", ", ".join(TOP_LEVEL))
@@ -421,8 +490,13 @@ def parse(text_: str, *, file: Path | str | None = None, name: str | None = None
     render = Render(**_table(ctx, "render", raw.get("render", {}), SCHEMAS["render"]))
     reference = Reference(**_table(ctx, "reference", raw.get("reference", {}), SCHEMAS["reference"]))
 
+    sweep_list = ()
+    if sweeps and "sweeps" in raw:
+        sweep_list = tuple(_sweep(ctx, f"sweeps[{i}]", t, {k: v for k, v in raw.items() if k != "sweeps"}, file)
+                           for i, t in enumerate(_array_of_tables(ctx, "sweeps", raw["sweeps"])))
+
     return Scene(camera=cam, objects=objects, light_model=lm, lights=lights, materials=materials,
-                 render=render, reference=reference, path=file, source=text_, **top)
+                 render=render, reference=reference, sweeps=sweep_list, path=file, source=text_, **top)
 
 
 def load(path: str | Path) -> Scene:
@@ -444,4 +518,4 @@ def load(path: str | Path) -> Scene:
     return parse(text_, file=path)
 
 
-__all__ = ["load", "parse", "SCHEMAS"]
+__all__ = ["load", "parse", "with_value", "SCHEMAS"]

@@ -232,6 +232,23 @@ class Reference:
 
 
 @dataclass(frozen=True)
+class Sweep:
+    """One parameter varied over values, for a stability curve in the report
+    (`[[sweeps]]`). `key` is a key path of this scene (`render.shadow_bias`,
+    `objects[0].tessellation`, `reference.spp`); each value makes a variant of the
+    scene, validated like the file itself."""
+
+    key: str
+    values: tuple
+    label: str = ""
+    seeds: int = 1  # renders per value at different seeds: the spread band
+
+    @property
+    def title(self) -> str:
+        return self.label or self.key
+
+
+@dataclass(frozen=True)
 class Scene:
     camera: Camera
     objects: tuple[Object, ...]
@@ -242,6 +259,7 @@ class Scene:
     materials: dict[str, Material] = field(default_factory=dict)
     render: Render = Render()
     reference: Reference = Reference()
+    sweeps: tuple[Sweep, ...] = ()
     path: Path | None = None  # the file it came from
     source: str = ""  # the file's text, as written
 
