@@ -1,0 +1,481 @@
+"""The `opengl` backend: the scene drawn by real fixed-function OpenGL.
+
+The same `Scene` the software renderer reads, handed to the driver as glLight,
+glMaterial, glLightModel, glShadeModel, culling and blending state (OpenGL 2.1
+§2.14), on a headless EGL context (Mesa's llvmpipe here, a GPU driver elsewhere).
+It is a feature — users see their own driver's result — and the oracle of
+`tests/test_conformance.py`.
+
+=====================  ==========================================================
+scene                  OpenGL state
+=====================  ==========================================================
+camera                 GL_PROJECTION = ``camera.clip_from_eye()`` (gluPerspective),
+                       GL_MODELVIEW = ``camera.eye_from_world()`` (gluLookAt)
+light_model            GL_LIGHT_MODEL_AMBIENT / _LOCAL_VIEWER / _TWO_SIDE /
+                       _COLOR_CONTROL
+lights[i]              GL_LIGHTi: POSITION and SPOT_DIRECTION set under an identity
+                       modelview (``space = "camera"``) or the view (``"world"``)
+materials              glMaterial(GL_FRONT, …) and glMaterial(GL_BACK, back material)
+shading                glShadeModel(GL_FLAT | GL_SMOOTH), per object
+render.cull            glCullFace(GL_BACK | GL_FRONT)
+alpha < 1              after the opaque objects, in scene order, depth writes off,
+                       glBlendFunc(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA)
+camera.background      glClearColor(r, g, b, 0)
+supersampling n        drawn at n× the resolution, box-filtered down (a regular
+                       n×n grid per pixel, as the software renderer samples)
+=====================  ==========================================================
+
+What fixed function cannot do is named, never silently approximated: per-pixel
+("phong") shading falls back to smooth, the lecture's r·v specular to OpenGL's n·h,
+shadow maps to no shadows; each substitution is listed in ``metadata["unsupported"]``
+and warned about, or raised as `Unsupported` with ``strict=True``.
+
+The colour buffer is RGBA32F so nothing is quantized to 8 bits, with fragment
+colour clamping on (GL_CLAMP_FRAGMENT_COLOR), so every stored value is what an
+8-bit window would hold before rounding. GL_CLAMP_VERTEX_COLOR keeps its default
+(on): lit colours are clamped per vertex, as OpenGL 2.1 specifies.
+
+Frame layers: ``depth`` (eye-space distance along −z of the nearest surface,
+0 where nothing is seen) and ``object`` (the scene index of that surface, −1 for
+the background), from a second, unlit pass; alpha is that pass's coverage.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import time
+import warnings
+
+import numpy as np
+
+from scenes import Frame, runtime
+from scenes.model import Light, Material, Scene
+
+runtime.setup_egl()  # before OpenGL is first imported: it picks its platform then
+
+from OpenGL import EGL  # noqa: E402
+from OpenGL import GL  # noqa: E402
+
+__all__ = ["render", "context_info", "Unsupported"]
+
+SUPPORTED_SHADINGS = ("flat", "smooth")
+_SHADE_MODEL = {"flat": GL.GL_FLAT, "smooth": GL.GL_SMOOTH}
+_CULL_FACE = {"back": GL.GL_BACK, "front": GL.GL_FRONT}
+# Object ids are written as red = (index + 1) / _ID_SCALE into the float buffer: exact.
+_ID_SCALE = 65536.0
+
+
+class Unsupported(ValueError):
+    """A scene feature fixed-function OpenGL does not have (``render(strict=True)``)."""
+
+
+# -- the context -----------------------------------------------------------------
+
+
+class _Context:
+    """One EGL display and OpenGL compatibility context per process, made current
+    once and reused, with one framebuffer object resized on demand."""
+
+    def __init__(self):
+        self.display = _egl_display()
+        config = _egl_config(self.display)
+        if not EGL.eglBindAPI(EGL.EGL_OPENGL_API):
+            raise RuntimeError("EGL: eglBindAPI(EGL_OPENGL_API) failed: this EGL has no desktop OpenGL")
+        # No attributes: OpenGL 1.0 compatible, which Mesa and NVIDIA answer with
+        # their highest compatibility profile (Mesa 22: 4.5 compatibility).
+        self.context = EGL.eglCreateContext(self.display, config, EGL.EGL_NO_CONTEXT, None)
+        if not self.context:
+            raise RuntimeError(f"EGL: eglCreateContext failed (error {hex(EGL.eglGetError())})")
+        self.surface = EGL.EGL_NO_SURFACE
+        if not EGL.eglMakeCurrent(self.display, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE, self.context):
+            # No EGL_KHR_surfaceless_context: a 1×1 pbuffer to be current on.
+            attrs = (EGL.EGLint * 5)(EGL.EGL_WIDTH, 1, EGL.EGL_HEIGHT, 1, EGL.EGL_NONE)
+            self.surface = EGL.eglCreatePbufferSurface(self.display, config, attrs)
+            if not EGL.eglMakeCurrent(self.display, self.surface, self.surface, self.context):
+                raise RuntimeError(f"EGL: eglMakeCurrent failed (error {hex(EGL.eglGetError())})")
+        self.info = {
+            "vendor": _gl_string(GL.GL_VENDOR),
+            "renderer": _gl_string(GL.GL_RENDERER),
+            "version": _gl_string(GL.GL_VERSION),
+        }
+        self.max_size = int(min(GL.glGetIntegerv(GL.GL_MAX_RENDERBUFFER_SIZE),
+                                *np.ravel(GL.glGetIntegerv(GL.GL_MAX_VIEWPORT_DIMS))))
+        self.fbo = GL.glGenFramebuffers(1)
+        self.color, self.depth = GL.glGenRenderbuffers(2)
+        self.vbo, self.ibo = GL.glGenBuffers(2)
+        self.size = (0, 0)
+
+    def framebuffer(self, width: int, height: int) -> None:
+        """Bind the FBO with an RGBA32F colour and a 24-bit depth buffer of this size."""
+        if width > self.max_size or height > self.max_size:
+            raise ValueError(f"opengl: a {width}×{height} framebuffer (resolution × supersampling) "
+                             f"exceeds this driver's limit of {self.max_size} per side; "
+                             "lower the resolution or the supersampling")
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self.fbo)
+        if self.size != (width, height):
+            GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, self.color)
+            GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_RGBA32F, width, height)
+            GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, self.depth)
+            GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT24, width, height)
+            GL.glFramebufferRenderbuffer(GL.GL_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0,
+                                         GL.GL_RENDERBUFFER, self.color)
+            GL.glFramebufferRenderbuffer(GL.GL_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT,
+                                         GL.GL_RENDERBUFFER, self.depth)
+            status = GL.glCheckFramebufferStatus(GL.GL_FRAMEBUFFER)
+            if status != GL.GL_FRAMEBUFFER_COMPLETE:
+                raise RuntimeError(f"opengl: framebuffer incomplete (status {hex(status)})")
+            self.size = (width, height)
+        GL.glDrawBuffer(GL.GL_COLOR_ATTACHMENT0)
+        GL.glReadBuffer(GL.GL_COLOR_ATTACHMENT0)
+        GL.glViewport(0, 0, width, height)
+
+
+_CONTEXT: _Context | None = None
+
+
+def _context() -> _Context:
+    global _CONTEXT
+    if _CONTEXT is None:
+        _CONTEXT = _Context()
+    return _CONTEXT
+
+
+def _gl_string(name) -> str:
+    s = GL.glGetString(name)
+    return s.decode() if isinstance(s, bytes) else str(s)
+
+
+def _egl_display():
+    """The default display (Mesa honours EGL_PLATFORM=surfaceless), else Mesa's
+    surfaceless platform, else the first EGL device (NVIDIA without X)."""
+    tried = []
+    for get in (_default_display, _surfaceless_display, _device_display):
+        try:
+            display = get()
+        except Exception as e:  # an entry point this EGL lacks
+            tried.append(f"{get.__name__.strip('_')}: {e}")
+            continue
+        if not display:
+            tried.append(f"{get.__name__.strip('_')}: no display")
+            continue
+        major, minor = EGL.EGLint(), EGL.EGLint()
+        if EGL.eglInitialize(display, ctypes.pointer(major), ctypes.pointer(minor)):
+            return display
+        tried.append(f"{get.__name__.strip('_')}: eglInitialize failed")
+    raise RuntimeError("EGL: no usable display (" + "; ".join(tried) + "). "
+                       "Headless OpenGL needs Mesa (libegl-mesa0) or a GPU driver with EGL")
+
+
+def _default_display():
+    return EGL.eglGetDisplay(EGL.EGL_DEFAULT_DISPLAY)
+
+
+def _surfaceless_display():
+    from OpenGL.EGL.MESA.platform_surfaceless import EGL_PLATFORM_SURFACELESS_MESA
+    from OpenGL.EGL.EXT.platform_base import eglGetPlatformDisplayEXT
+
+    return eglGetPlatformDisplayEXT(EGL_PLATFORM_SURFACELESS_MESA, EGL.EGL_DEFAULT_DISPLAY, None)
+
+
+def _device_display():
+    from OpenGL.EGL.EXT.device_base import egl_get_devices
+    from OpenGL.EGL.EXT.platform_base import eglGetPlatformDisplayEXT
+    from OpenGL.EGL.EXT.platform_device import EGL_PLATFORM_DEVICE_EXT
+
+    devices = egl_get_devices()
+    return eglGetPlatformDisplayEXT(EGL_PLATFORM_DEVICE_EXT, devices[0], None) if devices else None
+
+
+def _egl_config(display):
+    attrs = [EGL.EGL_SURFACE_TYPE, EGL.EGL_PBUFFER_BIT, EGL.EGL_RENDERABLE_TYPE, EGL.EGL_OPENGL_BIT,
+             EGL.EGL_RED_SIZE, 8, EGL.EGL_GREEN_SIZE, 8, EGL.EGL_BLUE_SIZE, 8, EGL.EGL_NONE]
+    config, count = EGL.EGLConfig(), EGL.EGLint()
+    ok = EGL.eglChooseConfig(display, (EGL.EGLint * len(attrs))(*attrs), ctypes.pointer(config), 1,
+                             ctypes.pointer(count))
+    if not ok or count.value < 1:
+        raise RuntimeError("EGL: no config with desktop OpenGL and pbuffers")
+    return config
+
+
+def context_info() -> dict[str, str]:
+    """The driver behind this backend: ``{"vendor", "renderer", "version"}``
+    (``lightgap doctor`` prints it)."""
+    return dict(_context().info)
+
+
+# -- the scene as OpenGL state ----------------------------------------------------
+
+
+def _rgba(rgb, alpha: float = 1.0) -> np.ndarray:
+    return np.array([*rgb, alpha], np.float32)
+
+
+def _column_major(m: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(m, np.float64).T)
+
+
+def _set_light(i: int, light: Light, eye_from_world: np.ndarray) -> None:
+    """glLight for GL_LIGHTi. POSITION and SPOT_DIRECTION are transformed by the
+    modelview current when they are set: identity fixes the light to the camera."""
+    gl_light = GL.GL_LIGHT0 + i
+    GL.glMatrixMode(GL.GL_MODELVIEW)
+    GL.glLoadMatrixd(_column_major(np.eye(4) if light.space == "camera" else eye_from_world))
+    GL.glLightfv(gl_light, GL.GL_POSITION, np.asarray(light.position, np.float32))
+    GL.glLightfv(gl_light, GL.GL_SPOT_DIRECTION, np.asarray(light.spot_direction, np.float32))
+    GL.glLightfv(gl_light, GL.GL_AMBIENT, _rgba(light.ambient))
+    GL.glLightfv(gl_light, GL.GL_DIFFUSE, _rgba(light.diffuse))
+    GL.glLightfv(gl_light, GL.GL_SPECULAR, _rgba(light.specular))
+    GL.glLightf(gl_light, GL.GL_SPOT_EXPONENT, light.spot_exponent)
+    GL.glLightf(gl_light, GL.GL_SPOT_CUTOFF, light.spot_cutoff)
+    kc, kl, kq = light.attenuation
+    GL.glLightf(gl_light, GL.GL_CONSTANT_ATTENUATION, kc)
+    GL.glLightf(gl_light, GL.GL_LINEAR_ATTENUATION, kl)
+    GL.glLightf(gl_light, GL.GL_QUADRATIC_ATTENUATION, kq)
+    GL.glEnable(gl_light)
+
+
+def _set_material(face, m: Material) -> None:
+    """glMaterial; the lit colour's alpha is the diffuse alpha (OpenGL 2.1 §2.14.1)."""
+    GL.glMaterialfv(face, GL.GL_AMBIENT, _rgba(m.ambient))
+    GL.glMaterialfv(face, GL.GL_DIFFUSE, _rgba(m.diffuse, m.alpha))
+    GL.glMaterialfv(face, GL.GL_SPECULAR, _rgba(m.specular))
+    GL.glMaterialfv(face, GL.GL_EMISSION, _rgba(m.emission))
+    GL.glMaterialf(face, GL.GL_SHININESS, m.shininess)
+
+
+def _set_common_state(scene: Scene, cull: str) -> None:
+    """Everything that is not per light or per object. Every call sets all of it:
+    the context is shared between renders."""
+    GL.glDisable(GL.GL_DITHER)
+    GL.glDisable(GL.GL_MULTISAMPLE)
+    GL.glDisable(GL.GL_COLOR_MATERIAL)
+    GL.glDisable(GL.GL_TEXTURE_2D)
+    GL.glDisable(GL.GL_RESCALE_NORMAL)
+    GL.glEnable(GL.GL_NORMALIZE)
+    GL.glClampColor(GL.GL_CLAMP_VERTEX_COLOR, GL.GL_TRUE)
+    GL.glClampColor(GL.GL_CLAMP_FRAGMENT_COLOR, GL.GL_TRUE)
+    GL.glPolygonMode(GL.GL_FRONT_AND_BACK, GL.GL_FILL)
+    GL.glFrontFace(GL.GL_CCW)
+    GL.glEnable(GL.GL_DEPTH_TEST)
+    GL.glDepthFunc(GL.GL_LESS)
+    GL.glDepthRange(0.0, 1.0)
+    GL.glClearDepth(1.0)
+    if cull == "none":
+        GL.glDisable(GL.GL_CULL_FACE)
+    else:
+        GL.glEnable(GL.GL_CULL_FACE)
+        GL.glCullFace(_CULL_FACE[cull])
+    GL.glMatrixMode(GL.GL_PROJECTION)
+    GL.glLoadMatrixd(_column_major(scene.camera.clip_from_eye()))
+
+
+def _set_lighting(scene: Scene) -> None:
+    lm = scene.light_model
+    GL.glLightModelfv(GL.GL_LIGHT_MODEL_AMBIENT, _rgba(lm.ambient))
+    GL.glLightModeli(GL.GL_LIGHT_MODEL_LOCAL_VIEWER, int(lm.local_viewer))
+    GL.glLightModeli(GL.GL_LIGHT_MODEL_TWO_SIDE, int(lm.two_side))
+    GL.glLightModeli(GL.GL_LIGHT_MODEL_COLOR_CONTROL,
+                     GL.GL_SEPARATE_SPECULAR_COLOR if lm.separate_specular else GL.GL_SINGLE_COLOR)
+    eye_from_world = scene.camera.eye_from_world()
+    for i in range(8):
+        GL.glDisable(GL.GL_LIGHT0 + i)
+    for i, light in enumerate(scene.lights):
+        _set_light(i, light, eye_from_world)
+    GL.glMatrixMode(GL.GL_MODELVIEW)
+    GL.glLoadMatrixd(_column_major(eye_from_world))  # geometry is in world space
+
+
+# -- drawing ----------------------------------------------------------------------------
+
+
+def _upload(geom) -> list[tuple[int, int]]:
+    """Every vertex and index of the scene into one VBO and one IBO; returns
+    (first index, index count) of each mesh, in scene order."""
+    ctx = _context()
+    vertices = np.ascontiguousarray(np.hstack([geom.positions, geom.normals]), np.float32)
+    indices = np.ascontiguousarray(geom.faces, np.uint32)
+    GL.glBindBuffer(GL.GL_ARRAY_BUFFER, ctx.vbo)
+    GL.glBufferData(GL.GL_ARRAY_BUFFER, vertices.nbytes, vertices, GL.GL_STREAM_DRAW)
+    GL.glBindBuffer(GL.GL_ELEMENT_ARRAY_BUFFER, ctx.ibo)
+    GL.glBufferData(GL.GL_ELEMENT_ARRAY_BUFFER, indices.nbytes, indices, GL.GL_STREAM_DRAW)
+    stride = 6 * 4
+    GL.glEnableClientState(GL.GL_VERTEX_ARRAY)
+    GL.glVertexPointer(3, GL.GL_FLOAT, stride, ctypes.c_void_p(0))
+    GL.glEnableClientState(GL.GL_NORMAL_ARRAY)
+    GL.glNormalPointer(GL.GL_FLOAT, stride, ctypes.c_void_p(12))
+    ranges, first = [], 0
+    for mesh in geom.meshes:
+        ranges.append((first, 3 * len(mesh.faces)))
+        first += 3 * len(mesh.faces)
+    return ranges
+
+
+def _draw(first: int, count: int) -> None:
+    GL.glDrawElements(GL.GL_TRIANGLES, count, GL.GL_UNSIGNED_INT, ctypes.c_void_p(4 * first))
+
+
+def _is_transparent(mesh, two_side: bool) -> bool:
+    return mesh.material.transparent or (two_side and mesh.back_material.transparent)
+
+
+def _lit_pass(scene: Scene, geom, ranges, shadings: list[str]) -> None:
+    """The image: opaque objects, then transparent ones in scene order, blended
+    C = α·C_src + (1−α)·C_dst with depth writes off."""
+    bg = scene.camera.background
+    GL.glClearColor(bg[0], bg[1], bg[2], 0.0)
+    GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+    GL.glEnable(GL.GL_LIGHTING)
+    _set_lighting(scene)
+    two_side = scene.light_model.two_side
+    opaque = [m for m in geom.meshes if not _is_transparent(m, two_side)]
+    transparent = [m for m in geom.meshes if _is_transparent(m, two_side)]
+    GL.glDisable(GL.GL_BLEND)
+    GL.glDepthMask(GL.GL_TRUE)
+    for group, blended in ((opaque, False), (transparent, True)):
+        if blended:
+            GL.glEnable(GL.GL_BLEND)
+            GL.glBlendFunc(GL.GL_SRC_ALPHA, GL.GL_ONE_MINUS_SRC_ALPHA)
+            GL.glDepthMask(GL.GL_FALSE)
+        for mesh in group:
+            GL.glShadeModel(_SHADE_MODEL[shadings[mesh.index]])
+            _set_material(GL.GL_FRONT, mesh.material)
+            _set_material(GL.GL_BACK, mesh.back_material)
+            _draw(*ranges[mesh.index])
+    GL.glDisable(GL.GL_BLEND)
+    GL.glDepthMask(GL.GL_TRUE)
+
+
+def _id_pass(scene: Scene, geom, ranges) -> None:
+    """Unlit, every object opaque in its id colour: the nearest surface's object
+    index, its depth and the coverage, with the lit pass's rasterization (same
+    vertices, same culling)."""
+    GL.glClearColor(0.0, 0.0, 0.0, 0.0)
+    GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+    GL.glDisable(GL.GL_LIGHTING)
+    GL.glDisable(GL.GL_BLEND)
+    GL.glDepthMask(GL.GL_TRUE)
+    GL.glShadeModel(GL.GL_FLAT)
+    for mesh in geom.meshes:
+        GL.glColor4f((mesh.index + 1) / _ID_SCALE, 0.0, 0.0, 1.0)
+        _draw(*ranges[mesh.index])
+
+
+def _read(width: int, height: int, fmt, channels: int) -> np.ndarray:
+    """glReadPixels, flipped so row 0 is the top row."""
+    GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
+    data = GL.glReadPixels(0, 0, width, height, fmt, GL.GL_FLOAT)
+    a = np.frombuffer(data, np.float32) if isinstance(data, bytes) else np.asarray(data, np.float32)
+    return a.reshape(height, width, channels)[::-1].copy()
+
+
+def _eye_distance(depth01: np.ndarray, near: float, far: float) -> np.ndarray:
+    """Window depth in [0, 1] → eye-space distance along −z (gluPerspective)."""
+    z_ndc = 2.0 * depth01.astype(np.float64) - 1.0
+    return 2.0 * far * near / ((far + near) - z_ndc * (far - near))
+
+
+def _box(a: np.ndarray, n: int) -> np.ndarray:
+    """Mean over each n×n block (the pixel's regular grid of samples)."""
+    if n == 1:
+        return a
+    h, w = a.shape[0] // n, a.shape[1] // n
+    return a.reshape(h, n, w, n, *a.shape[2:]).mean(axis=(1, 3))
+
+
+# -- render ---------------------------------------------------------------------------
+
+
+def render(scene: Scene, *, shading: str | None = None, supersampling: int | None = None,
+           cull: str | None = None, shadows: str | None = None, strict: bool = False) -> Frame:
+    """Render `scene` with the driver's fixed-function OpenGL.
+
+    Parameters
+    ----------
+    scene : the scene; its `[render]` table gives the defaults of the options below.
+    shading : "flat" | "smooth" for every object (default: each object's own). "phong"
+        has no fixed-function counterpart: smooth is drawn instead.
+    supersampling : n, for n×n samples per pixel, box-filtered.
+    cull : "none" | "back" | "front".
+    shadows : "none" | "map"; fixed function has no shadow maps: always drawn unshadowed.
+    strict : raise `Unsupported` instead of substituting for what fixed function lacks.
+
+    Returns
+    -------
+    Frame with linear RGBA in [0, 1] (A = coverage), layers ``depth`` (eye-space
+    distance, 0 for the background) and ``object`` (index, −1 for the background),
+    metadata ``renderer="opengl"``, ``gl_vendor``, ``gl_renderer``, ``gl_version``,
+    ``time_s``, ``unsupported`` (list of substitutions made).
+    """
+    from scenes import geometry
+
+    t0 = time.perf_counter()
+    if shading is not None and shading not in (*SUPPORTED_SHADINGS, "phong"):
+        raise ValueError(f"opengl: shading={shading!r}; allowed: flat, smooth (phong is not fixed function)")
+    n = scene.render.supersampling if supersampling is None else int(supersampling)
+    if n < 1:
+        raise ValueError(f"opengl: supersampling={n}; allowed: an integer ≥ 1")
+    cull = scene.render.cull if cull is None else cull
+    if cull not in ("none", *_CULL_FACE):
+        raise ValueError(f"opengl: cull={cull!r}; allowed: none, back, front")
+    shadows = scene.render.shadows if shadows is None else shadows
+
+    unsupported: list[str] = []
+    shadings = []
+    for i, obj in enumerate(scene.objects):
+        s = shading or scene.shading_of(obj)
+        if s == "phong":
+            unsupported.append(f"objects[{i}]: per-pixel (phong) shading is not fixed function; drawn smooth")
+            s = "smooth"
+        shadings.append(s)
+    if scene.light_model.specular == "phong":
+        unsupported.append('light_model.specular = "phong" (r·v) is not fixed function; drawn with n·h (blinn)')
+    if shadows == "map":
+        unsupported.append("shadows: fixed function has no shadow maps; drawn without shadows")
+    if unsupported:
+        if strict:
+            raise Unsupported("opengl: " + "; ".join(unsupported))
+        warnings.warn("opengl: " + "; ".join(unsupported), RuntimeWarning, stacklevel=2)
+
+    ctx = _context()
+    geom = geometry.build(scene)
+    width, height = scene.camera.width * n, scene.camera.height * n
+    ctx.framebuffer(width, height)
+    _set_common_state(scene, cull)
+    ranges = _upload(geom)
+
+    _lit_pass(scene, geom, ranges, shadings)
+    rgba = _read(width, height, GL.GL_RGBA, 4)
+    _id_pass(scene, geom, ranges)
+    ids = np.rint(_read(width, height, GL.GL_RGBA, 4)[..., 0] * _ID_SCALE).astype(np.int64) - 1
+    depth01 = _read(width, height, GL.GL_DEPTH_COMPONENT, 1)[..., 0]
+    err = GL.glGetError()
+    if err != GL.GL_NO_ERROR:
+        raise RuntimeError(f"opengl: GL error {hex(err)} while rendering {scene.name!r}")
+
+    covered = ids >= 0
+    cam = scene.camera
+    depth = np.where(covered, _eye_distance(depth01, cam.near, cam.far), 0.0)
+    rgba[..., 3] = covered
+    c = n // 2  # the sample nearest the pixel centre names the pixel's object
+    frame = Frame(
+        rgba=_box(rgba, n),
+        layers={
+            "depth": _box(depth, n) / np.maximum(_box(covered.astype(np.float64), n), 1e-12),
+            "object": ids[c::n, c::n].astype(np.float32),
+        },
+        metadata={
+            "renderer": "opengl",
+            "gl_vendor": ctx.info["vendor"],
+            "gl_renderer": ctx.info["renderer"],
+            "gl_version": ctx.info["version"],
+            "shading": shadings,
+            "supersampling": n,
+            "cull": cull,
+            "shadows": "none",
+            "unsupported": unsupported,
+            "triangles": int(geom.triangle_count),
+            "resolution": [cam.width, cam.height],
+            "time_s": time.perf_counter() - t0,
+        },
+    )
+    return frame
