@@ -1,0 +1,27 @@
+"""The local model: OpenGL's fixed-function lighting (2.1 §2.14), exactly.
+
+`render(scene)` ray-casts the primary visibility with Mitsuba and runs the one
+lighting function (`phong.lighting.light`) at faces, vertices or fragments;
+`phong.opengl` renders the same scene through real OpenGL.
+"""
+
+from __future__ import annotations
+
+from .shading import render as _render
+
+BACKENDS = ("phong", "opengl")
+
+
+def render(scene, *, shading=None, shadows=None, supersampling=None, backend="phong"):
+    """Render `scene` with the local model (see `phong.shading.render`); backend
+    "opengl" draws it through real fixed-function OpenGL instead."""
+    if backend == "phong":
+        return _render(scene, shading=shading, shadows=shadows, supersampling=supersampling)
+    if backend == "opengl":
+        from . import opengl
+
+        return opengl.render(scene, shading=shading, shadows=shadows, supersampling=supersampling)
+    raise ValueError(f"backend={backend!r}: allowed: {', '.join(BACKENDS)}")
+
+
+__all__ = ["render", "BACKENDS"]

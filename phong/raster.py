@@ -1,0 +1,161 @@
+"""Visibility as OpenGL rasterizes it, by casting one ray per sample.
+
+A pixel centre covered by a triangle is the centre of a ray that hits it: one
+primary ray through each sample point of gluPerspective's frustum gives the same
+coverage, the same nearest surface (depth test GL_LESS) and, from `prim_uv`, the
+barycentrics along the ray, which are the perspective-correct ones OpenGL
+interpolates with. Rays start on the near plane and stop at the far plane (OpenGL
+clips at those planes, not at spheres), and their direction has eye-space z = −1,
+so the hit distance t is eye depth minus `near`.
+
+Face culling uses the sign of each triangle's window-space area, which for a
+perspective camera is the side of the triangle's plane the eye is on: a culled
+triangle is simply left out of the Mitsuba scene the camera's rays see.
+
+Mitsuba scenes (one mesh over a subset of the scene's triangles) are built once
+per subset and cached with the geometry.
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenes.runtime import mitsuba
+
+
+@dataclass
+class Hits:
+    """The nearest hit of each ray: global face index (−1 = none), barycentrics
+    (b0, b1, b2) of the face's vertices, and hit distance in units of the ray's
+    direction."""
+
+    face: np.ndarray  # (S,) int32
+    bary: np.ndarray  # (S, 3) float32
+    t: np.ndarray  # (S,) float32, inf where nothing was hit
+
+    @property
+    def hit(self) -> np.ndarray:
+        return self.face >= 0
+
+
+class RayScene:
+    """One Mitsuba scene of a subset of the global triangles (`face_ids`)."""
+
+    def __init__(self, positions: np.ndarray, faces: np.ndarray, face_ids: np.ndarray):
+        mi = mitsuba()
+        self.face_ids = np.asarray(face_ids, np.int32)
+        sub = faces[self.face_ids]
+        used = np.unique(sub)
+        remap = np.zeros(len(positions), np.uint32)
+        remap[used] = np.arange(len(used), dtype=np.uint32)
+        mesh = mi.Mesh("phong", len(used), len(sub), has_vertex_normals=False)
+        params = mi.traverse(mesh)
+        params["vertex_positions"] = mi.Float(np.ascontiguousarray(positions[used], np.float32).ravel())
+        params["faces"] = mi.UInt32(np.ascontiguousarray(remap[sub]).ravel())
+        params.update()
+        self.scene = mi.load_dict({"type": "scene", "mesh": mesh})
+
+    def __len__(self) -> int:
+        return len(self.face_ids)
+
+    def trace(self, o, d, maxt) -> Hits:
+        """Nearest hits of rays o + t·d, 0 ≤ t < maxt. o, d: Mitsuba Point3f/Vector3f
+        or (S, 3) arrays; maxt: Mitsuba Float, (S,) array or a number."""
+        mi = mitsuba()
+        if isinstance(o, np.ndarray):
+            o = mi.Point3f(np.ascontiguousarray(o.T, np.float32))
+        if isinstance(d, np.ndarray):
+            d = mi.Vector3f(np.ascontiguousarray(d.T, np.float32))
+        ray = mi.Ray3f(o, d)
+        ray.maxt = mi.Float(np.ascontiguousarray(maxt, np.float32)) if isinstance(maxt, np.ndarray) \
+            else mi.Float(float(maxt))
+        pi = self.scene.ray_intersect_preliminary(ray, coherent=True)
+        t = np.asarray(pi.t, np.float32)
+        hit = np.isfinite(t)
+        local = np.asarray(pi.prim_index).astype(np.int64)
+        face = np.where(hit, self.face_ids[np.where(hit, local, 0)], -1).astype(np.int32)
+        uv = np.asarray(pi.prim_uv, np.float32)
+        bary = np.empty((len(t), 3), np.float32)
+        bary[:, 1], bary[:, 2] = uv[0], uv[1]
+        bary[:, 0] = 1.0 - uv[0] - uv[1]
+        bary[~hit] = 0.0
+        return Hits(face, bary, np.where(hit, t, np.inf).astype(np.float32))
+
+
+_cache: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def ray_scene(geom, face_ids: np.ndarray, key) -> RayScene | None:
+    """The cached `RayScene` of `face_ids` of `geom` (None when there are none)."""
+    per_geom = _cache.setdefault(geom, {})
+    if key not in per_geom:
+        per_geom[key] = RayScene(geom.positions, geom.faces, face_ids) if len(face_ids) else None
+    return per_geom[key]
+
+
+# -- the camera ----------------------------------------------------------------------
+
+
+def sample_grid(width: int, height: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """NDC (x, y) of the n×n sample points of every pixel, row-major over the
+    supersampled image (row 0 at the top): x = 2(i+½)/(nW) − 1, y = 1 − 2(j+½)/(nH)."""
+    W, H = width * n, height * n
+    x = (2.0 * (np.arange(W) + 0.5) / W - 1.0).astype(np.float32)
+    y = (1.0 - 2.0 * (np.arange(H) + 0.5) / H).astype(np.float32)
+    return np.broadcast_to(x[None, :], (H, W)).ravel(), np.broadcast_to(y[:, None], (H, W)).ravel()
+
+
+def camera_rays(camera, n: int = 1):
+    """Primary rays in world space, one per sample: origin on the near plane,
+    direction with eye-space z = −1 (so t = depth − near), maxt = far − near.
+
+    Returns (o_world (S,3), d_world (S,3), d_eye (S,3)) as float32 arrays."""
+    x, y = sample_grid(camera.width, camera.height, n)
+    tan_half = np.tan(np.radians(camera.fov) / 2.0)
+    d_eye = np.empty((len(x), 3), np.float32)
+    d_eye[:, 0] = x * np.float32(tan_half * camera.aspect)
+    d_eye[:, 1] = y * np.float32(tan_half)
+    d_eye[:, 2] = -1.0
+    world_from_eye = np.linalg.inv(camera.eye_from_world())
+    R = world_from_eye[:3, :3].astype(np.float32)
+    d_world = d_eye @ R.T
+    o_world = np.asarray(camera.eye, np.float32) + camera.near * d_world
+    return o_world, d_world, d_eye
+
+
+def front_facing(positions: np.ndarray, faces: np.ndarray, eye: np.ndarray) -> np.ndarray:
+    """Counter-clockwise in window coordinates under a perspective camera at `eye`:
+    the eye is on the positive side of the triangle's plane."""
+    p0, p1, p2 = positions[faces[:, 0]], positions[faces[:, 1]], positions[faces[:, 2]]
+    ng = np.cross(p1 - p0, p2 - p0)
+    return np.einsum("ij,ij->i", ng, np.asarray(eye, float) - p0) > 0.0
+
+
+def all_hits(rs: RayScene, o: np.ndarray, d: np.ndarray, t_max: np.ndarray, *, max_layers: int = 64):
+    """Every hit of rays o + t·d with 0 ≤ t < t_max against `rs`, as flat arrays
+    (ray index, face, bary, t), by repeated nearest-hit queries from just past each
+    hit (depth peeling along the ray)."""
+    rays = np.arange(len(o))
+    t0 = np.zeros(len(o), np.float32)
+    out_r, out_f, out_b, out_t = [], [], [], []
+    for _ in range(max_layers):
+        if len(rays) == 0:
+            break
+        oo = o[rays] + t0[rays, None] * d[rays]
+        h = rs.trace(oo, d[rays], np.maximum(t_max[rays] - t0[rays], 0.0))
+        ok = h.hit
+        if not ok.any():
+            break
+        r = rays[ok]
+        t = t0[r] + h.t[ok]
+        out_r.append(r); out_f.append(h.face[ok]); out_b.append(h.bary[ok]); out_t.append(t)
+        # step just past the hit: a relative and an absolute epsilon
+        t0[r] = t + np.maximum(np.abs(t) * 1e-5, 1e-6)
+        rays = r
+    if not out_r:
+        return (np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros((0, 3), np.float32),
+                np.zeros(0, np.float32))
+    return np.concatenate(out_r), np.concatenate(out_f), np.concatenate(out_b), np.concatenate(out_t)

@@ -1,0 +1,206 @@
+"""Shadow maps (Williams 1978), as a fixed-function OpenGL program would make them.
+
+Per light, a depth image rendered from the light, only objects that cast shadows:
+
+==============  =====================================================================
+light           map
+==============  =====================================================================
+directional     one orthographic map, fitted to the scene's bounding box
+spot ≤ 60°      one perspective map of field of view 2·cutoff (+ a texel's margin)
+point, wide     a cube map: six 90° perspective maps
+spot
+==============  =====================================================================
+
+Depth is rendered by casting one ray through each texel centre, which is what
+rasterizing the casters at texel centres gives. Stored depth is window depth in
+[0, 1] (linear for orthographic, OpenGL's hyperbolic z_w for perspective) with the
+polygon offset of the depth pass added, glPolygonOffset(factor, units) style:
+
+    stored = z_w + shadow_slope_bias·m + shadow_bias,   m = max(|∂z_w/∂x_w|, |∂z_w/∂y_w|)
+
+(m from the plane of the triangle hit in that texel). A receiver is lit when its
+own z_w ≤ stored; percentage-closer filtering averages that test over the
+shadow_pcf × shadow_pcf texels around it. Too little bias gives acne, too much
+peter-panning, a small map jagged edges: the project shows those, so none of them
+is hidden here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .raster import RayScene, sample_grid
+
+SPOT_MAP_MAX_CUTOFF = 60.0  # wider spots use a cube map
+SLOPE_MAX = 1.0  # m of an edge-on triangle (the whole depth range in one texel)
+
+
+def _look(forward: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """light_from_world: a rigid frame at `origin` looking down −z along `forward`."""
+    f = forward / np.linalg.norm(forward)
+    up = np.array([0.0, 1.0, 0.0]) if abs(f[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    s = np.cross(f, up)
+    s /= np.linalg.norm(s)
+    u = np.cross(s, f)
+    m = np.eye(4)
+    m[0, :3], m[1, :3], m[2, :3] = s, u, -f
+    m[:3, 3] = -m[:3, :3] @ origin
+    return m
+
+
+@dataclass
+class View:
+    """One depth map: light_from_world, projection and the stored depth (S, S)."""
+
+    light_from_world: np.ndarray
+    ortho: bool
+    half: tuple[float, float]  # ortho: half extents; perspective: tan of the half angles
+    near: float
+    far: float
+    size: int
+    depth: np.ndarray | None = None  # (S, S) float32, row 0 at the top; inf = nothing
+
+    def window_depth(self, lam: np.ndarray) -> np.ndarray:
+        """z_w ∈ [0, 1] of eye-space distance λ = −z along the view."""
+        n, f = self.near, self.far
+        if self.ortho:
+            return ((lam - n) / (f - n)).astype(np.float32)
+        with np.errstate(divide="ignore"):
+            return (f / (f - n) - f * n / ((f - n) * np.maximum(lam, 1e-30))).astype(np.float32)
+
+    def render(self, casters: RayScene, bias: float, slope_bias: float, positions, faces):
+        S = self.size
+        x, y = sample_grid(S, S, 1)
+        hx, hy = self.half
+        world_from_light = np.linalg.inv(self.light_from_world)
+        R = world_from_light[:3, :3]
+        if self.ortho:
+            o_l = np.stack([x * hx, y * hy, np.full_like(x, -self.near)], axis=1)
+            d_l = np.broadcast_to(np.array([0.0, 0.0, -1.0]), o_l.shape)
+        else:
+            d_l = np.stack([x * hx, y * hy, -np.ones_like(x)], axis=1)
+            o_l = d_l * self.near
+        o_w = o_l @ R.T + world_from_light[:3, 3]
+        d_w = d_l @ R.T
+        h = casters.trace(o_w.astype(np.float32), d_w.astype(np.float32), np.float32(self.far - self.near))
+        lam = self.near + h.t.astype(np.float64)
+        z = self.window_depth(lam)
+
+        # Slope m of each hit triangle's plane in window coordinates (see module doc).
+        hit = h.hit
+        f = faces[h.face[hit]]
+        p0 = positions[f[:, 0]]
+        ng = np.cross(positions[f[:, 1]] - p0, positions[f[:, 2]] - p0) @ self.light_from_world[:3, :3].T
+        nx, ny, nz = np.abs(ng[:, 0]), np.abs(ng[:, 1]), np.abs(ng[:, 2])
+        n_, f_ = self.near, self.far
+        if self.ortho:
+            num = np.maximum(nx * 2 * hx / S, ny * 2 * hy / S)
+            den = nz * (f_ - n_)
+        else:
+            p_l = p0 @ self.light_from_world[:3, :3].T + self.light_from_world[:3, 3]
+            c = np.abs(np.einsum("ij,ij->i", ng, p_l))
+            num = f_ * n_ * (2.0 / S) * np.maximum(nx * hx, ny * hy)
+            den = (f_ - n_) * c
+        m = np.minimum(np.divide(num, den, out=np.full_like(num, SLOPE_MAX), where=den > 0), SLOPE_MAX)
+        stored = np.full(S * S, np.inf, np.float32)
+        stored[hit] = z[hit] + slope_bias * m + bias
+        self.depth = stored.reshape(S, S)
+        return self
+
+    def project(self, p_world: np.ndarray):
+        """Texel column, row (float, continuous) and z_w of world points, and whether
+        they are inside the view's frustum."""
+        p = p_world @ self.light_from_world[:3, :3].T + self.light_from_world[:3, 3]
+        lam = -p[:, 2]
+        hx, hy = self.half
+        if self.ortho:
+            xn, yn = p[:, 0] / hx, p[:, 1] / hy
+        else:
+            safe = np.where(lam > 0, lam, 1.0)
+            xn, yn = p[:, 0] / (safe * hx), p[:, 1] / (safe * hy)
+        S = self.size
+        col = (xn + 1.0) * 0.5 * S
+        row = (1.0 - yn) * 0.5 * S
+        inside = (lam >= self.near) & (lam <= self.far) & (np.abs(xn) <= 1) & (np.abs(yn) <= 1)
+        return col, row, self.window_depth(lam), inside
+
+    def lit(self, p_world: np.ndarray, pcf: int) -> np.ndarray:
+        """Fraction of the pcf × pcf comparisons that find the point lit."""
+        col, row, z, inside = self.project(p_world)
+        S = self.size
+        ci = np.floor(col).astype(np.int64)
+        ri = np.floor(row).astype(np.int64)
+        lo = -((pcf - 1) // 2)
+        acc = np.zeros(len(p_world), np.float32)
+        for dr_ in range(lo, lo + pcf):
+            for dc in range(lo, lo + pcf):
+                r, c = ri + dr_, ci + dc
+                on_map = (r >= 0) & (r < S) & (c >= 0) & (c < S)
+                stored = self.depth[np.clip(r, 0, S - 1), np.clip(c, 0, S - 1)]
+                acc += np.where(on_map, z <= stored, True)
+        return np.where(inside, acc / (pcf * pcf), 1.0).astype(np.float32)
+
+
+@dataclass
+class ShadowMap:
+    """One light's map: one view, or six (a cube map) chosen by the major axis."""
+
+    views: list[View]
+    cube_origin: np.ndarray | None = None  # point light position (world) for cube maps
+
+    def lit(self, p_world: np.ndarray, pcf: int) -> np.ndarray:
+        p_world = np.asarray(p_world, np.float64)
+        if self.cube_origin is None:
+            return self.views[0].lit(p_world, pcf)
+        d = p_world - self.cube_origin
+        axis = np.argmax(np.abs(d), axis=1)
+        sign = np.take_along_axis(d, axis[:, None], 1)[:, 0] < 0
+        face = 2 * axis + sign  # +x −x +y −y +z −z
+        out = np.ones(len(p_world), np.float32)
+        for k, view in enumerate(self.views):
+            sel = np.flatnonzero(face == k)
+            if len(sel):
+                out[sel] = view.lit(p_world[sel], pcf)
+        return out
+
+
+_CUBE_AXES = [np.array(v, float) for v in
+              ([1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1])]
+
+
+def build(light, world_from_eye_light: np.ndarray, casters: RayScene | None, bounds, render,
+          positions: np.ndarray, faces: np.ndarray) -> ShadowMap | None:
+    """The shadow map of one `scenes.model.Light`. `world_from_eye_light` maps the
+    light's own coordinates to world (identity for world lights, world_from_eye for
+    camera lights). None when nothing casts shadows."""
+    if casters is None:
+        return None
+    lo, hi = (np.asarray(b, float) for b in bounds)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    S = int(render.shadow_map_size)
+    P = world_from_eye_light @ np.asarray(light.position, float)
+    args = (casters, render.shadow_bias, render.shadow_slope_bias, positions, faces)
+
+    if P[3] == 0.0:  # directional: orthographic, fitted to the bounds
+        L = P[:3] / np.linalg.norm(P[:3])
+        centre = 0.5 * (lo + hi)
+        m = _look(-L, centre)
+        c = corners @ m[:3, :3].T + m[:3, 3]
+        pad = 1e-3 * max(np.ptp(corners, axis=0).max(), 1e-9)
+        hx, hy = np.abs(c[:, 0]).max() + pad, np.abs(c[:, 1]).max() + pad
+        near, far = (-c[:, 2]).min() - pad, (-c[:, 2]).max() + pad
+        return ShadowMap([View(m, True, (hx, hy), near, far, S).render(*args)])
+
+    origin = P[:3] / P[3]
+    far = np.linalg.norm(corners - origin, axis=1).max() * 1.01
+    gap = np.linalg.norm(np.maximum(np.maximum(lo - origin, origin - hi), 0.0))  # distance to the box
+    near = max(0.9 * gap, 1e-3 * far)
+    spot_dir = world_from_eye_light[:3, :3] @ np.asarray(light.spot_direction, float)
+    if light.spot_cutoff <= SPOT_MAP_MAX_CUTOFF:
+        t = np.tan(np.radians(light.spot_cutoff)) * (1.0 + 2.0 / S)
+        return ShadowMap([View(_look(spot_dir, origin), False, (t, t), near, far, S).render(*args)])
+    near = 1e-3 * far if gap == 0.0 else near
+    views = [View(_look(a, origin), False, (1.0, 1.0), near, far, S).render(*args) for a in _CUBE_AXES]
+    return ShadowMap(views, cube_origin=origin)
