@@ -35,9 +35,12 @@ colour clamping on (GL_CLAMP_FRAGMENT_COLOR), so every stored value is what an
 8-bit window would hold before rounding. GL_CLAMP_VERTEX_COLOR keeps its default
 (on): lit colours are clamped per vertex, as OpenGL 2.1 specifies.
 
-Frame layers: ``depth`` (eye-space distance along −z of the nearest surface,
-0 where nothing is seen) and ``object`` (the scene index of that surface, −1 for
-the background), from a second, unlit pass; alpha is that pass's coverage.
+Frame layers: ``depth`` (eye-space distance along −z) and ``object`` (scene
+index) of what the depth buffer holds after the lit pass — the nearest opaque
+surface, or the nearest transparent one where no opaque surface is — 0 and −1
+where nothing is seen, from unlit id passes; alpha is their coverage. Under
+supersampling, depth is the mean over the covered samples and the object that of
+the nearest sample, as in the software renderer.
 """
 
 from __future__ import annotations
@@ -314,8 +317,11 @@ def _draw(first: int, count: int) -> None:
     GL.glDrawElements(GL.GL_TRIANGLES, count, GL.GL_UNSIGNED_INT, ctypes.c_void_p(4 * first))
 
 
-def _is_transparent(mesh, two_side: bool) -> bool:
-    return mesh.material.transparent or (two_side and mesh.back_material.transparent)
+def _opaque_and_transparent(geom, two_side: bool) -> tuple[list, list]:
+    """The meshes drawn first, and those blended after them (in scene order)."""
+    blended = [m.material.transparent or (two_side and m.back_material.transparent) for m in geom.meshes]
+    return ([m for m, b in zip(geom.meshes, blended) if not b],
+            [m for m, b in zip(geom.meshes, blended) if b])
 
 
 def _lit_pass(scene: Scene, geom, ranges, shadings: list[str]) -> None:
@@ -326,9 +332,7 @@ def _lit_pass(scene: Scene, geom, ranges, shadings: list[str]) -> None:
     GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
     GL.glEnable(GL.GL_LIGHTING)
     _set_lighting(scene)
-    two_side = scene.light_model.two_side
-    opaque = [m for m in geom.meshes if not _is_transparent(m, two_side)]
-    transparent = [m for m in geom.meshes if _is_transparent(m, two_side)]
+    opaque, transparent = _opaque_and_transparent(geom, scene.light_model.two_side)
     GL.glDisable(GL.GL_BLEND)
     GL.glDepthMask(GL.GL_TRUE)
     for group, blended in ((opaque, False), (transparent, True)):
@@ -345,19 +349,26 @@ def _lit_pass(scene: Scene, geom, ranges, shadings: list[str]) -> None:
     GL.glDepthMask(GL.GL_TRUE)
 
 
-def _id_pass(scene: Scene, geom, ranges) -> None:
-    """Unlit, every object opaque in its id colour: the nearest surface's object
-    index, its depth and the coverage, with the lit pass's rasterization (same
-    vertices, same culling)."""
+def _id_pass(meshes, ranges) -> None:
+    """Unlit, opaque, in id colours: the nearest of `meshes` at each sample (its
+    object index and depth), rasterized exactly as the lit pass (same vertices,
+    same culling)."""
     GL.glClearColor(0.0, 0.0, 0.0, 0.0)
     GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
     GL.glDisable(GL.GL_LIGHTING)
     GL.glDisable(GL.GL_BLEND)
     GL.glDepthMask(GL.GL_TRUE)
     GL.glShadeModel(GL.GL_FLAT)
-    for mesh in geom.meshes:
+    for mesh in meshes:
         GL.glColor4f((mesh.index + 1) / _ID_SCALE, 0.0, 0.0, 1.0)
         _draw(*ranges[mesh.index])
+
+
+def _ids_and_depth(meshes, ranges, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """(object index, window depth) per sample, −1 / 1 where none of `meshes` is."""
+    _id_pass(meshes, ranges)
+    ids = np.rint(_read(width, height, GL.GL_RGBA, 4)[..., 0] * _ID_SCALE).astype(np.int64) - 1
+    return ids, _read(width, height, GL.GL_DEPTH_COMPONENT, 1)[..., 0]
 
 
 def _read(width: int, height: int, fmt, channels: int) -> np.ndarray:
@@ -380,6 +391,16 @@ def _box(a: np.ndarray, n: int) -> np.ndarray:
         return a
     h, w = a.shape[0] // n, a.shape[1] // n
     return a.reshape(h, n, w, n, *a.shape[2:]).mean(axis=(1, 3))
+
+
+def _nearest_sample(values: np.ndarray, depth: np.ndarray, n: int) -> np.ndarray:
+    """Per pixel, the value of its nearest sample (the pixel's object under supersampling)."""
+    if n == 1:
+        return values
+    h, w = values.shape[0] // n, values.shape[1] // n
+    blocks = lambda a: a.reshape(h, n, w, n).transpose(0, 2, 1, 3).reshape(h, w, n * n)  # noqa: E731
+    nearest = np.argmin(blocks(depth), axis=2)
+    return np.take_along_axis(blocks(values), nearest[..., None], axis=2)[..., 0]
 
 
 # -- render ---------------------------------------------------------------------------
@@ -420,13 +441,11 @@ def render(scene: Scene, *, shading: str | None = None, supersampling: int | Non
     shadows = scene.render.shadows if shadows is None else shadows
 
     unsupported: list[str] = []
-    shadings = []
-    for i, obj in enumerate(scene.objects):
-        s = shading or scene.shading_of(obj)
-        if s == "phong":
-            unsupported.append(f"objects[{i}]: per-pixel (phong) shading is not fixed function; drawn smooth")
-            s = "smooth"
-        shadings.append(s)
+    wanted = [shading or scene.shading_of(obj) for obj in scene.objects]
+    per_pixel = [f"objects[{i}]" for i, s in enumerate(wanted) if s == "phong"]
+    if per_pixel:
+        unsupported.append(f"{', '.join(per_pixel)}: per-pixel (phong) shading is not fixed function; drawn smooth")
+    shadings = ["smooth" if s == "phong" else s for s in wanted]
     if scene.light_model.specular == "phong":
         unsupported.append('light_model.specular = "phong" (r·v) is not fixed function; drawn with n·h (blinn)')
     if shadows == "map":
@@ -445,9 +464,14 @@ def render(scene: Scene, *, shading: str | None = None, supersampling: int | Non
 
     _lit_pass(scene, geom, ranges, shadings)
     rgba = _read(width, height, GL.GL_RGBA, 4)
-    _id_pass(scene, geom, ranges)
-    ids = np.rint(_read(width, height, GL.GL_RGBA, 4)[..., 0] * _ID_SCALE).astype(np.int64) - 1
-    depth01 = _read(width, height, GL.GL_DEPTH_COMPONENT, 1)[..., 0]
+    # The layers name what the depth buffer holds after the lit pass: the nearest
+    # opaque surface; where there is none, the nearest transparent one.
+    opaque, transparent = _opaque_and_transparent(geom, scene.light_model.two_side)
+    ids, depth01 = _ids_and_depth(opaque, ranges, width, height)
+    if transparent:
+        ids_t, depth01_t = _ids_and_depth(transparent, ranges, width, height)
+        behind = ids < 0
+        ids, depth01 = np.where(behind, ids_t, ids), np.where(behind, depth01_t, depth01)
     err = GL.glGetError()
     if err != GL.GL_NO_ERROR:
         raise RuntimeError(f"opengl: GL error {hex(err)} while rendering {scene.name!r}")
@@ -456,12 +480,11 @@ def render(scene: Scene, *, shading: str | None = None, supersampling: int | Non
     cam = scene.camera
     depth = np.where(covered, _eye_distance(depth01, cam.near, cam.far), 0.0)
     rgba[..., 3] = covered
-    c = n // 2  # the sample nearest the pixel centre names the pixel's object
     frame = Frame(
         rgba=_box(rgba, n),
         layers={
             "depth": _box(depth, n) / np.maximum(_box(covered.astype(np.float64), n), 1e-12),
-            "object": ids[c::n, c::n].astype(np.float32),
+            "object": _nearest_sample(ids, np.where(covered, depth, np.inf), n).astype(np.float32),
         },
         metadata={
             "renderer": "opengl",

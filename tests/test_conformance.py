@@ -1,0 +1,326 @@
+"""The local model against real OpenGL.
+
+Every scene of `tests/conformance/` is drawn twice: by the software renderer
+(`phong.render`) and by the driver's fixed-function pipeline (`phong.opengl.render`,
+Mesa's llvmpipe here). Together the scenes cover every light type (directional,
+positional, spot with exponent and cutoff), attenuation (constant, linear,
+quadratic), the local viewer, two-sided lighting with a back material on an open
+object, separate specular, camera-space lights, emission, global and per-light
+ambient, flat and smooth shading, back and front culling, transparency blended in
+draw order, eight lights, non-square resolutions and supersampling.
+
+What must agree (issue 3):
+
+- away from silhouettes — pixels within 1 px of a change of the ``object`` layer or
+  of coverage, in either image — ≥ 99 % of the covered pixels within 2/255 per
+  channel, compared as the 8-bit values OpenGL would store, round(255·clamp(c));
+- the coverage masks overlap with IoU ≥ 0.99.
+
+These tests run wherever the suite runs (here and in CI); they are never skipped.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import scenes
+from phong import opengl
+from scenes.frame import srgb_encode
+
+SCENE_DIR = Path(__file__).parent / "conformance"
+SCENE_NAMES = sorted(p.stem for p in SCENE_DIR.glob("*.toml"))
+
+MIN_AGREEMENT = 0.99  # fraction of the covered pixels away from silhouettes
+TOLERANCE_8BIT = 2  # per channel, in 1/255
+MIN_IOU = 0.99  # coverage masks
+
+# Each scene with its own [render].shading, and the smooth ones again flat (and
+# the flat one smooth): the same lighting at the provoking vertex instead of at
+# every vertex.
+CASES = [(name, None) for name in SCENE_NAMES] + [
+    ("directional", "flat"), ("attenuation", "flat"), ("spot", "flat"), ("two_sided", "flat"),
+    ("local_viewer", "flat"), ("headlight", "flat"), ("eight_lights", "flat"), ("flat", "smooth"),
+]
+
+FEATURES = {  # what each scene is there for; test_scenes_cover_every_feature checks it
+    "directional light": ["directional"],
+    "positional light": ["attenuation", "local_viewer", "two_sided"],
+    "spot light (exponent, cutoff)": ["spot", "headlight", "eight_lights"],
+    "attenuation (kc, kl, kq)": ["attenuation", "spot", "eight_lights"],
+    "local viewer": ["local_viewer"],
+    "two-sided lighting, back material, open object": ["two_sided", "cull_front", "transparency_unculled"],
+    "separate specular": ["separate_specular"],
+    "camera-space lights": ["headlight", "eight_lights"],
+    "emission": ["emission_ambient"],
+    "global and per-light ambient": ["emission_ambient", "attenuation"],
+    "flat shading": ["flat"],
+    "smooth shading": ["directional", "spot"],
+    "back-face culling": ["cull_back", "transparency"],
+    "front-face culling": ["cull_front"],
+    "transparency in draw order": ["transparency", "transparency_unculled"],
+    "eight lights": ["eight_lights"],
+    "non-square resolution": ["local_viewer", "supersampling"],
+    "supersampling": ["supersampling"],
+}
+
+
+def load(name: str) -> scenes.Scene:
+    return scenes.load(SCENE_DIR / f"{name}.toml")
+
+
+@functools.cache
+def both(name: str, shading: str | None) -> tuple[scenes.Frame, scenes.Frame]:
+    """(phong, opengl) frames of a conformance scene, rendered once per session."""
+    import phong
+
+    scene = load(name)
+    return phong.render(scene, shading=shading), opengl.render(scene, shading=shading, strict=True)
+
+
+# -- the comparison -----------------------------------------------------------------
+
+
+def to_8bit(rgb: np.ndarray) -> np.ndarray:
+    """What an 8-bit colour buffer would store: round(255·clamp(c, 0, 1))."""
+    return np.rint(np.clip(np.nan_to_num(rgb, nan=-1.0), 0.0, 1.0) * 255.0).astype(np.int32)
+
+
+def coverage(frame: scenes.Frame) -> np.ndarray:
+    return frame.alpha > 0.5
+
+
+def _changes(a: np.ndarray) -> np.ndarray:
+    """Pixels whose value differs from a 4-neighbour's."""
+    edge = np.zeros(a.shape, bool)
+    dy = a[1:] != a[:-1]
+    dx = a[:, 1:] != a[:, :-1]
+    edge[1:] |= dy
+    edge[:-1] |= dy
+    edge[:, 1:] |= dx
+    edge[:, :-1] |= dx
+    return edge
+
+
+def _dilate(mask: np.ndarray, r: int = 1) -> np.ndarray:
+    out = mask.copy()
+    h, w = mask.shape
+    for dy in range(-r, r + 1):
+        for dx in range(-r, r + 1):
+            out[max(dy, 0):h + min(dy, 0), max(dx, 0):w + min(dx, 0)] |= \
+                mask[max(-dy, 0):h + min(-dy, 0), max(-dx, 0):w + min(-dx, 0)]
+    return out
+
+
+def silhouettes(*frames: scenes.Frame) -> np.ndarray:
+    """Pixels within 1 px of a change of the object layer or of coverage (or partly
+    covered, under supersampling) in any of the frames."""
+    edge = np.zeros(frames[0].alpha.shape, bool)
+    for f in frames:
+        edge |= _changes(f.layers["object"]) | _changes(coverage(f))
+        edge |= (f.alpha > 1e-6) & (f.alpha < 1 - 1e-6)
+    return _dilate(edge, 1)
+
+
+@dataclass
+class Agreement:
+    agreement: float  # fraction of compared pixels within tolerance
+    iou: float
+    compared: int  # covered pixels away from silhouettes
+    mismatched: int
+    max_diff: int  # 8-bit
+    worst: list  # [(row, col, ours, opengl)] of the largest differences
+
+    def __str__(self) -> str:
+        return (f"{100 * self.agreement:.2f}% of {self.compared} interior pixels within "
+                f"{TOLERANCE_8BIT}/255 ({self.mismatched} off, max {self.max_diff}/255), IoU {self.iou:.4f}")
+
+
+def agreement(ours: scenes.Frame, gl: scenes.Frame) -> Agreement:
+    assert ours.rgba.shape == gl.rgba.shape, f"frame shapes differ: {ours.rgba.shape} vs {gl.rgba.shape}"
+    cov_ours, cov_gl = coverage(ours), coverage(gl)
+    union = cov_ours | cov_gl
+    iou = float((cov_ours & cov_gl).sum() / max(union.sum(), 1))
+    region = ~silhouettes(ours, gl) & union
+    a8, b8 = to_8bit(ours.rgb), to_8bit(gl.rgb)
+    diff = np.abs(a8 - b8).max(axis=2)
+    bad = region & (diff > TOLERANCE_8BIT)
+    compared = int(region.sum())
+    order = np.argsort(np.where(bad, diff, -1), axis=None)[::-1][:5]
+    worst = [(int(r), int(c), a8[r, c].tolist(), b8[r, c].tolist())
+             for r, c in zip(*np.unravel_index(order, diff.shape)) if bad[r, c]]
+    return Agreement(
+        agreement=1.0 - bad.sum() / max(compared, 1), iou=iou, compared=compared,
+        mismatched=int(bad.sum()), max_diff=int(diff[region].max()) if compared else 0, worst=worst)
+
+
+def _write_evidence(out: Path, ours: scenes.Frame, gl: scenes.Frame) -> None:
+    """Both images and the 8-bit difference ×32, for a failing case."""
+    from PIL import Image
+
+    out.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(srgb_encode(ours.rgb)).save(out / "phong.png")
+    Image.fromarray(srgb_encode(gl.rgb)).save(out / "opengl.png")
+    d = np.abs(to_8bit(ours.rgb) - to_8bit(gl.rgb))
+    Image.fromarray(np.clip(d * 32, 0, 255).astype(np.uint8)).save(out / "diff_x32.png")
+
+
+# -- the conformance tests -----------------------------------------------------------
+
+
+@pytest.mark.parametrize("name, shading", CASES,
+                         ids=[n if s is None else f"{n}-{s}" for n, s in CASES])
+def test_phong_matches_opengl(name, shading, tmp_path):
+    ours, gl = both(name, shading)
+    result = agreement(ours, gl)
+    print(f"{name}{'' if shading is None else '-' + shading}: {result}")
+    if result.iou < MIN_IOU or result.agreement < MIN_AGREEMENT:
+        _write_evidence(tmp_path, ours, gl)
+    assert result.iou >= MIN_IOU, f"coverage: {result}; images in {tmp_path}"
+    assert result.agreement >= MIN_AGREEMENT, (
+        f"{result}; worst (row, col, phong, opengl): {result.worst}; images in {tmp_path}")
+
+
+@pytest.mark.parametrize("name", SCENE_NAMES)
+def test_layers_match_opengl(name):
+    """What the depth buffer holds: the same surface (object layer) at the same
+    eye-space depth, away from silhouettes; 0 and −1 where nothing is seen."""
+    ours, gl = both(name, None)
+    interior = ~silhouettes(ours, gl) & coverage(ours) & coverage(gl)
+    same = ours.layers["object"][interior] == gl.layers["object"][interior]
+    assert same.mean() >= 0.999, f"object layers differ on {(~same).sum()} of {interior.sum()} interior pixels"
+    d_ours, d_gl = ours.layers["depth"][interior], gl.layers["depth"][interior]
+    np.testing.assert_allclose(d_ours, d_gl, rtol=1e-3, err_msg="eye-space depth (24-bit in OpenGL)")
+    outside = ~coverage(ours) & ~coverage(gl) & (gl.alpha == 0) & (ours.alpha == 0)
+    assert (gl.layers["object"][outside] == -1).all() and (ours.layers["object"][outside] == -1).all()
+    assert (gl.layers["depth"][outside] == 0).all() and (ours.layers["depth"][outside] == 0).all()
+
+
+def test_scenes_cover_every_feature():
+    for feature, names in FEATURES.items():
+        for name in names:
+            assert name in SCENE_NAMES, f"{feature}: scene {name!r} is missing from {SCENE_DIR}"
+    shadings = {scenes.load(SCENE_DIR / f"{n}.toml").render.shading for n in SCENE_NAMES}
+    assert {s for _, s in CASES if s} | shadings >= {"flat", "smooth"}
+    for name in SCENE_NAMES:
+        scene = load(name)
+        assert scene.render.shadows == "none", f"{name}: fixed function has no shadow maps"
+        assert scene.light_model.specular == "blinn", f"{name}: fixed function computes n·h only"
+        # Mesa's corner (lighting-model.md §1): with s = 0, a light that is attenuated
+        # or a spot gets the specular att·spot·(n·l)^(n·l) instead of att·spot.
+        if any(light.attenuated or light.spot for light in scene.lights):
+            for obj in scene.objects:
+                for m in (scene.material_of(obj), scene.back_material_of(obj)):
+                    assert m.shininess > 0, f"{name}: {obj.name} has shininess 0 under an attenuated or spot light"
+        w, h = scene.camera.resolution
+        assert w * h <= 160 * 120, f"{name}: keep conformance images small"
+
+
+# -- the opengl backend on its own ---------------------------------------------------
+
+
+def test_context_info_names_the_driver():
+    info = opengl.context_info()
+    assert set(info) == {"vendor", "renderer", "version"}
+    assert all(isinstance(v, str) and v for v in info.values())
+
+
+FACING_PLANE = """
+[camera]
+eye = [0.0, 0.0, 3.0]
+target = [0.0, 0.0, 0.0]
+resolution = [64, 48]
+background = [0.25, 0.5, 0.75]
+
+[light_model]
+ambient = [0.1, 0.2, 0.3]
+
+[[lights]]
+position = [0.0, 0.6, 0.8, 0.0]
+ambient = [0.05, 0.05, 0.05]
+diffuse = [0.9, 0.8, 0.7]
+specular = [0.5, 0.5, 0.5]
+
+[materials.m]
+ambient = [0.4, 0.4, 0.4]
+diffuse = [0.5, 0.6, 0.7]
+specular = [0.3, 0.2, 0.1]
+shininess = 10.0
+emission = [0.05, 0.0, 0.1]
+
+[[objects]]                      # the upper half of the view: a quad facing the camera
+shape = "mesh"
+vertices = [[-3, 0.3, 0], [3, 0.3, 0], [3, 3, 0], [-3, 3, 0]]
+faces = [[0, 1, 2, 3]]
+material = "m"
+"""
+
+
+def test_opengl_closed_form_and_frame_conventions():
+    """A directional light on a plane facing the camera: every term is constant, so
+    the whole quad has the colour of the equation (lighting-model.md §1), row 0 is
+    the top, the background keeps its colour with alpha 0, and the layers name
+    what is seen."""
+    scene = scenes.parse(FACING_PLANE)
+    frame = opengl.render(scene, strict=True)
+    n, l = np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.6, 0.8])
+    h = (l + n) / np.linalg.norm(l + n)  # infinite viewer: l + (0, 0, 1)
+    m, light, lm = scene.materials["m"], scene.lights[0], scene.light_model
+    expected = (np.array(m.emission) + np.array(m.ambient) * lm.ambient
+                + np.array(m.ambient) * light.ambient
+                + n @ l * np.array(m.diffuse) * light.diffuse
+                + (n @ h) ** m.shininess * np.array(m.specular) * light.specular)
+    covered = coverage(frame)
+    assert covered[0].all() and not covered[-1].any(), "row 0 must be the top row"
+    interior = ~silhouettes(frame) & covered
+    assert interior.sum() > 500
+    np.testing.assert_allclose(frame.rgb[interior], np.broadcast_to(expected, (interior.sum(), 3)), atol=1e-5)
+    np.testing.assert_allclose(frame.rgb[~covered], np.broadcast_to((0.25, 0.5, 0.75), ((~covered).sum(), 3)))
+    assert (frame.alpha[covered] == 1).all() and (frame.alpha[~covered] == 0).all()
+    assert set(np.unique(frame.layers["object"])) == {-1.0, 0.0}
+    np.testing.assert_allclose(frame.layers["depth"][interior], 3.0, rtol=1e-4)
+    assert frame.finite()
+    assert frame.metadata["renderer"] == "opengl" and frame.metadata["unsupported"] == []
+    assert frame.metadata["gl_renderer"] and frame.metadata["gl_version"] and frame.metadata["time_s"] > 0
+
+
+def test_opengl_clamps_like_fixed_function():
+    """Lit colours are clamped to [0, 1] per vertex (OpenGL 2.1 §2.14.8)."""
+    text = FACING_PLANE.replace("diffuse = [0.9, 0.8, 0.7]", "diffuse = [9.0, 8.0, 0.0]")
+    frame = opengl.render(scenes.parse(text))
+    covered = coverage(frame) & ~silhouettes(frame)
+    assert frame.rgb[covered][:, :2].max() == 1.0 and frame.rgb.max() <= 1.0
+
+
+def test_opengl_names_what_fixed_function_cannot_do():
+    scene = load("directional")
+    with pytest.warns(RuntimeWarning, match="per-pixel"):
+        frame = opengl.render(scene, shading="phong")
+    assert frame.metadata["shading"] == ["smooth", "smooth"]
+    assert any("per-pixel" in u for u in frame.metadata["unsupported"])
+    with pytest.raises(opengl.Unsupported, match="shadow maps"):
+        opengl.render(scene, shadows="map", strict=True)
+    lecture = scene.replace(light_model=scenes.model.replace(scene.light_model, specular="phong"))
+    with pytest.raises(opengl.Unsupported, match="r·v"):
+        opengl.render(lecture, strict=True)
+    with pytest.raises(ValueError, match="allowed"):
+        opengl.render(scene, cull="sideways")
+
+
+def test_opengl_supersampling_is_a_box_over_the_grid():
+    """n×n supersampling equals the box filter of the n× larger image, and the
+    context is reused across sizes."""
+    scene = load("flat")
+    big_camera = scenes.model.replace(scene.camera, resolution=(2 * scene.camera.width, 2 * scene.camera.height))
+    big = opengl.render(scene.replace(camera=big_camera), supersampling=1)
+    small = opengl.render(scene, supersampling=2)
+    box = big.rgba.reshape(scene.camera.height, 2, scene.camera.width, 2, 4).mean(axis=(1, 3))
+    np.testing.assert_allclose(small.rgba, box, atol=1e-6)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert opengl.render(scene).rgba.shape == (scene.camera.height, scene.camera.width, 4)
