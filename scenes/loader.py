@@ -206,7 +206,7 @@ def normals(ctx, key, v):
 SCHEMAS: dict[str, dict[str, Checker]] = {
     "camera": {
         "eye": point, "target": point, "up": direction,
-        "fov": number(0.0, 179.0, "a number of degrees in (0, 179]"),
+        "fov": number(0.0, 179.0, "a number of degrees in (0, 179]", lo_open=True),
         "resolution": resolution,
         "near": number(0.0, None, "a number > 0", lo_open=True),
         "far": number(0.0, None, "a number > 0", lo_open=True),
