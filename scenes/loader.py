@@ -392,10 +392,12 @@ def _sweep(ctx: _Ctx, key: str, raw: dict, scene_raw: dict, file: Path | None) -
     if not isinstance(values, list) or not values:
         raise ctx.error(f"{key}.values", "expected a non-empty array of values", f"values for {target}")
     for i, v in enumerate(values):  # every value must make a valid scene
+        variant = _set_key(scene_raw, target, v, ctx, f"{key}.key")  # a bad path is the key's fault
         try:
-            _from_dict(_set_key(scene_raw, target, v, ctx, f"{key}.key"), file=file, text_="",
-                       sweeps=False)
+            _from_dict(variant, file=file, text_="", sweeps=False)
         except SceneError as e:
+            if e.problem.startswith("unknown key") and (target == e.key or target.startswith(e.key + ".")):
+                raise ctx.error(f"{key}.key", f'"{target}": {e.key} is an {e.problem}', e.allowed) from None
             raise ctx.error(f"{key}.values[{i}]", f"{v!r} for {target} is not valid: {e.problem}",
                             e.allowed) from None
     seeds = integer(1, 64)(ctx, f"{key}.seeds", raw["seeds"]) if "seeds" in raw else 1
