@@ -313,6 +313,8 @@ def _mesh_file(ctx: _Ctx, key: str, name: str, base: Path) -> Path:
     path = (base / name).resolve() if not Path(name).is_absolute() else Path(name)
     if path.suffix.lower() not in (".obj", ".ply", ".stl"):
         raise ctx.error(key, f'"{name}" is not a mesh file', "a .obj, .ply or .stl file")
+    if path.exists() and not path.is_file():
+        raise ctx.error(key, f'mesh file "{name}" is a folder, not a file ({path})', "a readable .obj, .ply or .stl file")
     if not path.is_file():
         raise ctx.error(key, f'mesh file "{name}" not found (looked for {path})', "an existing .obj, .ply or .stl file, relative to the scene file")
     try:
