@@ -204,6 +204,10 @@ def read_mesh_file(path: Path, *, key: str = "", scene_file: Path | None = None)
     if len(f) == 0 or len(p) == 0:
         raise SceneError(f'"{path.name}" has no triangles', file=scene_file, key=key,
                          allowed="a mesh with at least one face")
+    if f.min() < 0 or f.max() >= len(p):  # the readers pass such indices through unchecked
+        bad = int(f.max()) if f.max() >= len(p) else int(f.min())
+        raise SceneError(f'"{path.name}" has a face with vertex index {bad}, outside its {len(p)} vertices',
+                         file=scene_file, key=key, allowed=f"faces indexing vertices 0 .. {len(p) - 1}")
     return p, f, n
 
 
