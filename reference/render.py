@@ -1,0 +1,379 @@
+"""The reference render: the translated scene, path traced in independent passes.
+
+`render(scene, ...)` returns a `scenes.Frame`: linear RGBA (A = coverage), the layers
+``direct`` and ``indirect`` (they add up to the colour) and ``variance`` (per pixel
+and channel, the variance of the final estimate), and metadata.
+
+Passes. The image is the mean of K ≥ 4 independent passes (seeds seed·1024 + k);
+the spread of the pass means gives the variance of the estimate, which a stratified
+sampler's own second moments would overstate. With `target_error` the passes go
+on until the relative standard error of the mean,
+
+    ε = sqrt(mean_px Var[L̂]) / mean_px L̂     (over covered pixels and channels),
+
+is met or `spp` is spent; each pass is sized by ε ∝ 1/√N for what is still missing.
+With `time_budget` they stop before a pass would overrun it.
+
+Integrator. ``lightgap_path`` is Mitsuba's path tracer (next-event estimation, MIS
+with the power heuristic, Russian roulette from depth 5) that also returns the
+direct part as an AOV: light seen along the primary ray, and light scattered once
+(next-event at the first vertex, BSDF-sampled emitter hits at the second). Null
+events (alpha masks passed through) cost no depth, and when the scene has masks
+shadow rays carry their transmission. `max_depth` counts like Mitsuba's: 1 sees
+emitters, 2 is direct light only.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+import scenes.runtime
+from scenes.frame import Frame
+from scenes.model import Scene
+
+mi = scenes.runtime.mitsuba()
+import drjit as dr  # noqa: E402
+
+MIN_PASSES = 4
+MAX_PASSES = 1024
+PROGRESS_AFTER_S = 2.0  # a progress bar when a render is expected to take longer
+
+
+# -----------------------------------------------------------------------------
+# the integrator
+# -----------------------------------------------------------------------------
+
+def _mis_power(a, b):
+    """Power heuristic a²/(a² + b²), 0 where both pdfs vanish."""
+    a2, b2 = dr.square(a), dr.square(b)
+    return dr.select(a2 + b2 > 0.0, a2 / (a2 + b2), 0.0)
+
+
+class SplitPathIntegrator(mi.SamplingIntegrator):
+    """Path tracing whose AOV ``direct`` is the single-scattering part of L.
+
+    ==========  =====  =======  ==================================================
+    name        type   default  meaning
+    ==========  =====  =======  ==================================================
+    max_depth   int    -1       −1 unbounded; 1 emitters only; 2 direct light only
+    rr_depth    int    5        depth at which Russian roulette starts
+    masks       bool   false    the scene has alpha masks: shadow rays pass them
+    ==========  =====  =======  ==================================================
+    """
+
+    def __init__(self, props):
+        mi.SamplingIntegrator.__init__(self, props)
+        depth = int(props.get("max_depth")) if "max_depth" in props else -1
+        if depth == 0 or depth < -1:
+            raise ValueError(f"lightgap_path: max_depth = {depth}: allowed: −1 or an integer ≥ 1")
+        self.max_depth_requested = depth
+        self.max_depth = 0xFFFFFFFF if depth == -1 else depth
+        self.rr_depth = int(props.get("rr_depth")) if "rr_depth" in props else 5
+        self.masks = bool(props.get("masks")) if "masks" in props else False
+
+    def aov_names(self):
+        return ["direct.R", "direct.G", "direct.B"]
+
+    @dr.syntax
+    def transmittance(self, scene, si, ds, active):
+        """Product of (1 − alpha) of the masks between si and the light sample."""
+        T = mi.Spectrum(1.0)
+        ray = si.spawn_ray_to(ds.p)
+        active = mi.Bool(active)
+        while dr.hint(active, label="lightgap_path shadow"):
+            si_t = scene.ray_intersect(ray, mi.RayFlags.All, False, active)
+            hit = active & si_t.is_valid()
+            bsdf_t = si_t.bsdf(ray)
+            passable = mi.has_flag(bsdf_t.flags(), mi.BSDFFlags.Null)
+            T[hit] *= dr.select(passable, bsdf_t.eval_null_transmission(si_t, hit), 0.0)
+            ray = si_t.spawn_ray_to(ds.p)
+            active = hit & passable & (dr.max(T) > 0.0)
+        return T
+
+    @dr.syntax
+    def sample(self, scene, sampler, ray, medium=None, active=True):
+        ctx = mi.BSDFContext()
+        ray = mi.Ray3f(ray)
+        active = mi.Bool(active)
+        depth = mi.UInt32(0)                   # scattering events so far (null passes cost none)
+        L = mi.Spectrum(0.0)                   # radiance
+        L_direct = mi.Spectrum(0.0)            # its direct part
+        β = mi.Spectrum(1.0)                   # path throughput
+        valid = mi.Bool(False)                 # the ray met something opaque
+        prev_si = dr.zeros(mi.SurfaceInteraction3f)
+        prev_pdf = mi.Float(1.0)               # BSDF pdf of the last scattering
+        prev_delta = mi.Bool(True)
+        masks = self.masks
+        si = scene.ray_intersect(ray, mi.RayFlags.All, True, active)   # coherent primary rays
+
+        while dr.hint(active, label="lightgap_path"):
+            # -- emission met along the ray (MIS against next-event) --------------
+            ds = mi.DirectionSample3f(scene, si=si, ref=prev_si)
+            em_pdf = scene.pdf_emitter_direction(prev_si, ds, active & ~prev_delta)
+            mis = dr.select(prev_delta, 1.0, _mis_power(prev_pdf, em_pdf))
+            Le = β * mis * ds.emitter.eval(si, active)
+            L += Le
+            L_direct += dr.select(depth <= 1, Le, 0.0)
+
+            bsdf = si.bsdf(ray)
+            scatter = active & si.is_valid() & (depth + 1 < self.max_depth)
+
+            # -- next-event estimation --------------------------------------------
+            active_em = scatter & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
+            ds, em_weight = scene.sample_emitter_direction(si, sampler.next_2d(), not masks, active_em)
+            active_em &= ds.pdf != 0.0
+            if dr.hint(masks, mode="scalar"):
+                em_weight *= self.transmittance(scene, si, ds, active_em)
+            wo = si.to_local(ds.d)
+            f_em, pdf_em = bsdf.eval_pdf(ctx, si, wo, active_em)
+            mis_em = dr.select(ds.delta, 1.0, _mis_power(ds.pdf, pdf_em))
+            Lr = dr.select(active_em, β * mis_em * f_em * em_weight, 0.0)
+            L += Lr
+            L_direct += dr.select(depth == 0, Lr, 0.0)
+
+            # -- BSDF sampling: the next ray ---------------------------------------
+            if dr.hint(masks, mode="scalar"):
+                can_sample = active & si.is_valid()     # a mask at the last vertex still passes light
+            else:
+                can_sample = scatter
+            bs, weight = bsdf.sample(ctx, si, sampler.next_1d(), sampler.next_2d(), can_sample)
+            null = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Null)
+            valid |= active & si.is_valid() & ~null
+            active_next = can_sample & (scatter | null)
+            ray = si.spawn_ray(si.to_world(bs.wo))
+            β *= weight
+            prev_si[~null] = si
+            prev_pdf = dr.select(null, prev_pdf, bs.pdf)
+            prev_delta = dr.select(null, prev_delta, mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta))
+            depth = dr.select(null, depth, depth + 1)
+
+            # -- Russian roulette ---------------------------------------------------
+            β_max = dr.max(β)
+            active_next &= β_max != 0.0
+            rr_prob = dr.minimum(β_max, 0.95)
+            rr_active = depth >= self.rr_depth
+            β[rr_active] *= dr.rcp(rr_prob)
+            active_next &= ~rr_active | (sampler.next_1d() < rr_prob)
+
+            si = scene.ray_intersect(ray, mi.RayFlags.All, False, active_next)
+            active = active_next
+
+        return L, valid, [L_direct.x, L_direct.y, L_direct.z]
+
+    def to_string(self):
+        return f"SplitPathIntegrator[max_depth={self.max_depth_requested}, rr_depth={self.rr_depth}, masks={self.masks}]"
+
+
+def register() -> None:
+    mi.register_integrator("lightgap_path", lambda props: SplitPathIntegrator(props))
+
+
+register()
+
+
+# -----------------------------------------------------------------------------
+# passes
+# -----------------------------------------------------------------------------
+
+def sampler_count(n: int) -> int:
+    """The sample count multijitter really takes for a request of n (it rounds n up
+    to a ⌊√n⌋ × ⌈n/⌊√n⌋⌉ grid)."""
+    n = max(int(n), 1)
+    a = max(int(math.isqrt(n)), 1)
+    return a * -(-n // a)
+
+
+def valid_floor(n: int) -> int:
+    """The largest count ≤ n that multijitter takes as it is (1 always is)."""
+    n = max(int(n), 1)
+    while sampler_count(n) != n:
+        n -= 1
+    return n
+
+
+def fixed_plan(spp: int) -> list[int]:
+    """Pass sizes for a fixed budget: MIN_PASSES equal passes, then what is left over,
+    each a count the sampler takes as it is; they add up to spp exactly."""
+    k = min(MIN_PASSES, spp)
+    sizes = [valid_floor(spp // k)] * k
+    while sum(sizes) < spp:
+        sizes.append(valid_floor(spp - sum(sizes)))
+    return sizes
+
+
+def relative_error(mean: np.ndarray, var: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """ε = sqrt(mean Var) / mean L over the covered pixels' channels (the docstring's)."""
+    if mask is None:
+        mask = np.ones(mean.shape[:2], bool)
+    if not mask.any():
+        return 0.0
+    m, v = mean[mask], var[mask]
+    level = float(np.mean(m))
+    if level <= 0.0:
+        return 0.0 if float(np.mean(v)) == 0.0 else math.inf
+    return math.sqrt(max(float(np.mean(v)), 0.0)) / level
+
+
+class _Accumulator:
+    """Σ n_k·x_k and Σ n_k·x_k² over passes of n_k samples each."""
+
+    def __init__(self):
+        self.n, self.k = 0, 0
+        self.sum = self.sum2 = self.direct = self.alpha = None
+
+    def add(self, n: int, rgb: np.ndarray, alpha: np.ndarray, direct: np.ndarray):
+        if self.sum is None:
+            self.sum, self.sum2 = np.zeros_like(rgb, np.float64), np.zeros_like(rgb, np.float64)
+            self.direct, self.alpha = np.zeros_like(direct, np.float64), np.zeros_like(alpha, np.float64)
+        self.n += n
+        self.k += 1
+        self.sum += n * rgb
+        self.sum2 += n * rgb.astype(np.float64) ** 2
+        self.direct += n * direct
+        self.alpha += n * alpha
+
+    def mean(self):
+        return self.sum / self.n
+
+    def variance_of_mean(self):
+        """Per-sample variance s² = Σ n_k (x_k − x̄)² / (K − 1), over N: Var[x̄] = s²/N."""
+        if self.k < 2:
+            return np.full_like(self.sum, np.nan)
+        m = self.sum / self.n
+        s2 = np.maximum(self.sum2 - self.n * m * m, 0.0) / (self.k - 1)
+        return s2 / self.n
+
+
+def _settings(scene: Scene, spp, max_depth, bsdf, seed, target_error, time_budget):
+    ref = scene.reference
+    spp = ref.spp if spp is None else int(spp)
+    if spp < 1:
+        raise ValueError(f"spp = {spp}: allowed: an integer ≥ 1")
+    target_error = ref.target_error if target_error is None else float(target_error)
+    if target_error is not None and not target_error > 0:
+        raise ValueError(f"target_error = {target_error}: allowed: a number > 0")
+    time_budget = ref.time_budget if time_budget is None else float(time_budget)
+    if time_budget is not None and not time_budget > 0:
+        raise ValueError(f"time_budget = {time_budget}: allowed: a number of seconds > 0")
+    seed = ref.seed if seed is None else int(seed)
+    return spp, max_depth, bsdf, seed, target_error, time_budget
+
+
+def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None, bsdf: str | None = None,
+           seed: int | None = None, target_error: float | None = None, time_budget: float | None = None,
+           progress: bool = False) -> Frame:
+    """Path trace `scene` (arguments override its [reference] table).
+
+    spp : samples per pixel in all (a cap when target_error or time_budget is set).
+    max_depth : −1 unbounded, 2 direct light only; None: the scene's, lowered to 2
+        where direct light is exact (`translate.direct_light_is_exact`).
+    bsdf : "physical" | "gl".
+    seed : passes use seeds seed·1024 + k; the same seed gives the same image.
+    target_error : stop when the relative standard error ε (module docstring) ≤ this.
+    time_budget : seconds; stop before a pass would overrun it.
+    progress : show a tqdm bar over the samples (on renders longer than ~2 s).
+    """
+    from .translate import translate
+
+    spp, max_depth, bsdf, seed, target_error, time_budget = _settings(
+        scene, spp, max_depth, bsdf, seed, target_error, time_budget)
+    t0 = time.perf_counter()
+    tr = translate(scene, bsdf=bsdf, max_depth=max_depth, spp=sampler_count(max(spp // MIN_PASSES, 1)),
+                   seed=seed)
+    mi_scene = mi.load_dict(tr.scene_dict)
+    t_load = time.perf_counter() - t0
+    bg = np.asarray(scene.camera.background, np.float64)
+
+    adaptive = target_error is not None or time_budget is not None
+    acc = _Accumulator()
+    bar = None
+    stop = "spp"
+    t_start = time.perf_counter()
+    per_sample_s = 0.0
+    fixed = [] if adaptive else fixed_plan(spp)
+    n0 = valid_floor(max(1, min(spp // 16, 4)))  # adaptive: small first passes, then sized ones
+    try:
+        while acc.n < spp and acc.k < MAX_PASSES:
+            if not adaptive:
+                n = fixed[acc.k]
+            elif acc.k < MIN_PASSES:
+                n = n0
+            else:
+                error = relative_error(acc.mean(), acc.variance_of_mean(), acc.alpha / acc.n > 0)
+                if target_error is not None and error <= target_error:
+                    stop = "target_error"
+                    break
+                if target_error is not None and math.isfinite(error):
+                    # ε ∝ 1/√N: what is still missing, in one pass (5% over, to land on it)
+                    n = math.ceil(acc.n * ((error / target_error) ** 2 - 1.0) * 1.05)
+                else:
+                    n = acc.n  # doubling
+            n = min(max(int(n), 1), spp - acc.n)
+            if time_budget is not None and acc.k >= MIN_PASSES:
+                left = time_budget - (time.perf_counter() - t_start)
+                n = min(n, int(left / per_sample_s)) if per_sample_s > 0 else n
+                if n < 1:
+                    stop = "time_budget"
+                    break
+            n = valid_floor(n)
+            tp = time.perf_counter()
+            img = mi.render(mi_scene, seed=(seed * 1024 + acc.k) % 2 ** 32, spp=n)
+            arr = np.asarray(img, dtype=np.float64)
+            pass_s = time.perf_counter() - tp
+            if acc.k > 0 or per_sample_s == 0.0:  # the first pass also compiles
+                per_sample_s = pass_s / n
+            rgb, alpha, direct = arr[..., :3], arr[..., 3], arr[..., 4:7]
+            over = (1.0 - np.clip(alpha, 0.0, 1.0))[..., None] * bg  # the background lights nothing
+            acc.add(n, rgb + over, alpha, direct + over)
+            if bar is None and progress and per_sample_s * (spp - acc.n) > PROGRESS_AFTER_S:
+                from tqdm import tqdm
+
+                bar = tqdm(total=spp, initial=acc.n, unit="spp", desc=f"reference {scene.name}", leave=False)
+            elif bar is not None:
+                bar.update(n)
+    finally:
+        if bar is not None:
+            bar.close()
+
+    mean = acc.mean()
+    var = acc.variance_of_mean()
+    alpha = acc.alpha / acc.n
+    direct = acc.direct / acc.n
+    indirect = mean - direct
+    error = relative_error(mean, var, alpha > 0)
+    elapsed = time.perf_counter() - t0
+    mode = "direct" if tr.max_depth in (1, 2) else "full"
+    frame = Frame(
+        rgba=np.dstack([mean, alpha]).astype(np.float32),
+        layers={"direct": direct.astype(np.float32), "indirect": indirect.astype(np.float32),
+                "variance": var.astype(np.float32)},
+        metadata={
+            "renderer": "reference",
+            "scene": scene.name,
+            "spp": int(acc.n),
+            "passes": int(acc.k),
+            "time_s": round(elapsed, 4),
+            "render_s": round(time.perf_counter() - t_start, 4),
+            "load_s": round(t_load, 4),
+            "variant": mi.variant(),
+            "integrator": tr.integrator["type"],
+            "integrator_mode": mode,
+            "integrator_reason": (tr.direct_reason if mode == "direct"
+                                  else f"full global illumination: {tr.direct_reason}"),
+            "max_depth": int(tr.max_depth),
+            "max_depth_requested": int(scene.reference.max_depth if max_depth is None else max_depth),
+            "bsdf": tr.bsdf,
+            "sampler": "multijitter",
+            "seed": int(seed),
+            "target_error": target_error,
+            "time_budget": time_budget,
+            "relative_error": None if not math.isfinite(error) else round(error, 6),
+            "stopped_by": stop,
+            "notes": list(tr.notes),
+        },
+    )
+    del mi_scene
+    return frame

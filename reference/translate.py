@@ -1,0 +1,309 @@
+"""Scene → Mitsuba: the dictionary `mi.load_dict` takes, as lighting-model.md §2 maps it.
+
+| scene                       | Mitsuba                                                        |
+|-----------------------------|----------------------------------------------------------------|
+| camera                      | `perspective`, fov_axis = y, look_at(eye, target, up), near/far, hdrfilm W×H, box filter |
+| objects (scenes.geometry)   | one `mi.Mesh` per object: world positions, vertex normals, CCW faces |
+| material (d_m, s_m, s)      | `lightgap_gl` or `lightgap_physical` (reference.bsdfs)          |
+| alpha < 1                   | `mask` of opacity alpha around it                              |
+| emission e_m                | `area` emitter of radiance e_m (one-sided: front faces)        |
+| directional light, d_l      | `directional`, irradiance π·d_l, direction −position.xyz       |
+| positional light, d_l       | `point`, intensity π·d_l (inverse-square fall-off)             |
+| spot light                  | `lightgap_spot` (s^exponent, hard cutoff), intensity π·d_l     |
+| radius > 0 (positional)     | `sphere` with an `area` emitter of the same power: L = d_l/r²  |
+| space = "camera"            | the light's eye-space position through world_from_eye          |
+| ambient terms               | dropped (indirect light stands in for them)                    |
+| background                  | composited over coverage by reference.render (it lights nothing) |
+
+`translate(scene, ...)` returns a `Translation`: the dictionary, the meshes (for the
+XML export), the notes on what has no counterpart, and whether direct light alone
+is exact for this scene (`direct_light_is_exact`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import scenes.runtime
+from scenes import geometry as scene_geometry
+from scenes.model import Material, Scene
+
+mi = scenes.runtime.mitsuba()
+
+from . import bsdfs as _bsdfs  # noqa: E402,F401  (registers the BSDF plugins)
+from . import emitters as _emitters  # noqa: E402,F401  (registers lightgap_spot)
+
+INTEGRATOR = "lightgap_path"
+SAMPLER = "multijitter"
+CONVEX_SHAPES = ("sphere", "cube", "cylinder", "cone", "plane")  # closed and convex, or flat
+
+
+@dataclass
+class MeshData:
+    """One object's triangles as Mitsuba gets them."""
+
+    id: str
+    positions: np.ndarray  # (N, 3) float32, world
+    normals: np.ndarray  # (N, 3) float32, world
+    faces: np.ndarray  # (M, 3) uint32
+    bsdf_key: str  # key into Translation.bsdfs
+    emission: tuple[float, float, float] | None
+
+
+@dataclass
+class Translation:
+    scene_dict: dict
+    meshes: list[MeshData]
+    bsdfs: dict[str, dict]  # key → BSDF dictionary (plugin form)
+    materials: dict[str, tuple[Material, Material]]  # key → (front, back)
+    emitters: dict[str, dict]  # light id → emitter dictionary
+    sensor: dict
+    integrator: dict
+    notes: list[str] = field(default_factory=list)
+    direct_exact: bool = False
+    direct_reason: str = ""
+    max_depth: int = -1
+    bsdf: str = "physical"
+
+
+# -- camera -------------------------------------------------------------------
+
+def sensor_dict(scene: Scene, *, spp: int = 16, seed: int = 0) -> dict:
+    """gluLookAt + gluPerspective as Mitsuba's perspective sensor (vertical fov)."""
+    cam = scene.camera
+    return {
+        "type": "perspective",
+        "fov_axis": "y",  # Mitsuba's default is x; gluPerspective's fovy is vertical
+        "fov": float(cam.fov),
+        "near_clip": float(cam.near),
+        "far_clip": float(cam.far),
+        "to_world": mi.ScalarTransform4f().look_at(origin=list(map(float, cam.eye)),
+                                                    target=list(map(float, cam.target)),
+                                                    up=list(map(float, cam.up))),
+        "film": {"type": "hdrfilm", "width": int(cam.width), "height": int(cam.height),
+                 "rfilter": {"type": "box"}, "pixel_format": "rgba", "sample_border": False},
+        "sampler": {"type": SAMPLER, "sample_count": int(spp), "seed": int(seed)},
+    }
+
+
+# -- materials ----------------------------------------------------------------
+
+def _rgb(c) -> dict:
+    return {"type": "rgb", "value": [float(x) for x in c]}
+
+
+def bsdf_dict(scene: Scene, front: Material, back: Material, mode: str) -> dict:
+    """A material pair as `lightgap_gl` / `lightgap_physical` (mask for alpha < 1)."""
+    lm = scene.light_model
+    d = {"type": _bsdfs.PLUGINS[mode][0], "diffuse": _rgb(front.diffuse),
+         "specular": _rgb(front.specular), "shininess": float(front.shininess),
+         "form": lm.specular}
+    if lm.two_side and back is not front:
+        d.update(back_diffuse=_rgb(back.diffuse), back_specular=_rgb(back.specular),
+                 back_shininess=float(back.shininess))
+    if mode == "gl":
+        z_eye_world = np.asarray(scene.camera.eye_from_world()[2, :3])  # eye-space +z, in world
+        d.update(viewer="local" if lm.local_viewer else "infinite",
+                 view=mi.ScalarVector3f(*map(float, z_eye_world)), two_sided=bool(lm.two_side))
+    if front.alpha < 1.0:
+        d = {"type": "mask", "opacity": float(front.alpha), "bsdf": d}
+    return d
+
+
+# -- lights -------------------------------------------------------------------
+
+def emitter_dicts(scene: Scene, notes: list[str]) -> dict[str, dict]:
+    """Every light as a Mitsuba emitter; what has no counterpart goes to `notes`."""
+    eye_from_world = scene.camera.eye_from_world()
+    world_from_eye = np.linalg.inv(eye_from_world)
+    out: dict[str, dict] = {}
+    if any(any(c > 0 for c in l.ambient) for l in scene.lights) or any(c > 0 for c in scene.light_model.ambient):
+        notes.append("ambient terms (global and per light) have no physical counterpart: "
+                     "the reference drops them; indirect light is what they stand in for")
+    for i, light in enumerate(scene.lights):
+        key = f"lights[{i}]"
+        d_l = np.asarray(light.diffuse, float)
+        if tuple(light.specular) != tuple(light.diffuse):
+            notes.append(f"{key}: specular {tuple(light.specular)} ≠ diffuse {tuple(light.diffuse)} has no "
+                         "physical meaning: the reference uses the diffuse colour for both")
+        if not d_l.any():
+            continue
+        p_world = world_from_eye @ light.position_in(eye_from_world)
+        if light.directional:
+            to_light = p_world[:3] / np.linalg.norm(p_world[:3])
+            out[f"light_{i}"] = {"type": "directional", "direction": mi.ScalarVector3f(*map(float, -to_light)),
+                                 "irradiance": _rgb(math.pi * d_l)}
+            if light.radius > 0:
+                notes.append(f"{key}: radius has no meaning for a directional light; ignored")
+            continue
+        position = p_world[:3] / p_world[3]
+        if light.attenuation != (0.0, 0.0, 1.0):
+            notes.append(f"{key}: OpenGL attenuation {tuple(light.attenuation)} vs the reference's "
+                         "physical inverse-square fall-off: a real difference of the models "
+                         "(the local model matches only with attenuation (0, 0, 1))")
+        if light.spot:
+            axis = world_from_eye[:3, :3] @ light.spot_direction_in(eye_from_world)
+            out[f"light_{i}"] = {"type": "lightgap_spot", "intensity": _rgb(math.pi * d_l),
+                                 "position": mi.ScalarPoint3f(*map(float, position)),
+                                 "direction": mi.ScalarVector3f(*map(float, axis)),
+                                 "exponent": float(light.spot_exponent), "cutoff": float(light.spot_cutoff)}
+            if light.radius > 0:
+                notes.append(f"{key}: radius > 0 on a spot light is not modelled (no spherical "
+                             "counterpart of the spot profile); a point spot is used")
+        elif light.radius > 0:
+            r = float(light.radius)
+            # Same power as the point light: Φ = 4π·I = 4π·π·d_l = L·π·4πr² ⇒ L = d_l/r².
+            out[f"light_{i}"] = {"type": "sphere", "center": mi.ScalarPoint3f(*map(float, position)),
+                                 "radius": r, "emitter": {"type": "area", "radiance": _rgb(d_l / r ** 2)},
+                                 "bsdf": {"type": _bsdfs.PLUGINS["physical"][0], "diffuse": _rgb((0, 0, 0))}}
+            notes.append(f"{key}: radius {r:g} → a spherical area light of the same power "
+                         "(soft shadows; the sphere is visible to the camera)")
+        else:
+            out[f"light_{i}"] = {"type": "point", "position": mi.ScalarPoint3f(*map(float, position)),
+                                 "intensity": _rgb(math.pi * d_l)}
+    return out
+
+
+# -- which integrator is exact ------------------------------------------------
+
+def _reflects(m: Material) -> bool:
+    return any(c > 0 for c in m.diffuse) or any(c > 0 for c in m.specular)
+
+
+def _sees_itself(mesh) -> bool:
+    """Can a point of this mesh receive light reflected by another point of it?
+
+    No when the mesh is convex and closed (every vertex behind or on every face's
+    plane, every edge shared by two faces), or flat (every vertex on every plane)."""
+    p, f = mesh.positions, mesh.faces
+    if len(f) == 0:
+        return False
+    scale = float(np.ptp(p, axis=0).max()) or 1.0
+    a, b, c = p[f[:, 0]], p[f[:, 1]], p[f[:, 2]]
+    n = np.cross(b - a, c - a)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    offset = np.einsum("ij,ij->i", n, a)
+    tol = 1e-6 * scale
+    flat = True
+    for chunk in range(0, len(f), 512):  # every vertex against every face plane
+        h = p @ n[chunk:chunk + 512].T - offset[chunk:chunk + 512]
+        if (h > tol).any():
+            return True
+        flat &= bool((np.abs(h) <= tol).all())
+    if flat:
+        return False
+    # closed: weld positions, then every undirected edge belongs to exactly two faces
+    _, weld = np.unique(np.round(p / (tol * 10)).astype(np.int64), axis=0, return_inverse=True)
+    fw = weld.ravel()[f]
+    edges = np.sort(np.concatenate([fw[:, [0, 1]], fw[:, [1, 2]], fw[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(edges, axis=0, return_counts=True)
+    return not bool((counts == 2).all())
+
+
+def direct_light_is_exact(scene: Scene, geom=None) -> tuple[bool, str]:
+    """Is the indirect light of this scene exactly zero? Then direct lighting
+    (max_depth = 2) is the exact, cheapest integrator. Indirect light needs a
+    surface that reflects light onto a reflecting surface; it cannot exist when
+    no surface reflects at all, or when one opaque object is the only reflector and
+    it cannot see itself (closed convex, or flat)."""
+    geom = geom or scene_geometry.build(scene)
+    reflectors = [m for m in geom.meshes if _reflects(m.material) or _reflects(m.back_material)]
+    if not reflectors:
+        return True, "no surface reflects light (every diffuse and specular colour is black)"
+    if len(reflectors) > 1:
+        return False, f"{len(reflectors)} reflecting objects can light each other"
+    (only,) = reflectors
+    if only.material.alpha < 1.0:
+        return False, "the one reflecting object is transparent (alpha < 1): it lights its own inside"
+    if _sees_itself(only):
+        return False, f"the one reflecting object ({only.obj.name or only.obj.shape}) can light itself"
+    return True, (f"the one reflecting object ({only.obj.name or only.obj.shape}) is convex and "
+                  "closed (or flat): it cannot light itself")
+
+
+# -- the whole scene ----------------------------------------------------------
+
+def translate(scene: Scene, *, bsdf: str | None = None, max_depth: int | None = None,
+              spp: int = 16, seed: int = 0) -> Translation:
+    """The scene as Mitsuba objects. `max_depth` None takes the scene's; −1 (or any
+    depth > 2) becomes 2 when direct light is exact."""
+    mode = bsdf or scene.reference.bsdf
+    if mode not in _bsdfs.PLUGINS:
+        raise ValueError(f"bsdf = {mode!r}: allowed: {', '.join(_bsdfs.PLUGINS)}")
+    requested = scene.reference.max_depth if max_depth is None else int(max_depth)
+    if requested == 0 or requested < -1:
+        raise ValueError(f"max_depth = {requested}: allowed: −1 (unbounded) or an integer ≥ 1")
+    geom = scene_geometry.build(scene)
+    notes: list[str] = []
+    exact, reason = direct_light_is_exact(scene, geom)
+    depth = requested
+    if requested == -1 or requested > 2:
+        depth = 2 if exact else requested
+    else:
+        reason = f"max_depth = {requested} requested"
+        exact = requested <= 2
+
+    bsdfs: dict[str, dict] = {}
+    materials: dict[str, tuple[Material, Material]] = {}
+    meshes: list[MeshData] = []
+    has_mask = False
+    for m in geom.meshes:
+        front = m.material
+        back = m.back_material if scene.light_model.two_side else front
+        key = f"{front.name}|{back.name}"
+        if key not in bsdfs:
+            bsdfs[key] = bsdf_dict(scene, front, back, mode)
+            materials[key] = (front, back)
+        has_mask |= front.alpha < 1.0
+        if front.emissive and front.back is not None and scene.light_model.two_side:
+            notes.append(f"{m.obj.name or f'objects[{m.index}]'}: emission is one-sided in the reference "
+                         "(front faces)")
+        meshes.append(MeshData(
+            id=f"object_{m.index}",
+            positions=np.ascontiguousarray(m.positions, np.float32),
+            normals=np.ascontiguousarray(m.normals, np.float32),
+            faces=np.ascontiguousarray(m.faces, np.uint32),
+            bsdf_key=key,
+            emission=tuple(map(float, front.emission)) if front.emissive else None))
+    if has_mask:
+        notes.append("alpha < 1 → an opacity mask (stochastic coverage; shadows see its transmission)")
+    if scene.light_model.separate_specular:
+        notes.append("separate_specular only changes the local model's clamping; the reference does not clamp")
+
+    emitters = emitter_dicts(scene, notes)
+    integrator = {"type": INTEGRATOR, "max_depth": int(depth), "masks": bool(has_mask)}
+    sensor = sensor_dict(scene, spp=spp, seed=seed)
+    t = Translation(scene_dict={}, meshes=meshes, bsdfs=bsdfs, materials=materials, emitters=emitters,
+                    sensor=sensor, integrator=integrator, notes=notes, direct_exact=exact,
+                    direct_reason=reason, max_depth=depth, bsdf=mode)
+    t.scene_dict = build_dict(t)
+    return t
+
+
+def build_dict(t: Translation) -> dict:
+    """The `mi.load_dict` dictionary: meshes are built in memory (no files)."""
+    from . import render as _render  # noqa: F401  (registers the integrator)
+
+    loaded = {key: mi.load_dict(d) for key, d in t.bsdfs.items()}
+    out: dict = {"type": "scene", "integrator": dict(t.integrator), "sensor": t.sensor}
+    for md in t.meshes:
+        out[md.id] = make_mesh(md, loaded[md.bsdf_key])
+    out.update(t.emitters)
+    return out
+
+
+def make_mesh(md: MeshData, bsdf) -> "mi.Mesh":
+    props = mi.Properties()
+    props["bsdf"] = bsdf
+    if md.emission is not None:
+        props["emitter"] = mi.load_dict({"type": "area", "radiance": _rgb(md.emission)})
+    mesh = mi.Mesh(md.id, len(md.positions), len(md.faces), props=props, has_vertex_normals=True)
+    params = mi.traverse(mesh)
+    params["vertex_positions"] = mi.Float(md.positions.ravel())
+    params["vertex_normals"] = mi.Float(md.normals.ravel())
+    params["faces"] = mi.UInt32(md.faces.ravel())
+    params.update()
+    return mesh
