@@ -43,6 +43,12 @@ MIN_IOU = 0.99  # coverage masks
 # Each scene with its own [render].shading, and the smooth ones again flat (and
 # the flat one smooth): the same lighting at the provoking vertex instead of at
 # every vertex.
+# Known divergences of the software renderer, each with its cause; strict, so a fix
+# turns the case into a failure until its entry is removed.
+KNOWN = {
+    "directional_spot": "phong/lighting.py skips the spot factor for directional lights "
+                        "(Light.spot excludes them); OpenGL 2.1 §2.14.1 and Mesa apply it",
+}
 CASES = [(name, None) for name in SCENE_NAMES] + [
     ("directional", "flat"), ("attenuation", "flat"), ("spot", "flat"), ("two_sided", "flat"),
     ("local_viewer", "flat"), ("headlight", "flat"), ("eight_lights", "flat"), ("flat", "smooth"),
@@ -50,6 +56,7 @@ CASES = [(name, None) for name in SCENE_NAMES] + [
 
 FEATURES = {  # what each scene is there for; test_scenes_cover_every_feature checks it
     "directional light": ["directional"],
+    "spot parameters on a directional light": ["directional_spot"],
     "positional light": ["attenuation", "local_viewer", "two_sided"],
     "spot light (exponent, cutoff)": ["spot", "headlight", "eight_lights"],
     "attenuation (kc, kl, kq)": ["attenuation", "spot", "eight_lights"],
@@ -173,8 +180,10 @@ def _write_evidence(out: Path, ours: scenes.Frame, gl: scenes.Frame) -> None:
 # -- the conformance tests -----------------------------------------------------------
 
 
-@pytest.mark.parametrize("name, shading", CASES,
-                         ids=[n if s is None else f"{n}-{s}" for n, s in CASES])
+@pytest.mark.parametrize("name, shading", [
+    pytest.param(n, s, id=n if s is None else f"{n}-{s}",
+                 marks=[pytest.mark.xfail(strict=True, reason=KNOWN[n])] if n in KNOWN else [])
+    for n, s in CASES])
 def test_phong_matches_opengl(name, shading, tmp_path):
     ours, gl = both(name, shading)
     result = agreement(ours, gl)
@@ -211,9 +220,10 @@ def test_scenes_cover_every_feature():
         scene = load(name)
         assert scene.render.shadows == "none", f"{name}: fixed function has no shadow maps"
         assert scene.light_model.specular == "blinn", f"{name}: fixed function computes n·h only"
-        # Mesa's corner (lighting-model.md §1): with s = 0, a light that is attenuated
-        # or a spot gets the specular att·spot·(n·l)^(n·l) instead of att·spot.
-        if any(light.attenuated or light.spot for light in scene.lights):
+        # Mesa's corner (lighting-model.md §1, measured): with s = 0, a light that is
+        # attenuated or has a spot cutoff (directional ones too) gets the specular
+        # att·spot·(n·l)^(n·l) instead of att·spot.
+        if any(light.attenuated or light.spot_cutoff != 180.0 for light in scene.lights):
             for obj in scene.objects:
                 for m in (scene.material_of(obj), scene.back_material_of(obj)):
                     assert m.shininess > 0, f"{name}: {obj.name} has shininess 0 under an attenuated or spot light"
