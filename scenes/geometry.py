@@ -315,11 +315,14 @@ def object_mesh(obj: Object, *, scene_file: Path | None = None, key: str = "") -
     mode = obj.normals if obj.normals is not None else (
         "file" if obj.shape == "mesh" and obj.file is not None else NATURAL_NORMALS[obj.shape])
     keep = _drop_degenerate(p, f)
-    if mode == "file" and file_normals is not None:
-        used = np.unique(keep)
-        remap = np.full(len(p), -1)
-        remap[used] = np.arange(len(used))
-        p, file_normals, keep = p[used], file_normals[used], remap[keep]
+    # Vertices no face uses (those of dropped faces, stray ones in a file) would be
+    # left with a zero normal and widen the bounds: keep only the used ones.
+    used = np.unique(keep)
+    remap = np.full(len(p), -1)
+    remap[used] = np.arange(len(used))
+    p, keep = p[used], remap[keep]
+    if file_normals is not None and len(file_normals) == len(remap):
+        file_normals = file_normals[used]
     if len(keep) == 0:
         raise SceneError("has no triangles with any area", file=scene_file, key=key or obj.name,
                          allowed="a mesh with at least one non-degenerate triangle")
