@@ -98,13 +98,22 @@ def ray_scene(geom, face_ids: np.ndarray, key) -> RayScene | None:
 
 # -- the camera ----------------------------------------------------------------------
 
+# A sample exactly on an edge shared by two triangles belongs to one of them in
+# OpenGL (the fill rule); Embree's ray-triangle test is not watertight and can miss
+# both, which leaves a crack along every edge a row of pixel centres lies on (a
+# sphere's meridians seen pole-on, a plane's grid seen from straight ahead). Moving
+# every sample by a fixed, irrational sliver of a pixel (≈1e-4) breaks those exact
+# alignments; it acts as a consistent tie-break, like the fill rule, and is far below
+# anything visible.
+EDGE_NUDGE = ((2 ** 0.5 - 1) / 4096, (3 ** 0.5 - 1) / 8192)  # in pixels (x right, y down)
+
 
 def sample_grid(width: int, height: int, n: int) -> tuple[np.ndarray, np.ndarray]:
     """NDC (x, y) of the n×n sample points of every pixel, row-major over the
     supersampled image (row 0 at the top): x = 2(i+½)/(nW) − 1, y = 1 − 2(j+½)/(nH)."""
     W, H = width * n, height * n
-    x = (2.0 * (np.arange(W) + 0.5) / W - 1.0).astype(np.float32)
-    y = (1.0 - 2.0 * (np.arange(H) + 0.5) / H).astype(np.float32)
+    x = (2.0 * (np.arange(W) + 0.5 + EDGE_NUDGE[0]) / W - 1.0).astype(np.float32)
+    y = (1.0 - 2.0 * (np.arange(H) + 0.5 + EDGE_NUDGE[1]) / H).astype(np.float32)
     return np.broadcast_to(x[None, :], (H, W)).ravel(), np.broadcast_to(y[:, None], (H, W)).ravel()
 
 

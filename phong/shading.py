@@ -29,6 +29,7 @@ import numpy as np
 from scenes import geometry
 from scenes.frame import Frame
 from scenes.model import SHADINGS, SHADOWS, Scene, replace
+from scenes.runtime import mitsuba
 
 from . import lighting, raster, shadowmap
 from .lighting import EyeLight, Lit, MaterialTable, clamp01, light
@@ -56,6 +57,16 @@ class SceneState:
     transparent: np.ndarray  # (objects,) bool
     lights: list[EyeLight]
     shadow_maps: dict = field(default_factory=dict)
+    camera_rays: dict = field(default_factory=dict)  # n → (o_world, d_world, the same as Mitsuba arrays)
+
+    def primary_rays(self, n: int):
+        """The camera's rays for n × n supersampling, as numpy and as Mitsuba arrays."""
+        if n not in self.camera_rays:
+            mi = mitsuba()
+            o_w, d_w, _ = raster.camera_rays(self.scene.camera, n)
+            self.camera_rays[n] = (o_w, d_w, mi.Point3f(np.ascontiguousarray(o_w.T)),
+                                   mi.Vector3f(np.ascontiguousarray(d_w.T)))
+        return self.camera_rays[n]
 
     def rays(self, key: str) -> raster.RayScene | None:
         """The cached Mitsuba scene of 'opaque' / 'transparent' (the triangles the
@@ -267,12 +278,12 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
     use_shadows = r.shadows == "map"
 
     # -- visibility: opaque surfaces, nearest first ----------------------------------
-    o_w, d_w, d_eye = raster.camera_rays(cam, n)
+    o_w, d_w, o_mi, d_mi = st.primary_rays(n)
     S = len(o_w)
     t_far = np.float32(cam.far - cam.near)
     opaque = st.rays("opaque")
     if opaque is not None:
-        h = opaque.trace(o_w, d_w, t_far)
+        h = opaque.trace(o_mi, d_mi, t_far)
     else:
         h = raster.Hits(np.full(S, -1, np.int32), np.zeros((S, 3), F32), np.full(S, np.inf, F32))
     hit = np.flatnonzero(h.hit)

@@ -1,0 +1,625 @@
+"""The local model checked against closed forms (OpenGL 2.1 §2.14.1, Williams 1978).
+
+The lighting function is tested on its own (points and normals chosen by hand),
+the renderer on small scenes built so that the answer is known: a sphere under a
+directional light obeys Lambert's cosine law, a flat triangle takes the colour of
+its last vertex, two transparent sheets blend in the order they are drawn, a
+shadow map without bias shows acne and with too much bias lets a box float.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import phong
+from phong.lighting import EyeLight, MaterialTable, light
+from scenes import parse
+from scenes.model import Light, LightModel, Material
+
+I4 = np.eye(4)
+
+
+def scene(text: str, res=(64, 64), **camera):
+    cam = {"eye": [0, 0, 4], "target": [0, 0, 0], "fov": 40, "resolution": list(res), **camera}
+    head = "[camera]\n" + "\n".join(f"{k} = {v!r}".replace("'", '"').replace("True", "true")
+                                     .replace("False", "false") for k, v in cam.items())
+    return parse(head + "\n" + text)
+
+
+def lit_points(p, n, material=Material(), lights=(Light(),), model=LightModel(), back=None, **kw):
+    """The lighting function at eye-space points, for one material."""
+    p, n = np.atleast_2d(np.asarray(p, float)), np.atleast_2d(np.asarray(n, float))
+    mats = (material,) if back is None else (material, back)
+    table = MaterialTable(mats)
+    N = len(p)
+    front = np.zeros(N, int)
+    back_rows = np.full(N, 1 if back is not None else 0)
+    facing = kw.pop("facing_back", np.zeros(N, bool))
+    return light(p, n, table, front, back_rows, facing, [EyeLight.of(li, I4) for li in lights], model, **kw)
+
+
+def unit(v):
+    v = np.asarray(v, float)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+NO_AMBIENT = LightModel(ambient=(0.0, 0.0, 0.0))
+MATTE = Material(ambient=(0.0, 0.0, 0.0), diffuse=(1.0, 1.0, 1.0))
+
+
+# -- the lighting function ---------------------------------------------------------------
+
+
+def test_lambert_cosine_law_at_points():
+    theta = np.linspace(0, np.pi, 19)
+    n = np.stack([np.sin(theta), np.zeros_like(theta), np.cos(theta)], 1)
+    r = lit_points(np.zeros((19, 3)) + [0, 0, -5], n, MATTE, model=NO_AMBIENT)
+    np.testing.assert_allclose(r.diffuse[:, 0], np.maximum(np.cos(theta), 0), atol=1e-6)
+    assert np.all(r.specular == 0)
+
+
+def test_attenuation_closed_form():
+    kc, kl, kq = 0.5, 0.3, 0.2
+    d = np.array([0.0, 0.5, 1.0, 2.0, 4.0, 10.0])
+    p = np.stack([np.zeros_like(d), np.zeros_like(d), -d], 1)  # light at the origin, normals towards it
+    li = Light(position=(0, 0, 0, 1), attenuation=(kc, kl, kq), ambient=(0.25, 0.25, 0.25))
+    r = lit_points(p, [[0, 0, 1]] * len(d), Material(ambient=(1, 1, 1), diffuse=(1, 1, 1)),
+                   lights=[li], model=NO_AMBIENT)
+    att = 1 / (kc + kl * d + kq * d * d)
+    np.testing.assert_allclose(r.diffuse[1:, 0], att[1:], rtol=1e-5)
+    np.testing.assert_allclose(r.ambient[:, 0], 0.25 * att, rtol=1e-5)  # attenuation scales ambient too
+
+
+def test_directional_light_is_not_attenuated():
+    li = Light(position=(0, 0, 1, 0), attenuation=(0.0, 0.0, 5.0))
+    r = lit_points([[0, 0, -3], [0, 0, -30]], [[0, 0, 1]] * 2, MATTE, lights=[li], model=NO_AMBIENT)
+    np.testing.assert_allclose(r.diffuse[:, 0], 1.0)
+
+
+def test_spot_cutoff_and_exponent():
+    cutoff, e = 30.0, 8.0
+    li = Light(position=(0, 0, 0, 1), spot_direction=(0, 0, -1), spot_cutoff=cutoff, spot_exponent=e,
+               ambient=(1, 1, 1), diffuse=(0, 0, 0), specular=(0, 0, 0))
+    ang = np.radians(np.array([0, 10, 20, 29.5, 30.5, 45, 89]))
+    p = np.stack([np.sin(ang), np.zeros_like(ang), -np.cos(ang)], 1) * 2.0
+    r = lit_points(p, -unit(p), Material(ambient=(1, 1, 1)), lights=[li], model=NO_AMBIENT)
+    expect = np.where(np.degrees(ang) <= cutoff, np.cos(ang) ** e, 0.0)
+    np.testing.assert_allclose(r.ambient[:, 0], expect, atol=1e-6)
+    assert r.ambient[3, 0] > 0.3 and r.ambient[4, 0] == 0.0  # a hard edge at the cutoff
+
+
+@pytest.mark.parametrize("delta_deg", [0.0, 5.0, 10.0, 20.0])
+def test_blinn_and_phong_lobes(delta_deg):
+    """Normal rotated by δ from the bisector of l and v (in their plane):
+    Blinn gives cos^s δ, Phong cos^s 2δ (the mirror direction turns twice as fast)."""
+    s = 20.0
+    lam = np.radians(60.0)  # angle between l and v
+    v = np.array([0.0, 0.0, 1.0])  # infinite viewer
+    l = np.array([np.sin(lam), 0.0, np.cos(lam)])
+    phi = lam / 2 + np.radians(delta_deg)
+    n = np.array([[np.sin(phi), 0.0, np.cos(phi)]])
+    mat = Material(ambient=(0, 0, 0), diffuse=(0, 0, 0), specular=(1, 1, 1), shininess=s)
+    li = Light(position=(*l, 0.0))
+    blinn = lit_points([[0, 0, -5]], n, mat, lights=[li], model=NO_AMBIENT).specular[0, 0]
+    ph = lit_points([[0, 0, -5]], n, mat, lights=[li],
+                    model=LightModel(ambient=(0, 0, 0), specular="phong")).specular[0, 0]
+    d = np.radians(delta_deg)
+    assert blinn == pytest.approx(np.cos(d) ** s, rel=1e-4)
+    assert ph == pytest.approx(np.cos(2 * d) ** s, rel=1e-4)
+    del v
+
+
+def test_specular_peak_at_the_mirror_point_local_viewer():
+    """A plane y = 0 (eye space, normal +y), a point light at (a, h1) and the eye at
+    the origin, local viewer: both forms peak where the plane mirrors the light to
+    the eye, x* = a·h2/(h1 + h2) with the eye h2 above the plane."""
+    h2, a, h1 = 1.0, 3.0, 2.0
+    x = np.linspace(-1, 4, 2001)
+    p = np.stack([x, np.full_like(x, -h2), np.zeros_like(x)], 1)  # the eye, light and line in z = 0
+    li = Light(position=(a, h1 - h2, 0.0, 1.0))
+    mat = Material(ambient=(0, 0, 0), diffuse=(0, 0, 0), specular=(1, 1, 1), shininess=60)
+    x_star = a * h2 / (h1 + h2)
+    for form in ("blinn", "phong"):
+        model = LightModel(ambient=(0, 0, 0), local_viewer=True, specular=form)
+        r = lit_points(p, [[0, 1, 0]] * len(x), mat, lights=[li], model=model)
+        assert x[np.argmax(r.specular[:, 0])] == pytest.approx(x_star, abs=1e-2)
+        assert r.specular[:, 0].max() == pytest.approx(1.0, abs=1e-4)
+
+
+def test_no_specular_on_the_unlit_side():
+    mat = Material(diffuse=(0, 0, 0), specular=(1, 1, 1), shininess=0.0)  # 0^0 = 1 would light everything
+    r = lit_points([[0, 0, -2]] * 2, [[0, 0, 1], [0, 0, -1]], mat, lights=[Light(position=(0, 0, 1, 0))],
+                   model=NO_AMBIENT)
+    assert r.specular[0, 0] == pytest.approx(1.0) and r.specular[1, 0] == 0.0
+
+
+def test_two_sided_uses_back_material_and_flipped_normal():
+    front = Material(name="f", ambient=(0, 0, 0), diffuse=(1, 0, 0))
+    back = Material(name="b", ambient=(0, 0, 0), diffuse=(0, 0, 1))
+    pts, n = [[0, 0, -2]] * 2, [[0, 0, -1]] * 2  # the normal points away from the light at +z
+    facing = np.array([False, True])
+    one = lit_points(pts, n, front, back=back, model=NO_AMBIENT, facing_back=facing)
+    np.testing.assert_allclose(one.diffuse, [[0, 0, 0], [0, 0, 0]])  # one-sided: front material, n as given
+    two = lit_points(pts, n, front, back=back, model=LightModel(ambient=(0, 0, 0), two_side=True),
+                     facing_back=facing)
+    np.testing.assert_allclose(two.diffuse, [[0, 0, 0], [0, 0, 1]])  # back face: blue, lit through −n
+
+
+def test_separate_specular_clamps_each_colour():
+    mat = Material(ambient=(0, 0, 0), diffuse=(0.9, 0.9, 0.9), specular=(0.8, 0.8, 0.8), shininess=1)
+    n = [[0, 0, 1]]
+    joint = lit_points([[0, 0, -2]], n, mat, model=NO_AMBIENT)
+    sep = lit_points([[0, 0, -2]], n, mat, model=LightModel(ambient=(0, 0, 0), separate_specular=True))
+    np.testing.assert_allclose(joint.primary, [[1, 1, 1]])
+    np.testing.assert_allclose(joint.secondary, 0)
+    np.testing.assert_allclose(sep.primary, [[0.9] * 3], rtol=1e-6)
+    np.testing.assert_allclose(sep.secondary, [[0.8] * 3], rtol=1e-6)
+    np.testing.assert_allclose(sep.color, 1.0)
+
+
+def test_emission_and_global_ambient():
+    mat = Material(ambient=(0.5, 0.25, 1.0), diffuse=(0, 0, 0), emission=(0.1, 0.2, 0.3))
+    r = lit_points([[0, 0, -1]], [[0, 0, 1]], mat, lights=[], model=LightModel(ambient=(0.2, 0.4, 0.1)))
+    np.testing.assert_allclose(r.color, [[0.1 + 0.1, 0.2 + 0.1, 0.3 + 0.1]], rtol=1e-6)
+
+
+def test_no_nan_or_inf_from_degenerate_inputs():
+    lights = [Light(position=(0, 0, -1, 1), attenuation=(0.0, 0.0, 1.0)),  # on the surface, 1/0
+              Light(position=(0, 0, -1, 1), attenuation=(0.0, 0.0, 0.0)),  # all-zero denominator
+              Light(position=(0, 0, -1, 1), spot_cutoff=45.0, spot_exponent=3.0),
+              Light(position=(0, 0, -1, 0)),  # h = normalize(L + v) = 0 for the infinite viewer
+              Light(position=(0, 0, 0, 1))]  # at the eye: local viewer normalize(−V) finite below
+    mat = Material(specular=(1, 1, 1), shininess=0.0)
+    p = [[0, 0, -1], [0, 0, -1], [0, 0, 0], [1, 0, -1]]
+    n = [[0, 0, 0], [0, 0, 1], [0, 0, 1], [np.nan, 0, 0]][:3] + [[0, 1e-30, 0]]
+    for model in (LightModel(), LightModel(local_viewer=True, two_side=True, specular="phong")):
+        r = lit_points(p, n, mat, lights=lights, model=model, facing_back=np.array([0, 1, 0, 1], bool))
+        for a in (r.primary, r.secondary, r.emission, r.ambient, r.diffuse, r.specular):
+            assert np.isfinite(a).all()
+        assert (r.primary >= 0).all() and (r.primary <= 1).all()
+
+
+# -- rendering: visibility and the three shadings ---------------------------------------------
+
+SPHERE_LAMBERT = """
+[light_model]
+ambient = [0.0, 0.0, 0.0]
+[[lights]]
+position = [1.0, 1.0, 2.0, 0.0]
+[materials.m]
+ambient = [0.0, 0.0, 0.0]
+diffuse = [0.8, 0.8, 0.8]
+[[objects]]
+shape = "sphere"
+material = "m"
+tessellation = 96
+"""
+
+
+def analytic_sphere(sc, centre=(0, 0, 0), radius=1.0):
+    """Per pixel: hit mask, eye-space point and normal of the exact sphere."""
+    from phong.raster import camera_rays
+
+    o, d, d_eye = camera_rays(sc.camera)
+    V = sc.camera.eye_from_world()
+    c = V[:3, :3] @ np.asarray(centre, float) + V[:3, 3]
+    dd = d_eye.astype(float)
+    a, b, cc = (dd * dd).sum(1), -2 * dd @ c, c @ c - radius ** 2
+    disc = b * b - 4 * a * cc
+    t = (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a)
+    p = dd * t[:, None]
+    return disc > 0, p, (p - c) / radius, t
+
+
+def test_lambert_cosine_law_on_a_sphere():
+    sc = scene(SPHERE_LAMBERT)
+    f = phong.render(sc, shading="phong")
+    hit, p, n, t = analytic_sphere(sc)
+    L = unit(sc.camera.eye_from_world()[:3, :3] @ np.array([1.0, 1.0, 2.0]))
+    expect = 0.8 * np.maximum(n @ L, 0)
+    diffuse = f.layers["diffuse"][..., 0].ravel()
+    covered = f.alpha.ravel() > 0
+    inner = hit & covered & (np.abs(n[:, 2]) > 0.3)  # away from the silhouette
+    assert inner.sum() > 1000
+    assert np.abs(diffuse[inner] - expect[inner]).max() < 0.01
+    assert np.isclose(f.layers["depth"].ravel()[inner], t[inner], atol=0.02).all()  # depth = −z (chords)
+    assert (hit == covered).mean() > 0.98
+
+
+def test_layers_add_up_to_the_colour():
+    sc = scene(SPHERE_LAMBERT.replace('diffuse = [0.8, 0.8, 0.8]', 'diffuse = [0.5, 0.4, 0.3]\n'
+                                      'specular = [0.3, 0.3, 0.3]\nshininess = 10.0\nemission = [0.05, 0.0, 0.1]')
+               .replace("ambient = [0.0, 0.0, 0.0]\n[[lights]]", "ambient = [0.2, 0.2, 0.2]\n[[lights]]"))
+    for shading in ("flat", "smooth", "phong"):
+        f = phong.render(sc, shading=shading)
+        total = sum(f.layers[k] for k in ("emission", "ambient", "diffuse", "specular"))
+        assert total.max() < 1.0  # nothing saturates, so the clamp does nothing
+        m = f.alpha > 0
+        np.testing.assert_allclose(f.rgb[m], total[m], atol=1e-5)
+        assert np.all(f.rgb[~m] == 0) and np.all(f.layers["object"][~m] == -1)
+        assert np.all(f.layers["object"][m] == 0)
+
+
+def test_clamping_per_vertex_versus_per_pixel():
+    """Over-exposed: per pixel the colour is clamp(sum of terms); Gouraud clamps at the
+    vertices first, so (min(·,1) being concave) it can only be darker, and is, visibly."""
+    sc = scene(SPHERE_LAMBERT.replace("[[lights]]", "[[lights]]\ndiffuse = [2.5, 2.5, 2.5]")
+               .replace("tessellation = 96", "tessellation = 8"))
+    per_pixel = phong.render(sc, shading="phong")
+    gouraud = phong.render(sc, shading="smooth")
+    for f in (per_pixel, gouraud):
+        assert f.rgb.max() <= 1.0
+    total = lambda f: sum(f.layers[k] for k in ("emission", "ambient", "diffuse", "specular"))  # noqa: E731
+    np.testing.assert_allclose(per_pixel.rgb, np.clip(total(per_pixel), 0, 1), atol=1e-5)
+    g_clamped = np.clip(total(gouraud), 0, 1)
+    assert (gouraud.rgb <= g_clamped + 1e-5).all()
+    assert (g_clamped - gouraud.rgb).max() > 0.1
+
+
+def test_flat_uses_the_last_vertex():
+    """One flat triangle and a close point light with quadratic fall-off: its three
+    vertices get very different light; GL_FLAT paints the last vertex's colour."""
+    verts = [[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]]
+    light_pos = np.array([0.0, 1.0, 0.5])
+    sc = scene(f"""
+[light_model]
+ambient = [0.0, 0.0, 0.0]
+[[lights]]
+position = [{light_pos[0]}, {light_pos[1]}, {light_pos[2]}, 1.0]
+attenuation = [0.0, 0.0, 1.0]
+[materials.m]
+ambient = [0.0, 0.0, 0.0]
+diffuse = [0.1, 0.1, 0.1]
+[[objects]]
+shape = "mesh"
+material = "m"
+vertices = {verts}
+faces = [[0, 1, 2]]
+""")
+    f = phong.render(sc, shading="flat")
+    m = f.alpha > 0
+    vals = f.rgb[m][:, 0]
+    assert np.ptp(vals) < 1e-6  # one colour per triangle
+
+    def at(v):
+        to_l = light_pos - np.asarray(v)
+        d = np.linalg.norm(to_l)
+        return min(0.1 * (to_l[2] / d) / (d * d), 1.0)
+
+    assert vals[0] == pytest.approx(at(verts[2]), rel=1e-4)
+    assert abs(at(verts[0]) - at(verts[2])) > 0.05
+
+
+def test_smooth_interpolates_vertex_colours_linearly_along_the_ray():
+    """The triangle above, smoothly shaded: every pixel colour lies between the
+    vertex colours and the flat colour is reached only at the last vertex."""
+    verts = [[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]]
+    sc = scene(f"""
+[light_model]
+ambient = [0.0, 0.0, 0.0]
+[[lights]]
+position = [0.0, 1.0, 0.5, 1.0]
+attenuation = [0.0, 0.0, 1.0]
+[materials.m]
+ambient = [0.0, 0.0, 0.0]
+diffuse = [0.1, 0.1, 0.1]
+[[objects]]
+shape = "mesh"
+material = "m"
+vertices = {verts}
+faces = [[0, 1, 2]]
+""")
+    f = phong.render(sc, shading="smooth")
+    vals = f.rgb[f.alpha > 0][:, 0]
+    assert np.ptp(vals) > 0.1 and vals.max() <= 0.1 * 0.5 / 0.25 ** 1.5 / 1.0 + 1e-6
+
+
+def test_per_object_shading_override():
+    text = SPHERE_LAMBERT.replace('material = "m"', 'material = "m"\nshading = "flat"')
+    sc = scene(text.replace("tessellation = 96", "tessellation = 8"))
+    a = phong.render(sc, shading="phong")
+    b = phong.render(sc, shading="flat")
+    np.testing.assert_array_equal(a.rgb, b.rgb)  # the object keeps its own shading
+
+
+def test_two_sided_back_material_rendered():
+    """A plane seen from below: with two-sided lighting the back material, lit through −n."""
+    text = """
+[light_model]
+ambient = [0.0, 0.0, 0.0]
+two_side = {two}
+[[lights]]
+position = [0.0, -1.0, 0.0, 0.0]
+[materials.front]
+ambient = [0.0, 0.0, 0.0]
+diffuse = [1.0, 0.0, 0.0]
+back = "back"
+[materials.back]
+ambient = [0.0, 0.0, 0.0]
+diffuse = [0.0, 0.0, 0.5]
+[[objects]]
+shape = "plane"
+material = "front"
+"""
+    kw = dict(eye=[0.0, -3.0, 0.01], target=[0, 0, 0])
+    two = phong.render(scene(text.format(two="true"), **kw))
+    one = phong.render(scene(text.format(two="false"), **kw))
+    m = two.alpha > 0
+    assert m.sum() > 500
+    np.testing.assert_allclose(two.rgb[m], np.broadcast_to([0, 0, 0.5], (m.sum(), 3)), atol=1e-5)
+    np.testing.assert_allclose(one.rgb[m], 0.0, atol=1e-6)  # front material, its normal faces away
+
+
+def test_culling_and_clipping():
+    base = SPHERE_LAMBERT
+    out = phong.render(scene(base))
+    back = phong.render(scene(base + '[render]\ncull = "back"\n'))
+    np.testing.assert_array_equal(out.rgb, back.rgb)  # a closed sphere from outside: only front faces show
+    front = phong.render(scene(base + '[render]\ncull = "front"\n'))
+    assert (front.alpha == out.alpha).mean() > 0.99
+    assert front.layers["depth"][32, 32] - out.layers["depth"][32, 32] == pytest.approx(2.0, abs=0.01)  # far side
+    inside = phong.render(scene(base + '[render]\ncull = "back"\n', eye=[0, 0, 0.2], target=[0, 0, -1]))
+    assert inside.alpha.max() == 0  # inside the sphere all faces are back faces
+    far = phong.render(scene(base, far=2.5))
+    assert far.alpha.sum() == 0  # the whole sphere (z ≥ 3 from the eye) is beyond far
+    near = phong.render(scene(base, near=3.5))  # the near plane cuts the sphere: we see inside
+    d = near.layers["depth"][near.alpha > 0]
+    assert d.size > 0 and d.min() >= 3.5 - 1e-4
+
+
+def test_supersampling_coverage_and_camera_light():
+    sc = scene("""
+[[lights]]
+position = [0.0, 0.0, 0.0, 1.0]
+space = "camera"
+[[objects]]
+shape = "sphere"
+tessellation = 48
+""")
+    f1 = phong.render(sc)
+    f3 = phong.render(sc, supersampling=3)
+    a = f3.alpha
+    assert ((a > 0) & (a < 1)).sum() > 20  # fractional coverage along the silhouette
+    assert abs(a.sum() - f1.alpha.sum()) / f1.alpha.sum() < 0.02
+    # a headlight at the eye: brightest where the normal faces the camera (image centre)
+    d = f1.layers["diffuse"][..., 0]
+    j, i = np.unravel_index(np.argmax(d), d.shape)
+    assert abs(i - 31.5) <= 2 and abs(j - 31.5) <= 2
+    assert f3.metadata["renderer"] == "phong" and f3.metadata["supersampling"] == 3
+    for k in ("shading", "shadows", "time_s", "triangles"):
+        assert k in f3.metadata
+    assert f1.finite() and f3.finite()
+
+
+def test_light_on_the_surface_renders_finite():
+    sc = scene("""
+[[lights]]
+position = [1.0, 0.0, 0.0, 1.0]
+attenuation = [0.0, 0.0, 1.0]
+[[lights]]
+position = [1.0, 0.0, 0.0, 1.0]
+attenuation = [0.0, 1.0, 0.0]
+spot_cutoff = 30.0
+spot_direction = [-1.0, 0.0, 0.0]
+[materials.m]
+specular = [1.0, 1.0, 1.0]
+[[objects]]
+shape = "sphere"
+material = "m"
+tessellation = 16
+""")
+    for shading in ("flat", "smooth", "phong"):
+        f = phong.render(sc, shading=shading)
+        assert f.finite() and f.rgb.max() <= 1.0
+
+
+def test_options_are_checked():
+    sc = scene(SPHERE_LAMBERT)
+    for kw in (dict(shading="gouraud"), dict(shadows="yes"), dict(supersampling=0)):
+        with pytest.raises(ValueError, match="allowed"):
+            phong.render(sc, **kw)
+
+
+# -- transparency -------------------------------------------------------------------------------
+
+SHEETS = """
+[light_model]
+ambient = [1.0, 1.0, 1.0]
+[materials.red]
+ambient = [1.0, 0.0, 0.0]
+diffuse = [0.0, 0.0, 0.0]
+alpha = 0.5
+[materials.blue]
+ambient = [0.0, 0.0, 1.0]
+diffuse = [0.0, 0.0, 0.0]
+alpha = 0.25
+[materials.wall]
+ambient = [0.0, 1.0, 0.0]
+diffuse = [0.0, 0.0, 0.0]
+"""
+
+
+def sheet(material, z, size=1.0):
+    return f"""
+[[objects]]
+shape = "plane"
+material = "{material}"
+rotate = [[90.0, 1.0, 0.0, 0.0]]
+translate = [0.0, 0.0, {z}]
+scale = {size}
+"""
+
+
+def test_transparency_blends_in_scene_order_not_depth_order():
+    wall = sheet("wall", -1.0, 3.0)
+    red_near, blue_far = sheet("red", 0.5), sheet("blue", 0.0)
+    a = phong.render(scene(SHEETS + wall + red_near + blue_far, background=[0.0, 0.0, 0.0]))
+    b = phong.render(scene(SHEETS + wall + blue_far + red_near, background=[0.0, 0.0, 0.0]))
+    g = np.array([0.0, 1.0, 0.0])
+    red, blue = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    over = lambda c, a_, dst: a_ * c + (1 - a_) * dst  # noqa: E731
+    c = a.rgb[32, 32]
+    np.testing.assert_allclose(c, over(blue, 0.25, over(red, 0.5, g)), atol=1e-5)  # red drawn first
+    np.testing.assert_allclose(b.rgb[32, 32], over(red, 0.5, over(blue, 0.25, g)), atol=1e-5)
+    assert np.abs(a.rgb[32, 32] - b.rgb[32, 32]).max() > 0.1  # order matters, as in OpenGL
+    assert a.layers["object"][32, 32] == 0  # the opaque wall is in the depth buffer
+    # behind an opaque object a transparent one is hidden (depth test against opaque depth)
+    hidden = phong.render(scene(SHEETS + sheet("wall", 1.0, 3.0) + sheet("red", 0.0), background=[0, 0, 0]))
+    np.testing.assert_allclose(hidden.rgb[32, 32], g, atol=1e-6)
+
+
+def test_transparent_over_background():
+    f = phong.render(scene(SHEETS + sheet("red", 0.0), background=[0.0, 0.0, 1.0]))
+    np.testing.assert_allclose(f.rgb[32, 32], [0.5, 0.0, 0.5], atol=1e-5)
+    assert f.alpha[32, 32] == 1.0 and f.alpha[0, 0] == 0.0
+    np.testing.assert_allclose(f.rgb[0, 0], [0, 0, 1])
+
+
+# -- shadow maps -----------------------------------------------------------------------------------
+
+SHADOW = """
+[light_model]
+ambient = [0.2, 0.2, 0.2]
+[[lights]]
+position = [{lx}, 1.2, 0.5, 0.0]
+[materials.floor]
+ambient = [1.0, 1.0, 1.0]
+diffuse = [1.0, 1.0, 1.0]
+emission = [0.05, 0.05, 0.05]
+[[objects]]
+shape = "plane"
+material = "floor"
+scale = 3.0
+tessellation = 4
+[[objects]]
+shape = "cube"
+scale = {box_scale}
+translate = {box_at}
+[render]
+shading = "phong"
+shadows = "map"
+shadow_map_size = {size}
+shadow_bias = {bias}
+shadow_slope_bias = {slope}
+shadow_pcf = {pcf}
+"""
+
+
+CUBE = ([0.5, 0.5, 0.5], [0.0, 0.5, 0.0])  # half size, centre: a unit cube standing on the floor
+SLAB = ([0.6, 0.03, 0.6], [0.0, 0.15, 0.0])  # a thin plate hovering just above it
+
+
+def shadow_scene(lx=1.0, size=512, bias=0.0005, slope=1.0, pcf=1, res=96, box=CUBE):
+    text = SHADOW.format(lx=lx, size=size, bias=bias, slope=slope, pcf=pcf, box_scale=box[0], box_at=box[1])
+    return scene(text, res=(res, res), eye=[0.0, 5.0, 4.0], target=[0.0, 0.0, 0.0])
+
+
+def floor_truth(sc, f, box=CUBE):
+    """Per pixel of the floor: is it in the cube's shadow (exact, by a slab test
+    towards the directional light)?"""
+    V = sc.camera.eye_from_world()
+    Vinv = np.linalg.inv(V)
+    from phong.raster import camera_rays
+
+    o, d, d_eye = camera_rays(sc.camera)
+    floor = (f.layers["object"].ravel() == 0)
+    t = f.layers["depth"].ravel()
+    p = d_eye * t[:, None]
+    p_w = p @ Vinv[:3, :3].T + Vinv[:3, 3]
+    L = unit(np.array([sc.lights[0].position[:3]]))[0]
+    half, centre = (np.asarray(v, float) for v in box)
+    lo, hi = centre - half, centre + half
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1, t2 = (lo - p_w) / L, (hi - p_w) / L
+    tmin = np.nanmax(np.minimum(t1, t2), axis=1)
+    tmax = np.nanmin(np.maximum(t1, t2), axis=1)
+    shadowed = (tmax >= np.maximum(tmin, 0)) & (tmax > 1e-6)
+    return floor, shadowed
+
+
+def in_shadow(f):
+    return (f.layers["diffuse"][..., 0] < 1e-6).ravel()
+
+
+def test_shadow_matches_the_exact_shadow_and_keeps_ambient():
+    sc = shadow_scene()
+    f = phong.render(sc)
+    floor, truth = floor_truth(sc, f)
+    sh = in_shadow(f)
+    assert truth[floor].mean() > 0.03
+    assert (sh[floor] != truth[floor]).mean() < 0.01
+    # shadowed floor keeps emission and ambient: 0.05 + 0.2·1
+    rgb = f.rgb.reshape(-1, 3)
+    np.testing.assert_allclose(rgb[floor & sh & truth], 0.25, atol=1e-5)
+    none = phong.render(sc, shadows="none")
+    assert (in_shadow(none)[floor] & truth[floor]).sum() == 0
+
+
+def test_shadow_acne_without_bias():
+    lit_floor = lambda f, floor, truth: floor & ~truth  # noqa: E731
+    sc = shadow_scene(bias=0.0, slope=0.0)
+    f = phong.render(sc)
+    floor, truth = floor_truth(sc, f)
+    acne = in_shadow(f)[lit_floor(f, floor, truth)].mean()
+    ok = phong.render(shadow_scene())
+    clean = in_shadow(ok)[lit_floor(ok, floor, truth)].mean()
+    assert acne > 0.1 and clean < 0.01
+
+
+def test_peter_panning_with_large_bias():
+    """A thin plate just above the floor: a bias larger than the gap (in light
+    depth) lets the floor behind it pass the test, the shadow detaches and the plate
+    seems to float. A small bias keeps the shadow."""
+    sc = shadow_scene(lx=3.0, bias=0.2, slope=0.0, box=SLAB)  # 0.2 of the depth range ≈ 1.5 units
+    f = phong.render(sc)
+    floor, truth = floor_truth(sc, f, SLAB)
+    assert truth[floor].sum() > 100
+    missed = (~in_shadow(f) & truth)[floor].sum() / truth[floor].sum()
+    ok = phong.render(shadow_scene(lx=3.0, box=SLAB))
+    missed_ok = (~in_shadow(ok) & truth)[floor].sum() / truth[floor].sum()
+    assert missed > 0.5 and missed_ok < 0.03
+
+
+def test_small_map_gives_jagged_edges_and_pcf_softens():
+    errs = {}
+    for size in (16, 1024):
+        sc = shadow_scene(size=size, bias=0.01)
+        f = phong.render(sc)
+        floor, truth = floor_truth(sc, f)
+        errs[size] = (in_shadow(f) != truth)[floor].mean()
+    assert errs[16] > 4 * errs[1024] and errs[16] > 0.01
+    f = phong.render(shadow_scene(size=64, pcf=3, bias=0.01))
+    d = f.layers["diffuse"][..., 0]
+    assert ((d > 0.05) & (d < 0.95 * d.max())).sum() > 10  # partial shadow at the edge
+
+
+@pytest.mark.parametrize("light", ["point", "spot"])
+def test_point_and_spot_light_shadows(light):
+    extra = 'spot_cutoff = 50.0\nspot_direction = [-0.3, -1.0, 0.0]' if light == "spot" else ""
+    text = SHADOW.format(lx=1.0, size=256, bias=0.001, slope=1.0, pcf=1, box_scale=CUBE[0], box_at=CUBE[1]).replace(
+        "position = [1.0, 1.2, 0.5, 0.0]", f"position = [1.2, 3.0, 0.3, 1.0]\n{extra}")
+    sc = scene(text, res=(80, 80), eye=[0.0, 5.0, 4.0], target=[0.0, 0.0, 0.0])
+    f = phong.render(sc)
+    assert f.finite()
+    # exact: floor points whose segment to the light passes through the cube
+    from phong.raster import camera_rays
+
+    _, _, d_eye = camera_rays(sc.camera)
+    Vinv = np.linalg.inv(sc.camera.eye_from_world())
+    p = (d_eye * f.layers["depth"].ravel()[:, None]) @ Vinv[:3, :3].T + Vinv[:3, 3]
+    L = np.array([1.2, 3.0, 0.3]) - p
+    lo, hi = np.array([-0.5, 0.0, -0.5]), np.array([0.5, 1.0, 0.5])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1, t2 = (lo - p) / L, (hi - p) / L
+    tmin, tmax = np.nanmax(np.minimum(t1, t2), 1), np.nanmin(np.maximum(t1, t2), 1)
+    truth = (tmax >= np.maximum(tmin, 0)) & (tmin < 1) & (tmax > 1e-6)
+    floor = f.layers["object"].ravel() == 0
+    lit_by_spot = f.layers["ambient"].ravel()[::3] >= 0  # all floor pixels
+    sh = in_shadow(f) & floor
+    if light == "spot":  # outside the cone nothing is lit anyway: compare inside it only
+        on = phong.render(sc, shadows="none").layers["diffuse"][..., 0].ravel() > 1e-6
+        floor = floor & on
+    assert truth[floor].sum() > 50
+    assert (sh[floor] != truth[floor]).mean() < 0.02
+    del lit_by_spot
