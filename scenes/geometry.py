@@ -230,13 +230,28 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return np.divide(v, n, out=np.zeros_like(v), where=n > 0)
 
 
+def corner_angles(p: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """(M, 3) interior angle of each face at each of its corners, in radians."""
+    a = np.empty(f.shape)
+    for k in range(3):
+        u, v = p[f[:, (k + 1) % 3]] - p[f[:, k]], p[f[:, (k + 2) % 3]] - p[f[:, k]]
+        a[:, k] = np.arctan2(np.linalg.norm(np.cross(u, v), axis=1), np.einsum("ij,ij->i", u, v))
+    return a
+
+
 def smooth_normals(p: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Area-weighted averages of the faces around each (merged) vertex."""
+    """Averages of the faces around each (merged) vertex, each weighted by its angle
+    at the vertex (Thürmer & Wüthrich 1998), so that how a quad was split into two
+    triangles does not tilt the normal: a cube's corner gets (±1, ±1, ±1)/√3."""
     p, f = _merge_points(p, f, tol=1e-9)
-    fn = face_normals(p, f)
+    fu, w = _unit(face_normals(p, f)), corner_angles(p, f)
     n = np.zeros_like(p)
     for k in range(3):
-        np.add.at(n, f[:, k], fn)
+        np.add.at(n, f[:, k], w[:, k, None] * fu)
+    # Where faces cancel (the two sides of a flat, zero-thickness part), one face's normal.
+    any_face = np.zeros_like(p)
+    any_face[f.ravel()] = np.repeat(fu, 3, axis=0)
+    n = np.where(np.linalg.norm(n, axis=1, keepdims=True) < 1e-9, any_face, n)
     return p, _unit(n), f
 
 
@@ -251,15 +266,16 @@ def crease_normals(p: np.ndarray, f: np.ndarray, angle_deg: float):
     duplicated where the normal changes, as the lecture describes for sharp edges).
 
     For each corner (face, vertex), the normal averages the faces around that vertex
-    whose normal is within `angle_deg` of the corner's face."""
+    whose normal is within `angle_deg` of the corner's face, weighted by their angles
+    at the vertex as in `smooth_normals`."""
     p, f = _merge_points(p, f, tol=1e-9)
-    fn = face_normals(p, f)
-    fu = _unit(fn)
+    fu = _unit(face_normals(p, f))
     cos_max = np.cos(np.radians(angle_deg))
     corner_vertex = f.ravel()
     corner_face = np.repeat(np.arange(len(f)), 3)
     order = np.argsort(corner_vertex, kind="stable")
     cv, cf = corner_vertex[order], corner_face[order]
+    ca = corner_angles(p, f).ravel()[order]
     starts = np.flatnonzero(np.r_[True, cv[1:] != cv[:-1]])
     counts = np.diff(np.r_[starts, len(cv)])
     out = np.zeros((len(cv), 3))
@@ -270,7 +286,8 @@ def crease_normals(p: np.ndarray, f: np.ndarray, angle_deg: float):
         faces_g = cf[idx]
         u = fu[faces_g]  # (G, v, 3)
         close = np.einsum("gik,gjk->gij", u, u) >= cos_max - 1e-12  # (G, v, v)
-        out[idx] = np.einsum("gij,gjk->gik", close.astype(float), fn[faces_g])
+        out[idx] = np.einsum("gij,gjk->gik", close.astype(float), fu[faces_g] * ca[idx][..., None])
+    out = np.where(np.linalg.norm(out, axis=1, keepdims=True) < 1e-9, fu[cf], out)  # faces cancel: its own
     normals_sorted = _unit(out)
     normals = np.empty_like(normals_sorted)
     normals[order] = normals_sorted
