@@ -1,0 +1,184 @@
+"""The command line, run as a user runs it: `.venv/bin/lightgap` in a subprocess.
+
+Bad input ends in one paragraph on stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import scenes
+
+ROOT = Path(__file__).resolve().parent.parent
+LIGHTGAP = ROOT / ".venv" / "bin" / "lightgap"
+if not LIGHTGAP.exists():  # installed elsewhere: the console script beside this interpreter
+    LIGHTGAP = Path(shutil.which("lightgap") or Path(sys.executable).parent / "lightgap")
+
+GOOD = """\
+description = "A grey sphere under one light."
+
+[camera]
+eye = [0.0, 0.0, 5.0]
+target = [0.0, 0.0, 0.0]
+
+[[lights]]
+position = [1.0, 1.0, 1.0, 0.0]
+
+[[objects]]
+shape = "sphere"
+tessellation = 8
+"""
+
+
+def lightgap(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([str(LIGHTGAP), *map(str, args)], capture_output=True, text=True, timeout=120,
+                          cwd=cwd, env=dict(os.environ, PYTHONWARNINGS="ignore"))
+
+
+def no_traceback(out: subprocess.CompletedProcess) -> None:
+    assert "Traceback" not in out.stderr and "Traceback" not in out.stdout, out.stderr
+
+
+def test_help():
+    out = lightgap("--help")
+    assert out.returncode == 0, out.stderr
+    for verb in ("render", "compare", "report", "check", "scenes", "validate", "export-mitsuba", "doctor"):
+        assert verb in out.stdout
+    assert out.stdout.startswith("usage: lightgap")
+
+
+def test_no_verb_is_a_usage_error():
+    out = lightgap()
+    assert out.returncode == 2 and "usage: lightgap" in out.stderr
+    no_traceback(out)
+
+
+def test_validate_a_good_file(tmp_path):
+    (tmp_path / "ok.toml").write_text(GOOD)
+    out = lightgap("validate", tmp_path / "ok.toml")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("ok") and "ok.toml" in out.stdout
+    assert "1 objects" in out.stdout and "96 triangles" in out.stdout and "1 lights" in out.stdout
+    assert out.stderr == ""
+
+
+@pytest.mark.parametrize("change, key", [
+    (("position = [1.0, 1.0, 1.0, 0.0]", "spot_cutoff = 120.0"), "lights[0].spot_cutoff"),
+    (("tessellation = 8", "difuse = [1, 0, 0]"), "objects[0].difuse"),
+    (('shape = "sphere"', 'shape = "mesh"\nfile = "gone.ply"'), "objects[0].file"),
+    (("eye = [0.0, 0.0, 5.0]", "eye = [0.0, 0.0, 0.0]"), "camera.target"),
+])
+def test_validate_a_bad_file(tmp_path, change, key):
+    (tmp_path / "bad.toml").write_text(GOOD.replace(*change))
+    out = lightgap("validate", tmp_path / "bad.toml")
+    assert out.returncode == 2
+    no_traceback(out)
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr  # one paragraph
+    assert str(tmp_path / "bad.toml") in lines[0] and f"{key}:" in lines[0]
+    assert "allowed:" in lines[0]
+    assert out.stdout == ""
+
+
+def test_validate_a_toml_syntax_error_names_the_line(tmp_path):
+    (tmp_path / "broken.toml").write_text(GOOD.replace("tessellation = 8", "tessellation = "))
+    out = lightgap("validate", tmp_path / "broken.toml")
+    assert out.returncode == 2
+    no_traceback(out)
+    assert f"{tmp_path / 'broken.toml'}:12:" in out.stderr  # tessellation's line
+
+
+def test_validate_a_file_that_is_not_a_mesh_says_so_quietly(tmp_path):
+    (tmp_path / "junk.ply").write_text("not a mesh at all\n")
+    (tmp_path / "bad.toml").write_text(GOOD.replace('shape = "sphere"', 'shape = "mesh"\nfile = "junk.ply"'))
+    out = lightgap("validate", tmp_path / "bad.toml")
+    assert out.returncode == 2
+    no_traceback(out)
+    assert len(out.stderr.strip().splitlines()) == 1, out.stderr  # VTK's own noise stays quiet
+    assert "objects[0].file" in out.stderr and "junk.ply" in out.stderr
+
+
+def test_validate_a_geometry_error_found_only_by_building(tmp_path):
+    flat = 'shape = "mesh"\nvertices = [[0, 0, 0], [1, 0, 0], [2, 0, 0]]\nfaces = [[0, 1, 2]]'
+    (tmp_path / "flat.toml").write_text(GOOD.replace('shape = "sphere"', flat).replace("tessellation = 8", ""))
+    out = lightgap("validate", tmp_path / "flat.toml")
+    assert out.returncode == 2
+    no_traceback(out)
+    assert "objects[0]" in out.stderr and "no triangles" in out.stderr
+
+
+def test_validate_many_files_reports_each(tmp_path):
+    (tmp_path / "a.toml").write_text(GOOD)
+    (tmp_path / "b.toml").write_text(GOOD.replace("tessellation = 8", "tessellation = 0"))
+    (tmp_path / "c.toml").write_text(GOOD)
+    out = lightgap("validate", tmp_path / "a.toml", tmp_path / "b.toml", tmp_path / "c.toml")
+    assert out.returncode == 2
+    no_traceback(out)
+    assert out.stdout.count("ok") == 2 and "a.toml" in out.stdout and "c.toml" in out.stdout
+    assert "b.toml" in out.stderr and "objects[0].tessellation" in out.stderr
+
+
+def test_validate_a_missing_file(tmp_path):
+    out = lightgap("validate", tmp_path / "nowhere.toml")
+    assert out.returncode == 2
+    no_traceback(out)
+    assert "nowhere.toml" in out.stderr and "not found" in out.stderr
+
+
+def test_scenes_lists_the_built_in_suite():
+    """One line per file of scenes.builtin_scenes(): its name and description."""
+    paths = scenes.builtin_scenes()
+    out = lightgap("scenes")
+    no_traceback(out)
+    if not paths:  # the suite is not written yet: the command says so
+        assert out.returncode == 1 and "no built-in scenes" in out.stderr
+        return
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.strip().splitlines()
+    assert len(lines) == len(paths)
+    for line, path in zip(lines, paths):
+        s = scenes.load(path)
+        assert line.split()[0] == s.name
+        assert " ".join(s.description.split()) in line or "(no description)" in line
+
+
+def test_scenes_listing_format(tmp_path, monkeypatch, capsys):
+    """cmd_scenes on a suite of our own (in tmp_path, not scenes/suite)."""
+    from reports import cli
+
+    (tmp_path / "a-sphere.toml").write_text(GOOD)
+    (tmp_path / "b-bare.toml").write_text(GOOD.replace('description = "A grey sphere under one light."', ""))
+    (tmp_path / "c-long.toml").write_text(GOOD.replace('"A grey sphere under one light."',
+                                                       '"""Two\nlines."""'))
+    monkeypatch.setattr(scenes, "builtin_scenes", lambda: sorted(tmp_path.glob("*.toml")))
+    assert cli.main(["scenes"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines == ["a-sphere  A grey sphere under one light.", "b-bare    (no description)",
+                     "c-long    Two lines."]
+
+
+def test_a_built_in_scene_by_name(tmp_path, monkeypatch, capsys):
+    from reports import cli
+
+    (tmp_path / "mine.toml").write_text(GOOD)
+    monkeypatch.setattr(scenes, "builtin_scenes", lambda: [tmp_path / "mine.toml"])
+    monkeypatch.chdir(tmp_path.parent)
+    assert cli.main(["validate", "mine"]) == 0
+    assert "ok     mine" in capsys.readouterr().out
+
+
+def test_doctor():
+    out = lightgap("doctor")
+    assert out.returncode == 0, out.stderr
+    no_traceback(out)
+    keys = {line.split("  ")[0].strip(): line for line in out.stdout.splitlines() if line.strip()}
+    assert "variant" in keys and "libLLVM" in keys
+    variant = keys["variant"].split()[-1]
+    assert variant in ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb")
+    assert "python" in keys and "mitsuba" in keys and "OpenGL (EGL)" in keys
