@@ -4,9 +4,12 @@
 ``direct`` and ``indirect`` (they add up to the colour) and ``variance`` (per pixel
 and channel, the variance of the final estimate), and metadata.
 
-Passes. The image is the mean of K ≥ 4 independent passes (seeds seed·1024 + k);
-the spread of the pass means gives the variance of the estimate, which a stratified
-sampler's own second moments would overstate. With `target_error` the passes go
+Passes. The image is the mean of K ≥ 4 independent passes (seeds seed·1024 + k).
+Two variances: the ``variance`` layer is per pixel, from the samples' second
+moments, (E[L²] − E[L]²)/(N − 1): N − 1 degrees of freedom, so a per-pixel Z-test
+can trust it, and an upper bound under the stratified sampler. The image's error
+comes from the spread of the pass means, which is exact under stratification and
+well determined once averaged over the image. With `target_error` the passes go
 on until the relative standard error of the mean,
 
     ε = sqrt(mean_px Var[L̂]) / mean_px L̂     (over covered pixels and channels),
@@ -75,7 +78,7 @@ class SplitPathIntegrator(mi.SamplingIntegrator):
         self.masks = bool(props.get("masks")) if "masks" in props else False
 
     def aov_names(self):
-        return ["direct.R", "direct.G", "direct.B"]
+        return ["direct.R", "direct.G", "direct.B", "m2.R", "m2.G", "m2.B"]
 
     @dr.syntax
     def transmittance(self, scene, si, ds, active):
@@ -161,7 +164,8 @@ class SplitPathIntegrator(mi.SamplingIntegrator):
             si = scene.ray_intersect(ray, mi.RayFlags.All, False, active_next)
             active = active_next
 
-        return L, valid, [L_direct.x, L_direct.y, L_direct.z]
+        # the second moment L² per channel: the per-sample variance of each pixel
+        return L, valid, [L_direct.x, L_direct.y, L_direct.z, L.x * L.x, L.y * L.y, L.z * L.z]
 
     def to_string(self):
         return f"SplitPathIntegrator[max_depth={self.max_depth_requested}, rr_depth={self.rr_depth}, masks={self.masks}]"
@@ -222,18 +226,26 @@ class _Accumulator:
 
     def __init__(self):
         self.n, self.k = 0, 0
-        self.sum = self.sum2 = self.direct = self.alpha = None
+        self.sum = self.sum2 = self.direct = self.alpha = self.moment2 = None
 
-    def add(self, n: int, rgb: np.ndarray, alpha: np.ndarray, direct: np.ndarray):
+    def add(self, n: int, rgb: np.ndarray, alpha: np.ndarray, direct: np.ndarray, moment2: np.ndarray):
         if self.sum is None:
             self.sum, self.sum2 = np.zeros_like(rgb, np.float64), np.zeros_like(rgb, np.float64)
             self.direct, self.alpha = np.zeros_like(direct, np.float64), np.zeros_like(alpha, np.float64)
+            self.moment2 = np.zeros_like(moment2, np.float64)
         self.n += n
         self.k += 1
         self.sum += n * rgb
         self.sum2 += n * rgb.astype(np.float64) ** 2
         self.direct += n * direct
         self.alpha += n * alpha
+        self.moment2 += n * moment2
+
+    def sample_variance_of_mean(self):
+        """(E[L²] − E[L]²)/N from the samples' second moments: N − 1 degrees of freedom
+        per pixel, and an upper bound for a stratified sampler's Var[x̄]."""
+        m = self.sum / self.n
+        return np.maximum(self.moment2 / self.n - m * m, 0.0) / max(self.n - 1, 1)
 
     def mean(self):
         return self.sum / self.n
@@ -325,9 +337,10 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
             pass_s = time.perf_counter() - tp
             if acc.k > 0 or per_sample_s == 0.0:  # the first pass also compiles
                 per_sample_s = pass_s / n
-            rgb, alpha, direct = arr[..., :3], arr[..., 3], arr[..., 4:7]
-            over = (1.0 - np.clip(alpha, 0.0, 1.0))[..., None] * bg  # the background lights nothing
-            acc.add(n, rgb + over, alpha, direct + over)
+            rgb, alpha, direct, m2 = arr[..., :3], arr[..., 3], arr[..., 4:7], arr[..., 7:10]
+            miss = (1.0 - np.clip(alpha, 0.0, 1.0))[..., None]
+            over = miss * bg  # the background lights nothing; misses see it
+            acc.add(n, rgb + over, alpha, direct + over, m2 + miss * bg * bg)
             if bar is None and progress and per_sample_s * (spp - acc.n) > PROGRESS_AFTER_S:
                 from tqdm import tqdm
 
@@ -339,11 +352,11 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
             bar.close()
 
     mean = acc.mean()
-    var = acc.variance_of_mean()
+    var = acc.sample_variance_of_mean()
     alpha = acc.alpha / acc.n
     direct = acc.direct / acc.n
     indirect = mean - direct
-    error = relative_error(mean, var, alpha > 0)
+    error = relative_error(mean, acc.variance_of_mean(), alpha > 0)
     elapsed = time.perf_counter() - t0
     mode = "direct" if tr.max_depth in (1, 2) else "full"
     frame = Frame(
