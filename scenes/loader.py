@@ -194,6 +194,14 @@ def rotations(ctx, key, v):
     return tuple(steps)
 
 
+def max_depth(ctx, key, v):
+    allowed = "-1 (unbounded) or a depth in [1, 1024]"
+    d = integer(-1, 1024, allowed)(ctx, key, v)
+    if d == 0:  # Mitsuba's 0 renders nothing; the reference's integrator refuses it
+        raise ctx.error(key, "0 is out of range", allowed)
+    return d
+
+
 def normals(ctx, key, v):
     allowed = '"smooth", "faceted", or a crease angle in degrees in [0, 180]'
     if isinstance(v, str):
@@ -248,7 +256,7 @@ SCHEMAS: dict[str, dict[str, Checker]] = {
     },
     "reference": {
         "spp": integer(1, 1 << 20),
-        "max_depth": integer(-1, 1024, "-1 (unbounded) or a depth ≥ 1"),
+        "max_depth": max_depth,
         "bsdf": choice(BSDFS),
         "seed": integer(0, 2**31 - 1),
         "target_error": number(0.0, 1.0, "a relative error in (0, 1]", lo_open=True),
