@@ -49,6 +49,7 @@ class SceneState:
     eye_from_world: np.ndarray
     p_eye: np.ndarray  # (V, 3) float32
     n_eye: np.ndarray  # (V, 3) float32
+    pn_eye: np.ndarray  # (V, 6) float32: both, side by side
     facing_back: np.ndarray  # (M,) bool: clockwise in window coordinates
     vertex_object: np.ndarray  # (V,) int
     table: MaterialTable
@@ -114,6 +115,7 @@ def scene_state(scene: Scene) -> SceneState:
     counts = [len(m.positions) for m in g.meshes]
     st = SceneState(
         scene=scene, geom=g, eye_from_world=V, p_eye=p_eye, n_eye=n_eye,
+        pn_eye=np.ascontiguousarray(np.hstack([p_eye, n_eye])),
         facing_back=~raster.front_facing(g.positions, g.faces, scene.camera.eye),
         vertex_object=np.repeat(np.arange(len(counts)), counts),
         table=table,
@@ -151,8 +153,16 @@ class Shaded:
 
 def _interp(a: np.ndarray, idx: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Σ_c b_c·a[idx_c]: barycentric interpolation (perspective-correct, since the
-    barycentrics are those along the ray)."""
-    return a[idx[:, 0]] * b[:, 0:1] + a[idx[:, 1]] * b[:, 1:2] + a[idx[:, 2]] * b[:, 2:3]
+    barycentrics are those along the ray). In place: np.take, no temporaries."""
+    out = np.take(a, idx[:, 0], axis=0)
+    out *= b[:, 0:1]
+    tmp = np.take(a, idx[:, 1], axis=0)
+    tmp *= b[:, 1:2]
+    out += tmp
+    np.take(a, idx[:, 2], axis=0, out=tmp)
+    tmp *= b[:, 2:3]
+    out += tmp
+    return out
 
 
 def _compact(ids: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -168,20 +178,27 @@ def _compact(ids: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
 def _finish(st: SceneState, lit: Lit, gather, shadow: list | None) -> Shaded:
     """Fragments from lighting done at vertices or faces (`gather` maps those
     results to fragments): interpolate the clamped colours, or with shadows
-    recombine the per-light passes under the fragment's shadow test."""
-    e, a = gather(lit.emission), gather(lit.ambient)
+    recombine the per-light passes under the fragment's shadow test. Every
+    attribute goes through one gather (stacked side by side)."""
+    alpha = lit.alpha
     if shadow is None:
-        color = clamp01(gather(lit.primary) + gather(lit.secondary))
-        return Shaded(color, gather(lit.alpha[:, None])[:, 0], e, a, gather(lit.diffuse), gather(lit.specular))
-    color = gather(clamp01(lit.emission + lit.ambient))
+        g = gather(np.concatenate([lit.primary + lit.secondary, lit.emission, lit.ambient,
+                                   lit.diffuse, lit.specular, alpha[:, None]], axis=1))
+        return Shaded(clamp01(g[:, 0:3]), g[:, 15], g[:, 3:6], g[:, 6:9], g[:, 9:12], g[:, 12:15])
+    cols = [clamp01(lit.emission + lit.ambient), lit.emission, lit.ambient, alpha[:, None]]
+    for d_i, s_i in lit.per_light:
+        cols += [clamp01(d_i + s_i), d_i, s_i]
+    g = gather(np.concatenate(cols, axis=1))
+    color, e, a = g[:, 0:3].copy(), g[:, 3:6], g[:, 6:9]
     d = np.zeros_like(e)
     s = np.zeros_like(e)
-    for (d_i, s_i), sh in zip(lit.per_light, shadow):
+    for i, sh in enumerate(shadow):
         w = sh[:, None]
-        color += w * gather(clamp01(d_i + s_i))
-        d += w * gather(d_i)
-        s += w * gather(s_i)
-    return Shaded(clamp01(color), gather(lit.alpha[:, None])[:, 0], e, a, d, s)
+        k = 10 + 9 * i
+        color += w * g[:, k:k + 3]
+        d += w * g[:, k + 3:k + 6]
+        s += w * g[:, k + 6:k + 9]
+    return Shaded(clamp01(color), g[:, 9], e, a, d, s)
 
 
 def stage_flat(st, face, bary, shadow, model) -> Shaded:
@@ -215,7 +232,8 @@ def stage_phong(st, face, bary, shadow, model) -> Shaded:
     """Per-pixel: interpolate eye-space position and normal, light every fragment."""
     idx = st.geom.faces[face]
     obj = st.geom.face_object[face]
-    lit = light(_interp(st.p_eye, idx, bary), _interp(st.n_eye, idx, bary), st.table,
+    pn = _interp(st.pn_eye, idx, bary)  # position and normal in one gather
+    lit = light(pn[:, :3], pn[:, 3:], st.table,
                 st.front_row[obj], st.back_row[obj], st.facing_back[face], st.lights, model, shadow=shadow)
     return Shaded(lit.color, lit.alpha, lit.emission, lit.ambient, lit.diffuse, lit.specular)
 
@@ -239,13 +257,20 @@ def shade(st: SceneState, face: np.ndarray, bary: np.ndarray, mode_of_object: np
         for i in range(len(st.lights)):
             sm = st.shadow_map(i)
             shadow_all.append(np.ones(len(face), F32) if sm is None else sm.lit(p_world, pcf))
+    modes = mode_of_object[obj]
+    if (modes == modes[0]).all():  # one shading for every fragment: no scatter
+        return STAGES[SHADINGS[modes[0]]](st, face, bary, shadow_all, model)
     for code, name in enumerate(SHADINGS):
-        sel = np.flatnonzero(mode_of_object[obj] == code)
+        sel = np.flatnonzero(modes == code)
         if len(sel) == 0:
             continue
         sh = None if shadow_all is None else [s[sel] for s in shadow_all]
         out.put(sel, STAGES[name](st, face[sel], bary[sel], sh, model))
     return out
+
+
+def _finite(x: np.ndarray) -> np.ndarray:
+    return x if np.isfinite(x).all() else np.nan_to_num(x, nan=0.0, posinf=0.0, neginf=0.0)
 
 
 # -- the frame -----------------------------------------------------------------------------
@@ -359,9 +384,10 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
         out_layers["object"] = np.take_along_axis(blocks(obj_index)[..., 0], nearest[..., None], 2)[..., 0]
         out_layers["object"] = np.where(ncov[..., 0] > 0, out_layers["object"], -1.0)
 
-    rgba = np.nan_to_num(rgba, nan=0.0, posinf=0.0, neginf=0.0)
+    # Last line of defence (the lighting guards its inputs): nothing non-finite leaves.
+    rgba = _finite(rgba)
     for k, v in out_layers.items():
-        out_layers[k] = np.nan_to_num(v.astype(F32), nan=0.0, posinf=0.0, neginf=0.0)
+        out_layers[k] = _finite(v.astype(F32, copy=False))
     meta = {"renderer": "phong", "shading": r.shading, "shadows": r.shadows, "supersampling": n,
             "cull": r.cull, "resolution": [W, H], "triangles": int(st.geom.triangle_count),
             "lights": len(st.lights), "time_s": time.perf_counter() - t_start}
