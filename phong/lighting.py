@@ -61,7 +61,8 @@ class EyeLight:
 
     @property
     def spot(self) -> bool:
-        return self.spot_cutoff != 180.0 and not self.directional
+        """A spot factor applies (OpenGL applies it to directional lights too)."""
+        return self.spot_cutoff != 180.0
 
     @classmethod
     def of(cls, light: Light, eye_from_world: np.ndarray) -> "EyeLight":
@@ -178,24 +179,24 @@ def light(p_eye: np.ndarray, n_eye: np.ndarray, table: MaterialTable, front: np.
 
     for i, li in enumerate(lights):
         P = li.position
+        att_spot = None
         if li.directional:
             L = np.broadcast_to(normalize(P[None, :3].astype(DTYPE)), (N, 3))
-            att_spot = None
         else:
             to_light = (P[:3] / P[3]).astype(DTYPE) - V
             d = np.sqrt(dot(to_light, to_light))
             L = to_light * np.divide(1.0, d, out=np.zeros_like(d), where=d > 0)[:, None]
-            # -- attenuation --------------------------------------------------------
+            # -- attenuation (positional lights only) -----------------------------------
             kc, kl, kq = li.attenuation
-            att_spot = None
             if (kc, kl, kq) != (1.0, 0.0, 0.0):
                 att_spot = 1.0 / np.maximum(kc + kl * d + kq * d * d, ATT_DENOMINATOR_MIN)
-            # -- spot -------------------------------------------------------------------
-            if li.spot:
-                s = np.maximum(-dot(L, li.spot_direction), 0.0)
-                cone = np.where(s >= np.cos(np.radians(li.spot_cutoff)),
-                                np.power(s, li.spot_exponent, dtype=DTYPE), 0.0).astype(DTYPE)
-                att_spot = cone if att_spot is None else att_spot * cone
+        # -- spot: §2.14.1 applies it whenever the cutoff is not 180, directional
+        #    lights included (Mesa does too; their L is the same everywhere) ------------
+        if li.spot_cutoff != 180.0:
+            s = np.maximum(-dot(L, li.spot_direction), 0.0)
+            cone = np.where(s >= np.cos(np.radians(li.spot_cutoff)),
+                            np.power(s, li.spot_exponent, dtype=DTYPE), 0.0).astype(DTYPE)
+            att_spot = cone if att_spot is None else att_spot * cone
 
         # -- per-light ambient (scaled by attenuation and spot, not by shadow) ------------
         a_i = a_m * li.ambient

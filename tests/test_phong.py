@@ -89,6 +89,16 @@ def test_spot_cutoff_and_exponent():
     assert r.ambient[3, 0] > 0.3 and r.ambient[4, 0] == 0.0  # a hard edge at the cutoff
 
 
+def test_spot_factor_applies_to_directional_lights_too():
+    """§2.14.1: spot_i depends only on the cutoff; for w = 0, L is the same everywhere."""
+    inside = Light(position=(0, 0, 1, 0), spot_direction=(0, 0, -1), spot_cutoff=30.0, spot_exponent=2.0)
+    outside = Light(position=(0, 0, 1, 0), spot_direction=(1, 0, 0), spot_cutoff=30.0)
+    r = lit_points([[0, 0, -1]], [[0, 0, 1]], MATTE, lights=[inside], model=NO_AMBIENT)
+    assert r.diffuse[0, 0] == pytest.approx(1.0)
+    r = lit_points([[0, 0, -1]], [[0, 0, 1]], MATTE, lights=[outside], model=NO_AMBIENT)
+    assert r.diffuse[0, 0] == 0.0
+
+
 @pytest.mark.parametrize("delta_deg", [0.0, 5.0, 10.0, 20.0])
 def test_blinn_and_phong_lobes(delta_deg):
     """Normal rotated by δ from the bisector of l and v (in their plane):
