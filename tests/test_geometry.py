@@ -249,7 +249,7 @@ def test_natural_normals():
     assert side.sum() == 2 * 32
     np.testing.assert_allclose(n[side], unit(p[side] * [1, 0, 1]), atol=1e-6)  # pyvista: float32 points
     np.testing.assert_allclose(n[~side][:, 1], np.sign(p[~side][:, 1]))
-    # cube: faceted with shared vertices per side
+    # cube: faceted, three vertices of its own per triangle, six distinct normals
     p, n, f = shape("cube", 1)
     assert len(p) == 36 and len(np.unique(n.round(9), axis=0)) == 6
 
