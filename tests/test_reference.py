@@ -1,0 +1,335 @@
+"""reference.render: units, camera, layers, noise, stopping rules, the integrator
+it picks, and the physics of its lights against closed forms."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import scenes
+import reference
+from reference.render import fixed_plan, sampler_count, valid_floor
+from reference.translate import direct_light_is_exact
+
+
+def scene(body: str, *, res=(40, 32), eye=(0.0, 0.0, 5.0), target=(0.0, 0.0, 0.0), fov=40.0, extra=""):
+    head = f"""
+[camera]
+eye = {list(eye)}
+target = {list(target)}
+fov = {fov}
+resolution = {list(res)}
+{extra}
+[light_model]
+ambient = [0.0, 0.0, 0.0]
+"""
+    return scenes.parse(head + body)
+
+
+SPHERE = """
+[[lights]]
+position = [1.0, 1.0, 1.0, 0.0]
+[materials.m]
+diffuse = [0.7, 0.5, 0.3]
+[[objects]]
+shape = "sphere"
+material = "m"
+"""
+
+# a wall facing +z (the camera), filling the view: a plane rotated up
+WALL = """
+[materials.wall]
+diffuse = [{d}, {d}, {d}]
+[[objects]]
+shape = "plane"
+material = "wall"
+rotate = [[90.0, 1.0, 0.0, 0.0]]
+scale = 10.0
+"""
+
+
+# -- the frame -------------------------------------------------------------------
+
+def test_frame_layers_and_metadata():
+    f = reference.render(scene(SPHERE), spp=16)
+    assert f.rgba.shape == (32, 40, 4)
+    assert set(f.layers) == {"direct", "indirect", "variance"}
+    assert f.layers["variance"].shape == (32, 40, 3)
+    np.testing.assert_allclose(f.layers["direct"] + f.layers["indirect"], f.rgb, atol=1e-6)
+    for key in ("spp", "time_s", "variant", "integrator", "sampler", "integrator_mode", "integrator_reason",
+                "passes", "notes", "relative_error"):
+        assert key in f.metadata
+    assert f.metadata["spp"] == 16 and f.metadata["sampler"] == "multijitter"
+    assert f.finite()
+
+
+def test_row_zero_is_the_top_row_and_x_is_not_mirrored():
+    """A small sphere up and to the left on a wide image lands in the top-left."""
+    body = SPHERE.replace('material = "m"', 'material = "m"\ntranslate = [-1.2, 0.6, 0.0]\nscale = 0.3')
+    f = reference.render(scene(body, res=(64, 32)), spp=4)
+    ys, xs = np.nonzero(f.alpha > 0.5)
+    assert ys.mean() < 16 and xs.mean() < 32
+    # and the vertical fov is camera.fov: the sphere's angular size
+    h_px = ys.max() - ys.min() + 1
+    expected = 2 * math.degrees(math.asin(0.3 / math.dist((-1.2, 0.6, 0), (0, 0, 5)))) / 40.0 * 32
+    assert abs(h_px - expected) <= 2
+
+
+def test_same_seed_same_image_other_seed_other_noise():
+    s = scene(SPHERE)
+    a, b = reference.render(s, spp=8, seed=1), reference.render(s, spp=8, seed=1)
+    c = reference.render(s, spp=8, seed=2)
+    np.testing.assert_array_equal(a.rgba, b.rgba)
+    assert np.abs(a.rgba - c.rgba).max() > 0
+
+
+def test_background_is_composited_and_lights_nothing():
+    bg = "background = [0.2, 0.4, 0.6]"
+    f = reference.render(scene(SPHERE, extra=bg), spp=8)
+    g = reference.render(scene(SPHERE), spp=8)
+    empty = f.alpha == 0
+    np.testing.assert_allclose(f.rgb[empty], np.broadcast_to([0.2, 0.4, 0.6], f.rgb[empty].shape), atol=1e-6)
+    solid = f.alpha == 1
+    np.testing.assert_allclose(f.rgb[solid], g.rgb[solid], atol=1e-6)
+
+
+# -- units: the same light, physically ---------------------------------------------
+
+def test_directional_irradiance_is_pi_times_diffuse():
+    """A Lambertian wall of albedo ρ under a directional light of diffuse d at angle θ:
+    L = ρ·d·cosθ (the local model's value, since irradiance is π·d)."""
+    body = "[[lights]]\nposition = [0.0, 0.6, 0.8, 0.0]\ndiffuse = [0.5, 1.0, 2.0]\n" + WALL.format(d=0.5)
+    for bsdf in ("physical", "gl"):
+        f = reference.render(scene(body), spp=4, bsdf=bsdf)
+        np.testing.assert_allclose(f.rgb.mean((0, 1)), 0.5 * np.array([0.5, 1.0, 2.0]) * 0.8, rtol=1e-4)
+
+
+def test_point_light_falls_off_inverse_square():
+    """Intensity π·d: the wall's centre at distance r straight ahead gets E = π·d/r²,
+    L = ρ·d/r²; and the notes say OpenGL's default attenuation has no fall-off."""
+    body = "[[lights]]\nposition = [0.0, 0.0, 2.0, 1.0]\ndiffuse = [4.0, 4.0, 4.0]\n" + WALL.format(d=0.5)
+    f = reference.render(scene(body, res=(33, 33), fov=2.0), spp=4)
+    centre = f.rgb[16, 16]
+    np.testing.assert_allclose(centre, 0.5 * 4.0 / 2.0 ** 2, rtol=2e-3)
+    assert any("inverse-square" in n for n in f.metadata["notes"])
+
+
+def test_spot_profile_is_s_to_the_exponent_with_a_hard_cutoff():
+    """A spot straight down at a floor: L(x) = ρ·d·s^e·cosθ/r² with s = cosθ inside the
+    cone, 0 outside."""
+    h, e, cutoff = 2.0, 5.0, 30.0
+    body = f"""
+[[lights]]
+position = [0.0, {h}, 0.0, 1.0]
+spot_direction = [0.0, -1.0, 0.0]
+spot_exponent = {e}
+spot_cutoff = {cutoff}
+diffuse = [1.0, 1.0, 1.0]
+[materials.floor]
+diffuse = [1.0, 1.0, 1.0]
+[[objects]]
+shape = "plane"
+material = "floor"
+scale = 5.0
+"""
+    s = scene(body, res=(64, 64), eye=(0.0, 6.0, 0.001), target=(0.0, 0.0, 0.0), fov=60.0)
+    f = reference.render(s, spp=16, max_depth=2)
+    # the ray through each pixel centre meets the floor at (x, 0, z)
+    cam = s.camera
+    j, i = np.mgrid[0:64, 0:64]
+    ndc_x, ndc_y = (2 * (i + 0.5) / 64 - 1), 1 - 2 * (j + 0.5) / 64
+    t = math.tan(math.radians(cam.fov) / 2)
+    eye_from_world = cam.eye_from_world()
+    d_eye = np.stack([ndc_x * t, ndc_y * t, -np.ones_like(ndc_x)], -1)
+    d_world = d_eye @ eye_from_world[:3, :3]
+    o = np.array(cam.eye)
+    p = o + d_world * (-o[1] / d_world[..., 1:2])
+    r2 = p[..., 0] ** 2 + p[..., 2] ** 2 + h * h
+    cos = h / np.sqrt(r2)
+    want = np.where(cos >= math.cos(math.radians(cutoff)), cos ** e * cos / r2, 0.0)
+    inside = cos >= math.cos(math.radians(cutoff)) + 0.02
+    outside = cos <= math.cos(math.radians(cutoff)) - 0.02
+    np.testing.assert_allclose(f.rgb[..., 0][inside], want[inside], rtol=0.03)
+    assert np.abs(f.rgb[..., 0][outside]).max() == 0.0
+
+
+def test_sphere_light_has_the_power_of_the_point_light():
+    """radius > 0: a spherical area light of the same power lights a distant wall as
+    the point light does (exactly, for a fully visible sphere)."""
+    point = "[[lights]]\nposition = [0.0, 0.0, 3.0, 1.0]\ndiffuse = [9.0, 9.0, 9.0]\n" + WALL.format(d=0.5)
+    area = point.replace("diffuse = [9.0, 9.0, 9.0]", "diffuse = [9.0, 9.0, 9.0]\nradius = 0.3")
+    kw = dict(res=(24, 24), eye=(0.0, 0.0, 2.0), fov=30.0)  # the light is behind the camera
+    a = reference.render(scene(point, **kw), spp=16, max_depth=2)
+    b = reference.render(scene(area, **kw), spp=64, max_depth=2)
+    np.testing.assert_allclose(b.rgb.mean(), a.rgb.mean(), rtol=0.01)
+    assert any("spherical area light" in n for n in b.metadata["notes"])
+
+
+def test_emissive_surface_shows_its_emission():
+    body = WALL.format(d=0.0).replace("[materials.wall]", "[materials.wall]\nemission = [0.3, 0.6, 0.9]")
+    f = reference.render(scene(body), spp=4)
+    np.testing.assert_allclose(f.rgb.mean((0, 1)), [0.3, 0.6, 0.9], rtol=1e-4)
+    np.testing.assert_allclose(f.layers["indirect"], 0.0, atol=1e-7)
+
+
+def test_alpha_is_coverage_and_shadows_pass_its_transmission():
+    """A wall of alpha 0.25 in front of the camera: coverage 0.25; a floor behind a
+    half-transparent occluder gets half the light."""
+    f = reference.render(scene(WALL.format(d=0.5).replace("[materials.wall]", "[materials.wall]\nalpha = 0.25")),
+                         spp=64)
+    assert f.alpha.mean() == pytest.approx(0.25, abs=0.02)
+    body = """
+[[lights]]
+position = [0.0, 1.0, 0.0, 0.0]
+[materials.floor]
+diffuse = [0.5, 0.5, 0.5]
+[materials.veil]
+diffuse = [0.0, 0.0, 0.0]
+alpha = 0.5
+[[objects]]
+shape = "plane"
+material = "floor"
+scale = 5.0
+[[objects]]
+shape = "plane"
+material = "veil"
+translate = [0.0, 1.0, 0.0]
+scale = 20.0
+"""
+    s = scene(body, eye=(0.0, 0.5, 3.0), target=(0.0, 0.0, 0.0), res=(32, 32))
+    f = reference.render(s, spp=64)
+    seen = f.alpha > 0.99
+    np.testing.assert_allclose(f.rgb[seen].mean(), 0.5 * 0.5, rtol=0.02)
+
+
+# -- global illumination -------------------------------------------------------------
+
+@pytest.mark.slow
+def test_interreflection_inside_a_closed_sphere_is_le_over_one_minus_rho():
+    """Inside a closed sphere of albedo ρ and emission L_e everywhere, L = L_e/(1 − ρ)
+    (the Neumann series of a uniform furnace): the indirect layer holds ρ/(1 − ρ)·L_e."""
+    import pyvista as pv
+
+    sph = pv.Sphere(radius=1.0, theta_resolution=24, phi_resolution=24).triangulate()
+    v = np.asarray(sph.points)
+    f = np.asarray(sph.faces).reshape(-1, 4)[:, 1:][:, ::-1]  # reversed: fronts face inwards
+    verts = ", ".join(f"[{a:.7f}, {b:.7f}, {c:.7f}]" for a, b, c in v)
+    faces = ", ".join(f"[{a}, {b}, {c}]" for a, b, c in f)
+    rho, le = 0.5, 0.2
+    body = f"""
+[materials.inside]
+diffuse = [{rho}, {rho}, {rho}]
+emission = [{le}, {le}, {le}]
+[[objects]]
+shape = "mesh"
+material = "inside"
+normals = "faceted"
+vertices = [{verts}]
+faces = [{faces}]
+"""
+    s = scene(body, eye=(0.0, 0.0, 0.0), target=(0.0, 0.0, -1.0), res=(16, 16), fov=60.0)
+    frame = reference.render(s, spp=64, seed=4)
+    assert frame.metadata["integrator_mode"] == "full"
+    assert frame.rgb.mean() == pytest.approx(le / (1 - rho), rel=0.01)
+    assert frame.layers["direct"].mean() == pytest.approx(le * (1 + rho), rel=0.01)
+
+
+def test_direct_only_scene_is_detected_and_said():
+    f = reference.render(scene(SPHERE), spp=4)
+    assert f.metadata["integrator_mode"] == "direct" and f.metadata["max_depth"] == 2
+    assert "convex" in f.metadata["integrator_reason"]
+    np.testing.assert_array_equal(f.layers["indirect"], 0.0)
+
+
+@pytest.mark.parametrize("body,exact", [
+    (SPHERE, True),
+    (SPHERE.replace('shape = "sphere"', 'shape = "cube"'), True),
+    (SPHERE.replace('shape = "sphere"', 'shape = "plane"'), True),
+    (SPHERE.replace('shape = "sphere"', 'shape = "torus"'), False),
+    (SPHERE.replace('shape = "sphere"', 'shape = "teapot"'), False),
+    (SPHERE + '[[objects]]\nshape = "plane"\nmaterial = "m"\ntranslate = [0.0, -1.0, 0.0]\n', False),
+    (SPHERE.replace("diffuse = [0.7, 0.5, 0.3]", "diffuse = [0.0, 0.0, 0.0]")
+     + '[[objects]]\nshape = "torus"\nmaterial = "m"\n', True),
+    (SPHERE.replace("diffuse = [0.7, 0.5, 0.3]", "diffuse = [0.7, 0.5, 0.3]\nalpha = 0.5"), False),
+])
+def test_cheapest_exact_integrator(body, exact):
+    got, reason = direct_light_is_exact(scene(body))
+    assert got is exact, reason
+
+
+def test_full_gi_adds_indirect_light_where_surfaces_see_each_other():
+    body = SPHERE + '[[objects]]\nshape = "plane"\nmaterial = "m"\ntranslate = [0.0, -1.0, 0.0]\nscale = 3.0\n'
+    s = scene(body, eye=(0.0, 1.0, 5.0))
+    full = reference.render(s, spp=32)
+    direct = reference.render(s, spp=32, max_depth=2)
+    assert full.metadata["integrator_mode"] == "full" and direct.metadata["integrator_mode"] == "direct"
+    assert full.layers["indirect"].mean() > 0.01 * full.rgb.mean()
+    assert full.layers["direct"].mean() == pytest.approx(direct.rgb.mean(), rel=0.02)
+
+
+# -- noise, passes and stopping ------------------------------------------------------
+
+def test_sampler_counts_are_what_multijitter_takes():
+    assert [sampler_count(n) for n in (1, 3, 5, 7, 16, 17, 64, 100, 128)] == [1, 3, 6, 8, 16, 20, 64, 100, 132]
+    for spp in (1, 3, 7, 64, 128, 256, 1000):
+        plan = fixed_plan(spp)
+        assert sum(plan) == spp and all(sampler_count(n) == n for n in plan)
+    assert valid_floor(7) == 6
+
+
+def test_variance_layer_matches_the_spread_between_seeds():
+    """The variance layer is the variance of the pixel estimate: compare it with the
+    scatter of independent renders (it may overstate under stratification, never
+    understate much)."""
+    body = "[[lights]]\nposition = [0.8, 1.0, 1.0, 1.0]\nradius = 0.3\nattenuation = [0.0, 0.0, 1.0]\n" + SPHERE
+    s = scene(body, res=(24, 24))
+    frames = [reference.render(s, spp=16, seed=k, max_depth=2) for k in range(8)]
+    spread = np.var([f.rgb for f in frames], axis=0, ddof=1)
+    layer = np.mean([f.layers["variance"] for f in frames], axis=0)
+    sel = spread > 1e-8
+    ratio = layer[sel].mean() / spread[sel].mean()
+    assert 0.6 < ratio < 4.0
+
+
+def test_target_error_stops_when_met():
+    body = "[[lights]]\nposition = [0.8, 1.0, 1.0, 1.0]\nradius = 0.4\nattenuation = [0.0, 0.0, 1.0]\n" + SPHERE
+    s = scene(body, res=(24, 24))
+    f = reference.render(s, spp=4096, target_error=0.01, max_depth=2)
+    assert f.metadata["stopped_by"] == "target_error"
+    assert f.metadata["relative_error"] <= 0.01
+    assert f.metadata["spp"] < 4096
+
+
+def test_time_budget_stops_in_time():
+    body = "[[lights]]\nposition = [0.8, 1.0, 1.0, 1.0]\nradius = 0.4\nattenuation = [0.0, 0.0, 1.0]\n" + SPHERE
+    s = scene(body, res=(24, 24))
+    reference.render(s, spp=8, max_depth=2)  # compile first
+    f = reference.render(s, spp=10 ** 6, time_budget=0.5, max_depth=2)
+    assert f.metadata["stopped_by"] == "time_budget"
+    assert f.metadata["render_s"] < 1.5
+    assert f.metadata["spp"] < 10 ** 6
+
+
+def test_progress_bar_runs(capsys):
+    f = reference.render(scene(SPHERE), spp=8, progress=True)
+    assert f.metadata["spp"] == 8
+
+
+def test_bad_arguments_say_what_is_allowed():
+    s = scene(SPHERE)
+    with pytest.raises(ValueError, match="allowed"):
+        reference.render(s, spp=0)
+    with pytest.raises(ValueError, match="allowed"):
+        reference.render(s, bsdf="lambert")
+    with pytest.raises(ValueError, match="allowed"):
+        reference.render(s, max_depth=0)
+    with pytest.raises(ValueError, match="allowed"):
+        reference.render(s, target_error=-1)
+
+
+def test_light_specular_other_than_diffuse_is_noted():
+    body = SPHERE.replace("position = [1.0, 1.0, 1.0, 0.0]", "position = [1.0, 1.0, 1.0, 0.0]\nspecular = [0.2, 0.2, 0.2]")
+    f = reference.render(scene(body), spp=4)
+    assert any("specular" in n and "diffuse" in n for n in f.metadata["notes"])
