@@ -112,7 +112,9 @@ class Light:
 
     @property
     def spot(self) -> bool:
-        return self.spot_cutoff != 180.0 and not self.directional
+        """A spot cutoff is set. OpenGL applies the spot factor to directional
+        lights too (2.1 §2.14.1; Mesa does): then it is one constant factor."""
+        return self.spot_cutoff != 180.0
 
     @property
     def attenuated(self) -> bool:

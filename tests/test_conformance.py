@@ -45,10 +45,7 @@ MIN_IOU = 0.99  # coverage masks
 # every vertex.
 # Known divergences of the software renderer, each with its cause; strict, so a fix
 # turns the case into a failure until its entry is removed.
-KNOWN = {
-    "directional_spot": "phong/lighting.py skips the spot factor for directional lights "
-                        "(Light.spot excludes them); OpenGL 2.1 §2.14.1 and Mesa apply it",
-}
+KNOWN: dict[str, str] = {}  # scene → why phong and OpenGL are known to differ (strict xfail)
 CASES = [(name, None) for name in SCENE_NAMES] + [
     ("directional", "flat"), ("attenuation", "flat"), ("spot", "flat"), ("two_sided", "flat"),
     ("local_viewer", "flat"), ("headlight", "flat"), ("eight_lights", "flat"), ("flat", "smooth"),
