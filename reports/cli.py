@@ -82,7 +82,8 @@ def cmd_scenes(args) -> int:
     width = max(len(p.stem) for p in paths)
     for p in paths:
         s = scenes.load(p)
-        first = " ".join(s.description.split()) or "(no description)"
+        text = " ".join(s.description.split())
+        first = text.split(". ")[0].rstrip(".") + "." if text else "(no description)"
         print(f"{s.name:<{width}}  {first}")
     return 0
 
@@ -246,6 +247,9 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as e:
         print(f"lightgap {args.verb}: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `lightgap scenes | head`
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         print("lightgap: interrupted", file=sys.stderr)
         return 130
