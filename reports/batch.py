@@ -1,0 +1,162 @@
+"""`lightgap report [SCENE|DIR ...] [-o DIR] [--jobs N] [--quick]`: the batch report.
+
+Default: the built-in suite into `out/report`. Each scene runs in its own worker
+process (spawned, one scene per process: Mitsuba traces the Python BSDFs of every
+live scene into each kernel, and a crash in one scene cannot take the batch down),
+at most `--jobs` at a time. A scene that fails — a bad file, an exception, a worker
+that dies — gets a page saying why and a row in the index, and the batch goes on;
+the exit status is 1 if any failed. Everything is written into a temporary folder
+beside the output and moved into place at the end, so an interrupted or crashed
+run never leaves a half-written report.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import re
+import shutil
+import sys
+import time
+import traceback
+from pathlib import Path
+
+from .compare import replace_dir, temp_dir_for
+
+
+def _targets(items: list[str]) -> list[tuple[str, str]]:
+    """(slug, what to load) for every scene named: files, folders of *.toml, built-in
+    names. Unknown names stay in the list: their worker records the failure."""
+    import scenes
+
+    if not items:
+        return [(p.stem, str(p)) for p in scenes.builtin_scenes()]
+    out = []
+    for item in items:
+        p = Path(item)
+        if p.is_dir():
+            out += [(f.stem, str(f)) for f in sorted(p.glob("*.toml"))]
+        else:
+            out.append((p.stem if p.suffix else item, item))
+    seen: dict[str, int] = {}
+    unique = []
+    for slug, what in out:
+        slug = re.sub(r"[^A-Za-z0-9._-]+", "_", slug) or "scene"
+        n = seen.get(slug, 0)
+        seen[slug] = n + 1
+        unique.append((slug if n == 0 else f"{slug}-{n + 1}", what))
+    return unique
+
+
+def _work(what: str, folder: str, quick: bool, result: str) -> None:
+    """One scene, in its own process: analysis and page, or a failure page."""
+    from scenes import SceneError
+
+    from . import html
+    from .analysis import Plan, analyze
+    from .cli import _load
+
+    t0 = time.perf_counter()
+    folder_ = Path(folder)
+    source, description, name = "", "", Path(what).stem or what
+    try:
+        scene = _load(what)
+        name, source, description = scene.name, scene.source, scene.description
+        a = analyze(scene, Plan.make(scene, quick=quick))
+        summary = html.write_scene(a, folder_, assets="../assets", index_href="../index.html", quick=quick,
+                                   took_s=time.perf_counter() - t0)
+        summary["stages"] = a.timings
+    except SceneError as e:
+        summary = html.write_failed(folder_, name=name, message=e.message(), source=source,
+                                    description=description, assets="../assets", index_href="../index.html",
+                                    quick=quick, took_s=time.perf_counter() - t0)
+    except Exception as e:
+        summary = html.write_failed(folder_, name=name, message=f"{type(e).__name__}: {e}",
+                                    detail=traceback.format_exc(), source=source, description=description,
+                                    assets="../assets", index_href="../index.html", quick=quick,
+                                    took_s=time.perf_counter() - t0)
+    summary["time_s"] = time.perf_counter() - t0
+    Path(result).write_text(json.dumps(summary, default=str), encoding="utf-8")
+
+
+def _collect(slug: str, what: str, folder: Path, result: Path, proc, quick: bool) -> dict:
+    from . import html
+
+    if result.exists():
+        summary = json.loads(result.read_text(encoding="utf-8"))
+        result.unlink()
+    else:  # the worker died before it could say anything
+        code = proc.exitcode
+        why = f"the worker process died (signal {-code})" if code and code < 0 else f"the worker exited with status {code}"
+        summary = html.write_failed(folder, name=slug, message=f"{why} while rendering {what}",
+                                    assets="../assets", index_href="../index.html", quick=quick)
+    summary["href"] = f"{slug}/index.html"
+    for k in ("thumb", "thumb_ref"):
+        if summary.get(k):
+            summary[k] = f"{slug}/{summary[k]}"
+    return summary
+
+
+def run_report(args) -> int:
+    from tqdm import tqdm
+
+    from . import html
+
+    t0 = time.perf_counter()
+    targets = _targets(list(args.scenes or []))
+    if not targets:
+        print("lightgap report: no scenes to report on", file=sys.stderr)
+        return 1
+    out = Path(args.output)
+    jobs = max(1, int(getattr(args, "jobs", 1) or 1))
+    quick = bool(getattr(args, "quick", False))
+    tmp = temp_dir_for(out)
+    ctx = mp.get_context("spawn")
+    summaries: dict[str, dict] = {}
+    try:
+        html.copy_assets(tmp)
+        pending = list(targets)
+        running: list[tuple] = []
+        bar = tqdm(total=len(targets), unit="scene", desc="report", file=sys.stderr, dynamic_ncols=True)
+        while pending or running:
+            while pending and len(running) < jobs:
+                slug, what = pending.pop(0)
+                folder = tmp / slug
+                folder.mkdir(parents=True, exist_ok=True)
+                result = tmp / f".{slug}.result.json"
+                p = ctx.Process(target=_work, args=(what, str(folder), quick, str(result)), daemon=True)
+                p.start()
+                running.append((slug, what, folder, result, p, time.perf_counter()))
+            time.sleep(0.05)
+            for item in list(running):
+                slug, what, folder, result, p, started = item
+                if p.is_alive():
+                    continue
+                p.join()
+                running.remove(item)
+                s = _collect(slug, what, folder, result, p, quick)
+                s.setdefault("time_s", time.perf_counter() - started)
+                summaries[slug] = s
+                bar.set_postfix_str(f"{slug} {s['status']}")
+                bar.update(1)
+        bar.close()
+        ordered = [summaries[slug] for slug, _ in targets]
+        total = time.perf_counter() - t0
+        html.write_index(tmp, ordered, total_s=total, quick=quick, jobs=jobs)
+        replace_dir(tmp, out)
+    except BaseException:
+        for item in locals().get("running", []):
+            item[4].kill()
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+    failed = [s for s in ordered if s["status"] != "ok"]
+    width = max(len(s["name"]) for s in ordered)
+    for s in ordered:
+        status = "ok    " if s["status"] == "ok" else "FAILED"
+        extra = "" if s["status"] == "ok" else f"  {s['message'].splitlines()[0][:120]}"
+        print(f"  {status} {s['name']:<{width}}  {s.get('time_s') or 0:6.1f} s{extra}")
+    m = html.machine()
+    print(f"report: {len(ordered)} scenes, {len(failed)} failed, {time.perf_counter() - t0:.1f} s in all "
+          f"({jobs} job{'s' if jobs != 1 else ''}; {m['cpu']}, {m['cores']} cores) → {out / 'index.html'}")
+    return 1 if failed else 0

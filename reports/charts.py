@@ -1,0 +1,184 @@
+"""The report's charts (matplotlib, Agg): waterfall of the error by cause, log–log
+speed against accuracy with the Pareto front, sweep curves with their seed bands,
+and a CIE 1931 chromaticity diagram of both images with the sRGB gamut.
+
+Each function writes one PNG and returns its path. Style: small, dense, one
+accent colour per renderer (local = orange, reference = blue), as in the page.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+LOCAL = "#d9730d"
+REFERENCE = "#2f6fb3"
+GOOD = "#3c8d40"
+BAD = "#c0392b"
+GREY = "#8a8f98"
+DPI = 110
+
+plt.rcParams.update({
+    "font.size": 8.5, "axes.titlesize": 9.5, "axes.labelsize": 8.5, "axes.spines.top": False,
+    "axes.spines.right": False, "axes.grid": True, "grid.color": "#e3e5e8", "grid.linewidth": 0.6,
+    "legend.fontsize": 7.5, "legend.frameon": False, "figure.dpi": DPI, "savefig.dpi": DPI,
+    "font.family": "DejaVu Sans",
+})
+
+
+def _save(fig, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, bbox_inches="tight", facecolor="white")
+    plt.close(fig)
+    return path
+
+
+def waterfall(data: dict, path: Path) -> Path:
+    """start bar, one floating bar per step (green: the error falls, red: it rises),
+    end bar; the reference's noise floor as a dashed line."""
+    labels = [data["start"][0]] + [c for c, _ in data["steps"]] + [data["end"][0]]
+    fig, ax = plt.subplots(figsize=(max(5.0, 0.95 * len(labels) + 0.8), 2.9))
+    level = data["start"][1]
+    ax.bar(0, level, color=LOCAL, width=0.62)
+    ax.text(0, level, f"{level:.4f}", ha="center", va="bottom", fontsize=7)
+    for i, (_, d) in enumerate(data["steps"], start=1):
+        lo, hi = sorted((level, level + d))
+        ax.bar(i, max(hi - lo, 1e-12), bottom=lo, color=GOOD if d <= 0 else BAD, width=0.62)
+        ax.text(i, hi, f"{d:+.4f}", ha="center", va="bottom", fontsize=7)
+        if i < len(labels) - 1:
+            ax.plot([i - 0.31, i + 1.31], [level + d] * 2, color=GREY, lw=0.6, ls=":")
+        level += d
+    n = len(labels) - 1
+    end = data["end"][1]
+    ax.bar(n, max(end, 1e-12), color=REFERENCE, width=0.62)
+    if data.get("floor") is not None and math.isfinite(data["floor"]):
+        ax.axhline(data["floor"], color=GREY, ls="--", lw=0.9)
+        ax.text(n + 0.35, data["floor"], "noise floor", va="bottom", ha="right", fontsize=7, color=GREY)
+    ax.set_xticks(range(len(labels)))
+    ax.set_xticklabels([_wrap(l) for l in labels], fontsize=7)
+    ax.set_ylabel(f"{data.get('metric', 'error')} against the full reference")
+    ax.set_ylim(bottom=0)
+    ax.grid(axis="x", visible=False)
+    return _save(fig, path)
+
+
+def _wrap(text: str, width: int = 11) -> str:
+    words, lines, cur = text.split(), [], ""
+    for w in words:
+        if cur and len(cur) + 1 + len(w) > width:
+            lines.append(cur)
+            cur = w
+        else:
+            cur = f"{cur} {w}".strip()
+    lines.append(cur)
+    return "\n".join(lines)
+
+
+def speed_accuracy(points: list, path: Path, *, floor: float | None = None, metric: str = "RMSE") -> Path:
+    """Error against the converged reference versus warm time, log–log; the Pareto
+    front is the step line through the undominated points."""
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    loc = [p for p in points if p.kind == "local"]
+    ref = [p for p in points if p.kind == "reference"]
+    marker = {"flat": "s", "smooth": "^", "phong": "o"}
+    for shading in ("flat", "smooth", "phong"):
+        ps = [p for p in loc if p.params.get("shading") == shading]
+        if ps:
+            ax.scatter([p.time_s for p in ps], [p.error for p in ps], marker=marker[shading], s=26,
+                       color=LOCAL, edgecolor="white", linewidth=0.5, zorder=3,
+                       label={"flat": "local flat", "smooth": "local Gouraud", "phong": "local per-pixel"}[shading])
+    if ref:
+        t = [p.time_s for p in ref]
+        e = [p.error for p in ref]
+        ax.plot(t, e, "-o", color=REFERENCE, ms=4, lw=1.2, zorder=3, label="path tracer (spp ×2)")
+        lo = [p.error_lo if math.isfinite(p.error_lo) else p.error for p in ref]
+        hi = [p.error_hi if math.isfinite(p.error_hi) else p.error for p in ref]
+        ax.fill_between(t, lo, hi, color=REFERENCE, alpha=0.15, lw=0)
+        for p in ref:
+            ax.annotate(f"{p.params['spp']}", (p.time_s, p.error), textcoords="offset points", xytext=(3, 3),
+                        fontsize=6.5, color=REFERENCE)
+    front = sorted((p for p in points if p.pareto), key=lambda p: p.time_s)
+    if front:
+        xs, ys = [], []
+        for p in front:
+            if xs:
+                xs.append(p.time_s)
+                ys.append(ys[-1])
+            xs.append(p.time_s)
+            ys.append(p.error)
+        ax.plot(xs, ys, color="black", lw=0.9, ls="--", zorder=2, label="Pareto front")
+        ax.scatter([p.time_s for p in front], [p.error for p in front], s=70, facecolor="none",
+                   edgecolor="black", lw=0.8, zorder=4)
+    if floor is not None and math.isfinite(floor) and floor > 0:
+        ax.axhline(floor, color=GREY, ls=":", lw=0.9, label="reference noise floor")
+    pos = [p for p in points if p.time_s > 0 and p.error > 0]
+    if pos:
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+    ax.set_xlabel("time, warm (s)")
+    ax.set_ylabel(f"{metric} against the converged reference")
+    ax.legend(loc="best", ncols=2)
+    return _save(fig, path)
+
+
+def sweep(curve, path: Path, *, metric: str = "RMSE") -> Path:
+    """One sweep: the error (mean over seeds) with its min–max band."""
+    fig, ax = plt.subplots(figsize=(4.6, 2.7))
+    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in curve.values)
+    x = list(curve.values) if numeric else list(range(len(curve.values)))
+    ax.plot(x, curve.error, "-o", color=LOCAL if curve.renders != "reference" else REFERENCE, ms=3.5, lw=1.2,
+            label=metric)
+    ax.fill_between(x, curve.lo, curve.hi, color=LOCAL if curve.renders != "reference" else REFERENCE,
+                    alpha=0.2, lw=0)
+    if numeric and len(x) > 2 and min(x) > 0 and max(x) / min(x) >= 20:
+        ax.set_xscale("log")
+    if not numeric:
+        ax.set_xticks(x)
+        ax.set_xticklabels([str(v) for v in curve.values], fontsize=7)
+    ax.set_xlabel(curve.key)
+    ax.set_ylabel(metric)
+    ax.set_title(curve.title, loc="left")
+    return _save(fig, path)
+
+
+def chromaticity(local_linear: np.ndarray, ref_linear: np.ndarray, path: Path, *,
+                 max_points: int = 4000, seed: int = 0) -> Path:
+    """Both images' pixels on the CIE 1931 xy diagram with the sRGB gamut
+    (colour-science's plotting). Linear sRGB → XYZ → xy; black pixels are left out.
+    Pixels whose linear value exceeds 1 in any channel (clipped on display) are ringed."""
+    import colour
+    from colour.plotting import plot_RGB_colourspaces_in_chromaticity_diagram_CIE1931
+
+    fig, ax = plt.subplots(figsize=(4.4, 4.4))
+    plot_RGB_colourspaces_in_chromaticity_diagram_CIE1931(
+        ["sRGB"], axes=ax, show=False, title=False,
+        show_whitepoints=False, plot_kwargs=[{"color": "black", "linewidth": 1.0}],
+        legend=False, diagram_opacity=0.28)
+    rng = np.random.default_rng(seed)
+    space = colour.RGB_COLOURSPACES["sRGB"]
+    for img, colour_, label, m in ((ref_linear, REFERENCE, "reference", "o"), (local_linear, LOCAL, "local", "x")):
+        rgb = np.asarray(img, np.float64).reshape(-1, 3)
+        rgb = rgb[rgb.sum(axis=1) > 1e-6]
+        if len(rgb) > max_points:
+            rgb = rgb[rng.choice(len(rgb), max_points, replace=False)]
+        if not len(rgb):
+            continue
+        xy = colour.XYZ_to_xy(colour.RGB_to_XYZ(rgb, space, apply_cctf_decoding=False))
+        ax.scatter(xy[:, 0], xy[:, 1], s=4 if m == "o" else 5, marker=m, color=colour_, alpha=0.45,
+                   lw=0.5, label=f"{label} ({len(rgb)} px)")
+        over = np.any(rgb > 1.0, axis=1)
+        if over.any():
+            ax.scatter(xy[over, 0], xy[over, 1], s=16, facecolor="none", edgecolor=colour_, lw=0.5,
+                       label=f"{label}: > 1, clipped on display ({over.mean():.1%})")
+    ax.set_xlim(-0.05, 0.8)
+    ax.set_ylim(-0.05, 0.9)
+    ax.set_title("CIE 1931 chromaticity, sRGB gamut", loc="left")
+    ax.legend(loc="upper right", fontsize=6.5, markerscale=2)
+    return _save(fig, path)
