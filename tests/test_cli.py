@@ -145,22 +145,47 @@ def test_scenes_lists_the_built_in_suite():
     for line, path in zip(lines, paths):
         s = scenes.load(path)
         assert line.split()[0] == s.name
-        assert " ".join(s.description.split()) in line or "(no description)" in line
+        shown = line[len(s.name):].strip()
+        if not s.description.strip():
+            assert shown == "(no description)"
+        else:  # the description's first sentence
+            assert shown.endswith(".") and " ".join(s.description.split()).startswith(shown.rstrip("."))
+
+
+def test_scenes_into_a_closed_pipe():
+    out = subprocess.run(f"'{LIGHTGAP}' scenes | head -n 1", shell=True, capture_output=True, text=True,
+                         timeout=120)
+    no_traceback(out)
+    assert out.stderr == ""
 
 
 def test_scenes_listing_format(tmp_path, monkeypatch, capsys):
-    """cmd_scenes on a suite of our own (in tmp_path, not scenes/suite)."""
+    """cmd_scenes on a suite of our own (in tmp_path, not scenes/suite): the name, then the
+    description's first sentence."""
     from reports import cli
 
     (tmp_path / "a-sphere.toml").write_text(GOOD)
     (tmp_path / "b-bare.toml").write_text(GOOD.replace('description = "A grey sphere under one light."', ""))
     (tmp_path / "c-long.toml").write_text(GOOD.replace('"A grey sphere under one light."',
                                                        '"""Two\nlines."""'))
+    (tmp_path / "d-two.toml").write_text(GOOD.replace('"A grey sphere under one light."',
+                                                      '"First sentence. Second one."'))
     monkeypatch.setattr(scenes, "builtin_scenes", lambda: sorted(tmp_path.glob("*.toml")))
     assert cli.main(["scenes"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines == ["a-sphere  A grey sphere under one light.", "b-bare    (no description)",
-                     "c-long    Two lines."]
+                     "c-long    Two lines.", "d-two     First sentence."]
+
+
+@pytest.mark.xfail(strict=True, reason="cmd_scenes splits sentences at every '. ': 'Foley et al. …' is cut after 'al.'")
+def test_scenes_listing_keeps_abbreviations(tmp_path, monkeypatch, capsys):
+    from reports import cli
+
+    (tmp_path / "abbr.toml").write_text(GOOD.replace('"A grey sphere under one light."',
+                                                     '"The figure of Foley et al. in one box. More."'))
+    monkeypatch.setattr(scenes, "builtin_scenes", lambda: [tmp_path / "abbr.toml"])
+    assert cli.main(["scenes"]) == 0
+    assert capsys.readouterr().out.splitlines() == ["abbr  The figure of Foley et al. in one box."]
 
 
 def test_a_built_in_scene_by_name(tmp_path, monkeypatch, capsys):

@@ -796,6 +796,7 @@ def test_zero_up_and_zero_directions(tmp_path):
     (with_lines("[render]", "shadow_pcf = 0"), "render.shadow_pcf"),
     (with_lines("[reference]", "spp = 0"), "reference.spp"),
     (with_lines("[reference]", "max_depth = -2"), "reference.max_depth"),
+    (with_lines("[reference]", "max_depth = 0"), "reference.max_depth"),
     (with_lines("[reference]", "seed = -1"), "reference.seed"),
     (with_lines("[reference]", "target_error = 0"), "reference.target_error"),
     (with_lines("[reference]", "time_budget = 0"), "reference.time_budget"),
