@@ -72,6 +72,21 @@ def _load(path: str):
 # -- verbs ---------------------------------------------------------------------
 
 
+_ABBREVIATIONS = ("al", "e.g", "i.e", "cf", "etc", "vs", "Fig", "fig", "eq", "Eq", "approx")
+
+
+def first_sentence(text: str) -> str:
+    """The first sentence of a description, on one line ("Foley et al." does not end one)."""
+    import re
+
+    text = " ".join(text.split())
+    for m in re.finditer(r"\.\s+(?=[A-Z(])", text):
+        word = text[:m.start()].rsplit(" ", 1)[-1]
+        if word not in _ABBREVIATIONS and not re.fullmatch(r"[A-Z]", word):
+            return text[:m.start() + 1]
+    return text
+
+
 def cmd_scenes(args) -> int:
     import scenes
 
@@ -82,9 +97,7 @@ def cmd_scenes(args) -> int:
     width = max(len(p.stem) for p in paths)
     for p in paths:
         s = scenes.load(p)
-        text = " ".join(s.description.split())
-        first = text.split(". ")[0].rstrip(".") + "." if text else "(no description)"
-        print(f"{s.name:<{width}}  {first}")
+        print(f"{s.name:<{width}}  {first_sentence(s.description) or '(no description)'}")
     return 0
 
 

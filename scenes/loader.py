@@ -477,6 +477,10 @@ def _from_dict(raw: dict, *, file: Path | None, text_: str, name: str | None = N
     if len(lights_raw) > MAX_LIGHTS:
         raise ctx.error("lights", f"{len(lights_raw)} lights declared", f"at most {MAX_LIGHTS} (GL_LIGHT0 .. GL_LIGHT7)")
     lights = tuple(Light(**_table(ctx, f"lights[{i}]", t, SCHEMAS["lights"])) for i, t in enumerate(lights_raw))
+    for i, light in enumerate(lights):
+        if not light.directional and light.attenuation == (0.0, 0.0, 0.0):
+            raise ctx.error(f"lights[{i}].attenuation", "(0, 0, 0) divides by zero: the light would be "
+                            "infinitely bright", "constant, linear, quadratic ≥ 0, not all zero")
 
     mats_raw = raw.get("materials", {})
     if not isinstance(mats_raw, dict):

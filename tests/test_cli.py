@@ -177,7 +177,6 @@ def test_scenes_listing_format(tmp_path, monkeypatch, capsys):
                      "c-long    Two lines.", "d-two     First sentence."]
 
 
-@pytest.mark.xfail(strict=True, reason="cmd_scenes splits sentences at every '. ': 'Foley et al. …' is cut after 'al.'")
 def test_scenes_listing_keeps_abbreviations(tmp_path, monkeypatch, capsys):
     from reports import cli
 

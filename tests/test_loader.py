@@ -887,3 +887,14 @@ def test_with_value_validates_like_the_file(tmp_path):
         with_value(s, "objects[5].tessellation", 8)
     with pytest.raises(SceneError, match="unknown key"):
         with_value(s, "render.bias", 0.1)
+
+
+def test_zero_attenuation_of_a_positional_light_is_an_error(tmp_path):
+    path = tmp_path / "att0.toml"
+    path.write_text('[camera]\neye = [0, 0, 5]\ntarget = [0, 0, 0]\n'
+                    '[[lights]]\nposition = [0, 1, 0, 1]\nattenuation = [0, 0, 0]\n'
+                    '[[objects]]\nshape = "sphere"\n')
+    with pytest.raises(scenes.SceneError) as e:
+        scenes.load(path)
+    assert e.value.key == "lights[0].attenuation"
+    assert str(path) in e.value.message() and "not all zero" in e.value.allowed
