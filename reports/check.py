@@ -1,0 +1,324 @@
+"""`lightgap check`: fresh renders against stored baselines, and the comparisons the
+regression tests use.
+
+    lightgap check [SCENE|DIR ...] --baseline DIR [--update]
+
+For each scene (default: the built-in suite) both renderers run and are compared
+with `DIR/<scene>.phong.exr` and `DIR/<scene>.reference.exr`:
+
+| renderer  | test                                                                  |
+|-----------|-----------------------------------------------------------------------|
+| phong     | deterministic: every RGBA channel within `LOCAL_ATOL` of the baseline, |
+|           | except at most `LOCAL_MAX_FRACTION` of the pixels (edge pixels a      |
+|           | rounding difference can flip)                                         |
+| reference | per-pixel Z-test with Šidák correction, as Mitsuba's own render tests |
+|           | (src/render/tests/test_render.py): z = (a − b)/sqrt(var_a + var_b),   |
+|           | two-sided p-values, α per channel = 1 − (1 − α)^(1/N) for α = 0.01    |
+|           | over N channels; passes when at most `Z_MAX_FRACTION` of them fail    |
+
+The fresh reference uses the scene's seed + 1, the baseline the scene's seed, so
+the two estimates are independent, as the Z-test assumes. Exit status: 0 when
+everything passes, 1 when anything drifted or a baseline is missing (a table says
+which, and the fresh image, the baseline and a difference map of each drifted
+check go to out/check/), 2 for a scene that does not load. `--update` writes the baselines instead,
+each atomically (a temporary file renamed into place). A baseline keeps what the
+check compares: RGBA, plus the variance layer for the reference.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from scenes import Frame, Scene
+
+RENDERERS = ("phong", "reference")
+
+# -- tolerances --------------------------------------------------------------------
+
+LOCAL_ATOL = 1e-3  # per channel, linear: a quarter of an 8-bit step at mid-grey
+LOCAL_MAX_FRACTION = 0.001  # of the pixels, beyond LOCAL_ATOL
+Z_ALPHA = 0.01  # family-wise significance of the Z-test
+Z_MAX_FRACTION = 0.0025  # of the channels may fail (Mitsuba: 99.75 % must pass)
+SAMPLE_VARIANCE_FLOOR = 1e-4  # per sample (Mitsuba's floor); divided by the spp of each image
+
+ARTIFACTS = Path("out") / "check"  # where `lightgap check` puts what drifted
+
+
+# -- results -------------------------------------------------------------------------
+
+
+@dataclass
+class Comparison:
+    """One renderer's fresh frame against its baseline."""
+
+    scene: str
+    renderer: str
+    passed: bool
+    summary: str  # one line: what was measured, against what
+    failing: np.ndarray | None = field(default=None, repr=False)  # (H, W) bool: pixels that drifted
+    difference: np.ndarray | None = field(default=None, repr=False)  # (H, W, 3) signed, fresh − baseline
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def status(self) -> str:
+        return "pass" if self.passed else "DRIFT"
+
+
+def _shape_problem(fresh: Frame, stored: Frame) -> str | None:
+    if fresh.rgba.shape != stored.rgba.shape:
+        (h, w), (hs, ws) = fresh.rgba.shape[:2], stored.rgba.shape[:2]
+        return f"image size changed: {w}×{h}, baseline {ws}×{hs}"
+    return None
+
+
+def _nonfinite(frame: Frame) -> int:
+    return int(np.count_nonzero(~np.isfinite(frame.rgba)))
+
+
+def compare_local(fresh: Frame, stored: Frame, *, scene: str = "", atol: float = LOCAL_ATOL,
+                  max_fraction: float = LOCAL_MAX_FRACTION) -> Comparison:
+    """The deterministic local model: RGBA within `atol` per channel, except at most
+    `max_fraction` of the pixels."""
+    if (problem := _shape_problem(fresh, stored)) is not None:
+        return Comparison(scene, "phong", False, problem)
+    if (bad := _nonfinite(fresh)) > 0:
+        return Comparison(scene, "phong", False, f"{bad} channels are NaN or infinite")
+    delta = fresh.rgba.astype(np.float64) - stored.rgba.astype(np.float64)
+    off = (np.abs(delta) > atol).any(axis=-1)
+    n_off, n = int(np.count_nonzero(off)), off.size
+    allowed = int(math.floor(max_fraction * n))
+    max_abs = float(np.abs(delta).max()) if delta.size else 0.0
+    passed = n_off <= allowed
+    summary = f"{n_off}/{n} px off by > {atol:g} (≤ {allowed} allowed); max |Δ| {max_abs:.2g}"
+    return Comparison(scene, "phong", passed, summary, off, delta[..., :3],
+                      {"off": n_off, "pixels": n, "max_abs": max_abs})
+
+
+def z_test(a: np.ndarray, var_a: np.ndarray, b: np.ndarray, var_b: np.ndarray, *,
+           alpha: float = Z_ALPHA) -> tuple[np.ndarray, np.ndarray, float]:
+    """Two-sided Z-test of equal means per element, Šidák-corrected for all of them.
+
+    a, b : estimates (any shape, the same); var_a, var_b : the variances of those
+    estimates (already floored). Returns (z, p, α per element): an element differs
+    significantly when p < α per element, so that the chance of any false alarm
+    over the whole image is `alpha`.
+    """
+    from scipy.special import erfc
+
+    z = (a - b) / np.sqrt(var_a + var_b)
+    p = erfc(np.abs(z) / math.sqrt(2.0))
+    n = max(z.size, 1)
+    alpha_each = -math.expm1(math.log1p(-alpha) / n)  # 1 − (1 − α)^(1/N), without cancellation
+    return z, p, alpha_each
+
+
+def _floored_variance(frame: Frame) -> np.ndarray:
+    var = frame.layers.get("variance")
+    var = np.zeros_like(frame.rgb, np.float64) if var is None else np.asarray(var, np.float64)
+    if var.ndim == 2:
+        var = np.repeat(var[..., None], 3, axis=-1)
+    spp = max(int(frame.metadata.get("spp", 1) or 1), 1)
+    return np.maximum(np.nan_to_num(var, nan=np.inf), SAMPLE_VARIANCE_FLOOR / spp)
+
+
+def compare_reference(fresh: Frame, stored: Frame, *, scene: str = "", alpha: float = Z_ALPHA,
+                      max_fraction: float = Z_MAX_FRACTION) -> Comparison:
+    """The path tracer: a per-pixel, per-channel Z-test of the RGB estimates with
+    their variance layers (module docstring)."""
+    if (problem := _shape_problem(fresh, stored)) is not None:
+        return Comparison(scene, "reference", False, problem)
+    if (bad := _nonfinite(fresh)) > 0:
+        return Comparison(scene, "reference", False, f"{bad} channels are NaN or infinite")
+    if "variance" not in stored.layers:
+        return Comparison(scene, "reference", False,
+                          "the baseline has no variance layer (write it with --update)")
+    a, b = fresh.rgb.astype(np.float64), stored.rgb.astype(np.float64)
+    z, p, alpha_each = z_test(a, _floored_variance(fresh), b, _floored_variance(stored), alpha=alpha)
+    fail = p < alpha_each
+    n_fail, n = int(np.count_nonzero(fail)), fail.size
+    allowed = int(math.floor(max_fraction * n))
+    passed = n_fail <= allowed
+    worst = float(p.min()) if p.size else 1.0
+    summary = (f"{n_fail}/{n} channels fail the Z-test at α = {alpha:g}, Šidák-corrected "
+               f"(≤ {allowed} allowed); min p {worst:.1e}, max |z| {float(np.abs(z).max()):.1f}")
+    return Comparison(scene, "reference", passed, summary, fail.any(axis=-1), a - b,
+                      {"fail": n_fail, "channels": n, "alpha_each": alpha_each, "min_p": worst,
+                       "z": z})
+
+
+COMPARE = {"phong": compare_local, "reference": compare_reference}
+
+
+# -- rendering and baselines ------------------------------------------------------------
+
+
+def render(scene: Scene, renderer: str, *, seed_offset: int = 0, spp: int | None = None) -> Frame:
+    """The frame a baseline holds: the local model at the scene's own settings, or
+    the reference at the scene's seed + `seed_offset` (and `spp` if given)."""
+    if renderer == "phong":
+        import phong
+
+        return phong.render(scene)
+    if renderer == "reference":
+        import reference
+
+        return reference.render(scene, spp=spp, seed=scene.reference.seed + seed_offset)
+    raise ValueError(f"renderer {renderer!r}: allowed: {', '.join(RENDERERS)}")
+
+
+def resized(scene: Scene, width: int) -> Scene:
+    """The scene at `width` pixels across, its aspect ratio kept (the small variants
+    the stored regression references are rendered at)."""
+    from scenes.model import replace
+
+    # A record replace, not scenes.loader.with_value: with_value re-reads the scene's
+    # source text, so it would undo a variant's own change (a sweep value).
+    w, h = scene.camera.resolution
+    return scene.replace(camera=replace(scene.camera, resolution=(width, max(1, round(width * h / w)))))
+
+
+def baseline_path(directory: str | Path, scene_name: str, renderer: str) -> Path:
+    return Path(directory) / f"{scene_name}.{renderer}.exr"
+
+
+def baseline_frame(frame: Frame) -> Frame:
+    """What a baseline keeps of a frame: RGBA, the variance layer, the metadata."""
+    keep = {k: v for k, v in frame.layers.items() if k == "variance"}
+    return Frame(frame.rgba, keep, dict(frame.metadata))
+
+
+def write_baseline(frame: Frame, directory: str | Path, scene_name: str, renderer: str) -> Path:
+    """Atomically (Frame.write_exr writes a temporary file and renames it)."""
+    return baseline_frame(frame).write_exr(baseline_path(directory, scene_name, renderer))
+
+
+def check_frame(scene_name: str, renderer: str, fresh: Frame, stored: Frame, *,
+                artifacts: str | Path | None = None) -> Comparison:
+    """Compare; on drift write the fresh image, the baseline and a difference map
+    into `artifacts` (if given), on a pass remove that check's earlier ones."""
+    result = COMPARE[renderer](fresh, stored, scene=scene_name)
+    if artifacts is not None:
+        if result.passed:
+            for old in Path(artifacts).glob(f"{scene_name}.{renderer}.*"):
+                old.unlink(missing_ok=True)
+        else:
+            result.stats["artifacts"] = write_artifacts(result, fresh, stored, artifacts)
+    return result
+
+
+def write_artifacts(result: Comparison, fresh: Frame, stored: Frame, directory: str | Path) -> list[Path]:
+    """`<scene>.<renderer>.fresh.{exr,png}`, `.baseline.png`, `.diff.png` (red: brighter
+    than the baseline, blue: darker, scaled to the largest difference; failing pixels
+    outlined in yellow when the sizes match)."""
+    from PIL import Image
+
+    from scenes.frame import srgb_encode
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    stem = f"{result.scene}.{result.renderer}"
+    paths = list(fresh.write(directory / f"{stem}.fresh.exr"))
+    paths.append(stored.write_png(directory / f"{stem}.baseline.png"))
+    if result.difference is not None:
+        d = result.difference.mean(axis=-1)
+        scale = float(np.abs(d).max()) or 1.0
+        rgb = np.zeros((*d.shape, 3))
+        rgb[..., 0] = np.clip(d / scale, 0, 1)
+        rgb[..., 2] = np.clip(-d / scale, 0, 1)
+        if result.failing is not None:
+            rgb[result.failing] = np.maximum(rgb[result.failing], [0.6, 0.6, 0.0])
+        p = directory / f"{stem}.diff.png"
+        Image.fromarray(srgb_encode(rgb)).save(p)
+        paths.append(p)
+    return paths
+
+
+# -- the command ---------------------------------------------------------------------
+
+
+def _scene_paths(names: list[str]) -> list[Path]:
+    import scenes
+
+    if not names:
+        return scenes.builtin_scenes()
+    out: list[Path] = []
+    builtin = {p.stem: p for p in scenes.builtin_scenes()}
+    for name in names:
+        p = Path(name)
+        if p.is_dir():
+            found = sorted(p.glob("*.toml"))
+            if not found:
+                raise _Usage(f"{name}: a folder with no .toml scene files")
+            out.extend(found)
+        elif p.exists():
+            out.append(p)
+        elif not p.suffix and name in builtin:
+            out.append(builtin[name])
+        else:
+            raise _Usage(f"{name}: no such scene file, folder or built-in scene "
+                         f"(`lightgap scenes` lists the built-in ones)")
+    return out
+
+
+class _Usage(Exception):
+    pass
+
+
+def _table(rows: list[tuple[str, ...]]) -> str:
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def run_check(args) -> int:
+    """`lightgap check`: args.scenes (paths, folders or built-in names; none: the
+    suite), args.baseline (folder), args.update (write instead of compare)."""
+    import scenes
+
+    try:
+        paths = _scene_paths(list(args.scenes or []))
+    except _Usage as e:
+        print(f"lightgap check: {e}", file=sys.stderr)
+        return 2
+    loaded = [scenes.load(p) for p in paths]  # a bad scene stops everything (exit 2) before any render
+    baseline = Path(args.baseline)
+    t0 = time.perf_counter()
+    if args.update:
+        for s in loaded:
+            for r in RENDERERS:
+                t = time.perf_counter()
+                path = write_baseline(render(s, r), baseline, s.name, r)
+                print(f"wrote {path}  ({time.perf_counter() - t:.1f} s)")
+        print(f"{len(loaded)} scene(s), {len(loaded) * len(RENDERERS)} baselines in "
+              f"{time.perf_counter() - t0:.1f} s")
+        return 0
+
+    artifacts = ARTIFACTS
+    rows = [("scene", "renderer", "result", "measured")]
+    drifted = 0
+    for s in loaded:
+        for r in RENDERERS:
+            path = baseline_path(baseline, s.name, r)
+            if not path.is_file():
+                rows.append((s.name, r, "MISSING", f"no {path} (write it with --update)"))
+                drifted += 1
+                continue
+            stored = Frame.read_exr(path)
+            result = check_frame(s.name, r, render(s, r, seed_offset=1), stored, artifacts=artifacts)
+            drifted += not result.passed
+            rows.append((s.name, r, result.status, result.summary))
+    print(_table(rows))
+    took = time.perf_counter() - t0
+    if drifted:
+        print(f"\n{drifted} of {len(rows) - 1} checks drifted or are missing ({took:.1f} s); "
+              f"images, baselines and difference maps of the drifted ones: {artifacts}/")
+        return 1
+    print(f"\nall {len(rows) - 1} checks pass ({took:.1f} s)")
+    return 0
