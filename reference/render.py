@@ -1,21 +1,23 @@
-"""The reference render: the translated scene, path traced in independent passes.
+"""The reference render: the translated scene, path traced, with its noise measured.
 
 `render(scene, ...)` returns a `scenes.Frame`: linear RGBA (A = coverage), the layers
 ``direct`` and ``indirect`` (they add up to the colour) and ``variance`` (per pixel
 and channel, the variance of the final estimate), and metadata.
 
-Passes. The image is the mean of K ≥ 4 independent passes (seeds seed·1024 + k).
-Two variances: the ``variance`` layer is per pixel, from the samples' second
-moments, (E[L²] − E[L]²)/(N − 1): N − 1 degrees of freedom, so a per-pixel Z-test
-can trust it, and an upper bound under the stratified sampler. The image's error
-comes from the spread of the pass means, which is exact under stratification and
-well determined once averaged over the image. With `target_error` the passes go
-on until the relative standard error of the mean,
+Samples. A fixed budget is one pass of `spp` samples per pixel (rounded up to the
+multijitter sampler's grid, ⌊√n⌋ × ⌈n/⌊√n⌋⌉; metadata["spp"] says what was
+taken), split into passes only to move a progress bar. The ``variance`` layer comes
+from the samples' second moments: Var[L̂] = (E[L²] − E[L]²)/(N − 1) per pixel and
+channel, N − 1 degrees of freedom (so a per-pixel Z-test can trust it), and an
+upper bound under the stratified sampler. The image's relative standard error
 
-    ε = sqrt(mean_px Var[L̂]) / mean_px L̂     (over covered pixels and channels),
+    ε = sqrt(mean_px Var[L̂]) / mean_px L̂     (over covered pixels and channels)
 
-is met or `spp` is spent; each pass is sized by ε ∝ 1/√N for what is still missing.
-With `time_budget` they stop before a pass would overrun it.
+is in metadata["relative_error"]. With `target_error` the render runs in passes
+(independent seeds seed·1024 + k) until ε ≤ target_error or `spp` is spent; each
+pass is sized by ε ∝ 1/√N for what is still missing (at most 8× the samples so
+far). With `time_budget` no pass starts that the last pass's speed says would
+overrun it.
 
 Integrator. ``lightgap_path`` is Mitsuba's path tracer (next-event estimation, MIS
 with the power heuristic, Russian roulette from depth 5) that also returns the
@@ -40,7 +42,8 @@ from scenes.model import Scene
 mi = scenes.runtime.mitsuba()
 import drjit as dr  # noqa: E402
 
-MIN_PASSES = 4
+FIRST_PASS = 16  # samples per pixel of an adaptive render's first pass
+GROWTH = 8  # an adaptive pass is at most this many times the samples so far
 MAX_PASSES = 1024
 PROGRESS_AFTER_S = 2.0  # a progress bar when a render is expected to take longer
 
@@ -198,16 +201,6 @@ def valid_floor(n: int) -> int:
     return n
 
 
-def fixed_plan(spp: int) -> list[int]:
-    """Pass sizes for a fixed budget: MIN_PASSES equal passes, then what is left over,
-    each a count the sampler takes as it is; they add up to spp exactly."""
-    k = min(MIN_PASSES, spp)
-    sizes = [valid_floor(spp // k)] * k
-    while sum(sizes) < spp:
-        sizes.append(valid_floor(spp - sum(sizes)))
-    return sizes
-
-
 def relative_error(mean: np.ndarray, var: np.ndarray, mask: np.ndarray | None = None) -> float:
     """ε = sqrt(mean Var) / mean L over the covered pixels' channels (the docstring's)."""
     if mask is None:
@@ -222,41 +215,32 @@ def relative_error(mean: np.ndarray, var: np.ndarray, mask: np.ndarray | None = 
 
 
 class _Accumulator:
-    """Σ n_k·x_k and Σ n_k·x_k² over passes of n_k samples each."""
+    """Sample-weighted sums over passes: Σ n_k·x_k for the image, its direct part,
+    coverage, and the second moment E[L²]."""
 
     def __init__(self):
         self.n, self.k = 0, 0
-        self.sum = self.sum2 = self.direct = self.alpha = self.moment2 = None
+        self.sum = self.moment2 = self.direct = self.alpha = None
 
     def add(self, n: int, rgb: np.ndarray, alpha: np.ndarray, direct: np.ndarray, moment2: np.ndarray):
         if self.sum is None:
-            self.sum, self.sum2 = np.zeros_like(rgb, np.float64), np.zeros_like(rgb, np.float64)
-            self.direct, self.alpha = np.zeros_like(direct, np.float64), np.zeros_like(alpha, np.float64)
-            self.moment2 = np.zeros_like(moment2, np.float64)
+            self.sum, self.moment2 = np.zeros_like(rgb), np.zeros_like(moment2)
+            self.direct, self.alpha = np.zeros_like(direct), np.zeros_like(alpha)
         self.n += n
         self.k += 1
         self.sum += n * rgb
-        self.sum2 += n * rgb.astype(np.float64) ** 2
+        self.moment2 += n * moment2
         self.direct += n * direct
         self.alpha += n * alpha
-        self.moment2 += n * moment2
-
-    def sample_variance_of_mean(self):
-        """(E[L²] − E[L]²)/N from the samples' second moments: N − 1 degrees of freedom
-        per pixel, and an upper bound for a stratified sampler's Var[x̄]."""
-        m = self.sum / self.n
-        return np.maximum(self.moment2 / self.n - m * m, 0.0) / max(self.n - 1, 1)
 
     def mean(self):
         return self.sum / self.n
 
-    def variance_of_mean(self):
-        """Per-sample variance s² = Σ n_k (x_k − x̄)² / (K − 1), over N: Var[x̄] = s²/N."""
-        if self.k < 2:
-            return np.full_like(self.sum, np.nan)
+    def sample_variance_of_mean(self):
+        """Var[x̄] = (E[L²] − E[L]²)/(N − 1): N − 1 degrees of freedom per pixel, and an
+        upper bound for a stratified sampler's."""
         m = self.sum / self.n
-        s2 = np.maximum(self.sum2 - self.n * m * m, 0.0) / (self.k - 1)
-        return s2 / self.n
+        return np.maximum(self.moment2 / self.n - m * m, 0.0) / max(self.n - 1, 1)
 
 
 def _settings(scene: Scene, spp, max_depth, bsdf, seed, target_error, time_budget):
@@ -279,11 +263,12 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
            progress: bool = False) -> Frame:
     """Path trace `scene` (arguments override its [reference] table).
 
-    spp : samples per pixel in all (a cap when target_error or time_budget is set).
+    spp : samples per pixel in all, rounded up to the sampler's grid (a cap when
+        target_error or time_budget is set).
     max_depth : −1 unbounded, 2 direct light only; None: the scene's, lowered to 2
         where direct light is exact (`translate.direct_light_is_exact`).
     bsdf : "physical" | "gl".
-    seed : passes use seeds seed·1024 + k; the same seed gives the same image.
+    seed : pass k uses seed·1024 + k; the same seed gives the same image.
     target_error : stop when the relative standard error ε (module docstring) ≤ this.
     time_budget : seconds; stop before a pass would overrun it.
     progress : show a tqdm bar over the samples (on renders longer than ~2 s).
@@ -293,70 +278,82 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
     spp, max_depth, bsdf, seed, target_error, time_budget = _settings(
         scene, spp, max_depth, bsdf, seed, target_error, time_budget)
     t0 = time.perf_counter()
-    tr = translate(scene, bsdf=bsdf, max_depth=max_depth, spp=sampler_count(max(spp // MIN_PASSES, 1)),
-                   seed=seed)
+    tr = translate(scene, bsdf=bsdf, max_depth=max_depth, spp=sampler_count(spp), seed=seed)
     mi_scene = mi.load_dict(tr.scene_dict)
     t_load = time.perf_counter() - t0
     bg = np.asarray(scene.camera.background, np.float64)
 
     adaptive = target_error is not None or time_budget is not None
     acc = _Accumulator()
-    bar = None
-    stop = "spp"
+    clock = {"per_sample_s": 0.0, "bar": None}
     t_start = time.perf_counter()
-    per_sample_s = 0.0
-    fixed = [] if adaptive else fixed_plan(spp)
-    n0 = valid_floor(max(1, min(spp // 16, 4)))  # adaptive: small first passes, then sized ones
+
+    def run(n: int) -> None:
+        """One pass of n samples per pixel, added to the accumulator."""
+        tp = time.perf_counter()
+        img = mi.render(mi_scene, seed=(seed * 1024 + acc.k) % 2 ** 32, spp=n)
+        arr = np.asarray(img, dtype=np.float64)
+        clock["per_sample_s"] = (time.perf_counter() - tp) / n  # the first pass also compiles: an overestimate
+        rgb, alpha, direct, m2 = arr[..., :3], arr[..., 3], arr[..., 4:7], arr[..., 7:10]
+        miss = (1.0 - np.clip(alpha, 0.0, 1.0))[..., None]
+        over = miss * bg  # the background lights nothing; misses see it
+        acc.add(n, rgb + over, alpha, direct + over, m2 + miss * bg * bg)
+        if clock["bar"] is not None:
+            clock["bar"].update(n)
+
+    def maybe_progress(total: int) -> None:
+        if progress and clock["bar"] is None and clock["per_sample_s"] * (total - acc.n) > PROGRESS_AFTER_S:
+            from tqdm import tqdm
+
+            clock["bar"] = tqdm(total=total, initial=acc.n, unit="spp", desc=f"reference {scene.name}",
+                                leave=False)
+
+    stop = "spp"
     try:
-        while acc.n < spp and acc.k < MAX_PASSES:
-            if not adaptive:
-                n = fixed[acc.k]
-            elif acc.k < MIN_PASSES:
-                n = n0
-            else:
-                error = relative_error(acc.mean(), acc.variance_of_mean(), acc.alpha / acc.n > 0)
+        if not adaptive:
+            total = sampler_count(spp)  # the sampler's grid: spp rounded up to ⌊√n⌋ × ⌈n/⌊√n⌋⌉
+            chunk = total
+            if progress and total >= 16:  # a short pass first, to know whether a bar is worth it
+                run(valid_floor(total // 16))
+                maybe_progress(total)
+                chunk = max(total // 8, 1) if clock["bar"] is not None else total
+            while acc.n < total:
+                run(valid_floor(min(chunk, total - acc.n)))
+        else:
+            n = valid_floor(min(spp, FIRST_PASS))
+            while True:
+                run(n)
+                maybe_progress(spp)
+                error = relative_error(acc.mean(), acc.sample_variance_of_mean(), acc.alpha / acc.n > 0)
                 if target_error is not None and error <= target_error:
                     stop = "target_error"
+                    break
+                if acc.n >= spp or acc.k >= MAX_PASSES:
+                    stop = "spp"
                     break
                 if target_error is not None and math.isfinite(error):
                     # ε ∝ 1/√N: what is still missing, in one pass (5% over, to land on it)
                     n = math.ceil(acc.n * ((error / target_error) ** 2 - 1.0) * 1.05)
                 else:
                     n = acc.n  # doubling
-            n = min(max(int(n), 1), spp - acc.n)
-            if time_budget is not None and acc.k >= MIN_PASSES:
-                left = time_budget - (time.perf_counter() - t_start)
-                n = min(n, int(left / per_sample_s)) if per_sample_s > 0 else n
-                if n < 1:
-                    stop = "time_budget"
-                    break
-            n = valid_floor(n)
-            tp = time.perf_counter()
-            img = mi.render(mi_scene, seed=(seed * 1024 + acc.k) % 2 ** 32, spp=n)
-            arr = np.asarray(img, dtype=np.float64)
-            pass_s = time.perf_counter() - tp
-            if acc.k > 0 or per_sample_s == 0.0:  # the first pass also compiles
-                per_sample_s = pass_s / n
-            rgb, alpha, direct, m2 = arr[..., :3], arr[..., 3], arr[..., 4:7], arr[..., 7:10]
-            miss = (1.0 - np.clip(alpha, 0.0, 1.0))[..., None]
-            over = miss * bg  # the background lights nothing; misses see it
-            acc.add(n, rgb + over, alpha, direct + over, m2 + miss * bg * bg)
-            if bar is None and progress and per_sample_s * (spp - acc.n) > PROGRESS_AFTER_S:
-                from tqdm import tqdm
-
-                bar = tqdm(total=spp, initial=acc.n, unit="spp", desc=f"reference {scene.name}", leave=False)
-            elif bar is not None:
-                bar.update(n)
+                n = min(max(n, 1), GROWTH * acc.n, spp - acc.n)
+                if time_budget is not None:
+                    left = time_budget - (time.perf_counter() - t_start)
+                    n = min(n, int(left / clock["per_sample_s"]))
+                    if n < 1:
+                        stop = "time_budget"
+                        break
+                n = valid_floor(n)
     finally:
-        if bar is not None:
-            bar.close()
+        if clock["bar"] is not None:
+            clock["bar"].close()
 
     mean = acc.mean()
     var = acc.sample_variance_of_mean()
     alpha = acc.alpha / acc.n
     direct = acc.direct / acc.n
     indirect = mean - direct
-    error = relative_error(mean, acc.variance_of_mean(), alpha > 0)
+    error = relative_error(mean, var, alpha > 0)
     elapsed = time.perf_counter() - t0
     mode = "direct" if tr.max_depth in (1, 2) else "full"
     frame = Frame(
@@ -367,6 +364,7 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
             "renderer": "reference",
             "scene": scene.name,
             "spp": int(acc.n),
+            "spp_requested": int(spp),
             "passes": int(acc.k),
             "time_s": round(elapsed, 4),
             "render_s": round(time.perf_counter() - t_start, 4),
