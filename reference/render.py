@@ -15,8 +15,8 @@ upper bound under the stratified sampler. The image's relative standard error
 
 is in metadata["relative_error"]. With `target_error` the render runs in passes
 (independent seeds seed·1024 + k) until ε ≤ target_error or `spp` is spent; each
-pass is sized by ε ∝ 1/√N for what is still missing (at most 8× the samples so
-far). With `time_budget` no pass starts that the last pass's speed says would
+pass is sized by ε ∝ 1/√N for what is still missing (80% of it while far off, at
+most 8× the samples so far). With `time_budget` no pass starts that the last pass's speed says would
 overrun it.
 
 Integrator. ``lightgap_path`` is Mitsuba's path tracer (next-event estimation, MIS
@@ -215,32 +215,44 @@ def relative_error(mean: np.ndarray, var: np.ndarray, mask: np.ndarray | None = 
 
 
 class _Accumulator:
-    """Sample-weighted sums over passes: Σ n_k·x_k for the image, its direct part,
-    coverage, and the second moment E[L²]."""
+    """The film's channels (R G B A, direct R G B, L² R G B), sample-weighted over
+    passes. One pass is kept as it is; the background is composited at the end
+    (it is linear in A, so compositing the mean is compositing every sample)."""
 
-    def __init__(self):
-        self.n, self.k = 0, 0
-        self.sum = self.moment2 = self.direct = self.alpha = None
+    def __init__(self, background):
+        self.n, self.k, self.sizes = 0, 0, []
+        self.bg = np.asarray(background, np.float32)
+        self.total = None
 
-    def add(self, n: int, rgb: np.ndarray, alpha: np.ndarray, direct: np.ndarray, moment2: np.ndarray):
-        if self.sum is None:
-            self.sum, self.moment2 = np.zeros_like(rgb), np.zeros_like(moment2)
-            self.direct, self.alpha = np.zeros_like(direct), np.zeros_like(alpha)
+    def add(self, n: int, channels: np.ndarray):
+        self.sizes.append(int(n))
+        if self.k == 0:
+            self.total = channels
+        elif self.k == 1:
+            self.total = self.total.astype(np.float64) * self.n + channels * n
+        else:
+            self.total += channels * n
         self.n += n
         self.k += 1
-        self.sum += n * rgb
-        self.moment2 += n * moment2
-        self.direct += n * direct
-        self.alpha += n * alpha
 
-    def mean(self):
-        return self.sum / self.n
+    def channels(self) -> np.ndarray:
+        return self.total if self.k == 1 else (self.total / self.n).astype(np.float32)
 
-    def sample_variance_of_mean(self):
-        """Var[x̄] = (E[L²] − E[L]²)/(N − 1): N − 1 degrees of freedom per pixel, and an
-        upper bound for a stratified sampler's."""
-        m = self.sum / self.n
-        return np.maximum(self.moment2 / self.n - m * m, 0.0) / max(self.n - 1, 1)
+    def split(self):
+        """rgb, alpha, direct, Var[mean], all composited over the background."""
+        c = self.channels()
+        rgb, alpha, direct, m2 = c[..., 0:3], c[..., 3], c[..., 4:7], c[..., 7:10]
+        if self.bg.any():
+            miss = (1.0 - np.clip(alpha, 0.0, 1.0))[..., None]
+            rgb, direct, m2 = rgb + miss * self.bg, direct + miss * self.bg, m2 + miss * self.bg ** 2
+        # Var[x̄] = (E[L²] − E[L]²)/(N − 1): N − 1 degrees of freedom per pixel, and an
+        # upper bound for a stratified sampler's.
+        var = np.maximum(m2 - rgb * rgb, 0.0) / max(self.n - 1, 1)
+        return rgb, alpha, direct, var
+
+    def error(self) -> float:
+        rgb, alpha, _, var = self.split()
+        return relative_error(rgb, var, alpha > 0)
 
 
 def _settings(scene: Scene, spp, max_depth, bsdf, seed, target_error, time_budget):
@@ -281,10 +293,9 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
     tr = translate(scene, bsdf=bsdf, max_depth=max_depth, spp=sampler_count(spp), seed=seed)
     mi_scene = mi.load_dict(tr.scene_dict)
     t_load = time.perf_counter() - t0
-    bg = np.asarray(scene.camera.background, np.float64)
 
     adaptive = target_error is not None or time_budget is not None
-    acc = _Accumulator()
+    acc = _Accumulator(scene.camera.background)
     clock = {"per_sample_s": 0.0, "bar": None}
     t_start = time.perf_counter()
 
@@ -292,12 +303,8 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
         """One pass of n samples per pixel, added to the accumulator."""
         tp = time.perf_counter()
         img = mi.render(mi_scene, seed=(seed * 1024 + acc.k) % 2 ** 32, spp=n)
-        arr = np.asarray(img, dtype=np.float64)
+        acc.add(n, np.asarray(img))
         clock["per_sample_s"] = (time.perf_counter() - tp) / n  # the first pass also compiles: an overestimate
-        rgb, alpha, direct, m2 = arr[..., :3], arr[..., 3], arr[..., 4:7], arr[..., 7:10]
-        miss = (1.0 - np.clip(alpha, 0.0, 1.0))[..., None]
-        over = miss * bg  # the background lights nothing; misses see it
-        acc.add(n, rgb + over, alpha, direct + over, m2 + miss * bg * bg)
         if clock["bar"] is not None:
             clock["bar"].update(n)
 
@@ -324,7 +331,7 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
             while True:
                 run(n)
                 maybe_progress(spp)
-                error = relative_error(acc.mean(), acc.sample_variance_of_mean(), acc.alpha / acc.n > 0)
+                error = acc.error()
                 if target_error is not None and error <= target_error:
                     stop = "target_error"
                     break
@@ -332,8 +339,10 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
                     stop = "spp"
                     break
                 if target_error is not None and math.isfinite(error):
-                    # ε ∝ 1/√N: what is still missing, in one pass (5% over, to land on it)
-                    n = math.ceil(acc.n * ((error / target_error) ** 2 - 1.0) * 1.05)
+                    # ε ∝ 1/√N: N* = N·(ε/target)² in all; far from it, go 80% of the way and
+                    # look again (a few samples' ε is itself noisy)
+                    missing = acc.n * ((error / target_error) ** 2 - 1.0)
+                    n = math.ceil(missing * (0.8 if missing > acc.n else 1.0))
                 else:
                     n = acc.n  # doubling
                 n = min(max(n, 1), GROWTH * acc.n, spp - acc.n)
@@ -348,24 +357,21 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
         if clock["bar"] is not None:
             clock["bar"].close()
 
-    mean = acc.mean()
-    var = acc.sample_variance_of_mean()
-    alpha = acc.alpha / acc.n
-    direct = acc.direct / acc.n
+    mean, alpha, direct, var = acc.split()
     indirect = mean - direct
     error = relative_error(mean, var, alpha > 0)
     elapsed = time.perf_counter() - t0
     mode = "direct" if tr.max_depth in (1, 2) else "full"
     frame = Frame(
-        rgba=np.dstack([mean, alpha]).astype(np.float32),
-        layers={"direct": direct.astype(np.float32), "indirect": indirect.astype(np.float32),
-                "variance": var.astype(np.float32)},
+        rgba=np.dstack([mean, alpha]),
+        layers={"direct": direct, "indirect": indirect, "variance": var},
         metadata={
             "renderer": "reference",
             "scene": scene.name,
             "spp": int(acc.n),
             "spp_requested": int(spp),
             "passes": int(acc.k),
+            "pass_spp": acc.sizes,
             "time_s": round(elapsed, 4),
             "render_s": round(time.perf_counter() - t_start, 4),
             "load_s": round(t_load, 4),
