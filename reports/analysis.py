@@ -63,8 +63,9 @@ class Plan:
 
     quick: bool = False
     ref_spp: int = 128  # the converged reference: two halves of ref_spp / 2, seeds s and s + 1
-    direct_spp: int = 32  # direct-only reference images of the chain
-    ladder_max: int = 64  # the path tracer's speed–accuracy ladder: 1, 2, 4 … ≤ this
+    direct_spp: int = 16  # direct-only reference images of the chain
+    ladder_max: int = 32  # the path tracer's speed–accuracy ladder: 1, 2, 4 … ≤ this
+    ladder_twice: int = 8  # up to this count, two seeds per count (a band, and the second run is warm)
     tess_factors: tuple = (0.5, 1.0, 2.0)
     shadow_map_factors: tuple = (0.25, 1.0)
     sweep_values: int = 6  # at most this many values per sweep (evenly picked)
@@ -81,7 +82,7 @@ class Plan:
                        tess_factors=(1.0,), shadow_map_factors=(1.0,), sweep_values=3, sweep_seeds=1,
                        sweep_spp=4, max_sweeps=1)
         ref = min(want, 128) if spp is None else want
-        return cls(ref_spp=max(2, ref), direct_spp=min(32, ref), ladder_max=max(1, min(64, ref // 2)))
+        return cls(ref_spp=max(2, ref), direct_spp=min(16, ref), ladder_max=max(1, min(32, ref // 4)))
 
     def describe(self) -> str:
         q = "quick: " if self.quick else ""
@@ -364,6 +365,7 @@ def analyze(scene: Scene, plan: Plan | None = None, *, renderers: Renderers | No
 
 def _chain(scene, plan, R, ref, ref_rgb, exposures, local_scene_cfg, notes):
     interp = scene.render.shading if scene.render.shading in ("flat", "smooth") else "smooth"
+    original = scene
     images: list[ChainImage] = []
     steps: list[Step] = []
     factors: list[tuple[str, str]] = []
@@ -378,17 +380,33 @@ def _chain(scene, plan, R, ref, ref_rgb, exposures, local_scene_cfg, notes):
                               _measure(img.rgb, prev.rgb, exposures), img.error - prev.error))
         images.append(img)
 
-    f0 = R.local(scene, shading=interp, shadows="none")
-    add(f"local_{interp}", f"local, {'flat' if interp == 'flat' else 'Gouraud'}", f0.rgb)
+    # Start from the scene's own interpolation (objects may choose theirs); per-pixel
+    # shading then applies to every object.
+    per_object = any(o.shading for o in scene.objects)
+    f0 = R.local(scene, shading=None if scene.render.shading != "phong" or per_object else interp, shadows="none")
+    if scene.render.shading == "phong" and not per_object:
+        f0 = R.local(scene, shading=interp, shadows="none")
+    first = ("local, as the scene shades it" if per_object else
+             f"local, {'flat' if interp == 'flat' else 'Gouraud'}")
+    add("local_interpolated", first, f0.rgb)
+    scene = scene.replace(objects=tuple(replace(o, shading=None) for o in scene.objects)) if per_object else scene
     f1 = R.local(scene, shading="phong", shadows="none")
     add("local_pixel", "local, per-pixel", f1.rgb, "interpolation",
-        f"{'flat (one colour per triangle, its last vertex)' if interp == 'flat' else 'Gouraud (lighting per vertex)'}"
-        " → lighting per pixel: highlights between vertices, Mach bands")
+        ("each object's own shading (flat / Gouraud) → lighting per pixel everywhere" if per_object else
+         f"{'flat (one colour per triangle, its last vertex)' if interp == 'flat' else 'Gouraud (lighting per vertex)'}"
+         " → lighting per pixel") + ": highlights between vertices, Mach bands")
 
-    unclamped = _unclamped(f1)
+    # The terms before clamping, where the term layers add up to the colour (they do
+    # not where transparent objects are blended over others).
+    adds_up = float(np.abs(np.clip(_unclamped(f1), 0, 1) - f1.rgb).max()) < 1e-3
+    colour = _unclamped if adds_up else (lambda f: f.rgb.astype(np.float64))
+    unclamped = colour(f1)
     clipped = float(np.mean(np.any(unclamped > 1.0 + 1e-6, axis=2)))
     last = f1
-    if clipped > 0:
+    if not adds_up:
+        factors.append(("clamping", "not separated: the term layers do not add up to the colour here "
+                                    "(blended transparency), so the local images stay clamped"))
+    elif clipped > 0:
         add("local_unclamped", "local, per-pixel, unclamped", unclamped, "clamping at 1",
             f"{clipped:.1%} of pixels have a colour component above 1, which OpenGL clamps")
         factors.append(("clamping", f"{clipped:.1%} of the local image's pixels clamp at 1"))
@@ -402,7 +420,7 @@ def _chain(scene, plan, R, ref, ref_rgb, exposures, local_scene_cfg, notes):
         cur_scene = _with_invsq(scene)
         last = R.local(cur_scene, shading="phong", shadows="none")
         names = ", ".join(f"lights[{i}] {scene.lights[i].attenuation}" for i in off)
-        add("local_invsq", "local, inverse-square fall-off", _unclamped(last), "light fall-off",
+        add("local_invsq", "local, inverse-square fall-off", colour(last), "light fall-off",
             f"OpenGL attenuation 1/(kc + kl·d + kq·d²) of {names} → the physical 1/d²")
         factors.append(("light fall-off", f"{names}: not inverse-square; the reference's point lights are"))
     elif positional:
@@ -413,7 +431,7 @@ def _chain(scene, plan, R, ref, ref_rgb, exposures, local_scene_cfg, notes):
     shadow_map = scene.render.shadows == "map"
     if shadow_map:
         last = R.local(cur_scene, shading="phong", shadows="map")
-        add("local_shadowmap", "local, per-pixel, shadow map", _unclamped(last), "visibility by shadow map",
+        add("local_shadowmap", "local, per-pixel, shadow map", colour(last), "visibility by shadow map",
             f"shadow map {scene.render.shadow_map_size}², bias {scene.render.shadow_bias:g}, slope "
             f"{scene.render.shadow_slope_bias:g}, PCF {scene.render.shadow_pcf}")
     A = _ambient(last)
@@ -424,16 +442,16 @@ def _chain(scene, plan, R, ref, ref_rgb, exposures, local_scene_cfg, notes):
     vis_detail = ("ray-traced visibility against the shadow map's: acne, peter-panning, resolution"
                   if shadow_map else "shadows: the local model lights every surface facing a light")
     if area:
-        g_point = R.reference(_with_lights(scene, radius=0.0), bsdf="gl", **direct)
+        g_point = R.reference(_with_lights(original, radius=0.0), bsdf="gl", **direct)
         add("ref_direct_gl_point", "reference direct, gl BSDF, point lights", g_point.rgb.astype(np.float64) + A,
             vis_cause, vis_detail)
-        g = R.reference(scene, bsdf="gl", **direct)
+        g = R.reference(original, bsdf="gl", **direct)
         add("ref_direct_gl", "reference direct, gl BSDF", g.rgb.astype(np.float64) + A, "point vs area light",
             ", ".join(f"lights[{i}] radius {scene.lights[i].radius:g}" for i in area) +
             ": soft shadows and a sphere's extent instead of a point")
         factors.append(("point vs area", f"{len(area)} light(s) are spheres in the reference (radius > 0)"))
     else:
-        g = R.reference(scene, bsdf="gl", **direct)
+        g = R.reference(original, bsdf="gl", **direct)
         add("ref_direct_gl", "reference direct, gl BSDF", g.rgb.astype(np.float64) + A, vis_cause, vis_detail)
         factors.append(("point vs area", "every light is a point or directional light in both models"))
     if any(l.specular != l.diffuse for l in scene.lights):
@@ -442,7 +460,7 @@ def _chain(scene, plan, R, ref, ref_rgb, exposures, local_scene_cfg, notes):
     if any(l.ambient != (0.0, 0.0, 0.0) for l in scene.lights):
         factors.append(("light ambient", "lights with an ambient colour: no counterpart in the reference"))
 
-    p = R.reference(scene, bsdf="physical", **direct)
+    p = R.reference(original, bsdf="physical", **direct)
     add("ref_direct_physical", "reference direct, physical BSDF", p.rgb.astype(np.float64) + A,
         "BRDF normalization", "the gl BSDF (not energy conserving) → the normalized physical BSDF")
     add("ref_full", "reference, full global illumination", ref_rgb, "indirect vs ambient",
@@ -469,7 +487,7 @@ def _speed(scene, plan, R, ref_rgb, exposures, floor):
             s_ts = s_t if size is None else s_t.replace(render=replace(s_t.render, shadow_map_size=size))
             for shading in ("flat", "smooth", "phong"):
                 frame, t = _timed(R.local, s_ts, shading=shading)
-                if t < 0.5:  # fast: time it again, warm
+                if t < 0.1:  # so fast that first-call overhead matters: time it again, warm
                     frame, t = _timed(R.local, s_ts, shading=shading)
                 m = _measure(frame.rgb, ref_rgb, exposures)
                 label = {"flat": "flat", "smooth": "Gouraud", "phong": "per-pixel"}[shading]
@@ -482,9 +500,9 @@ def _speed(scene, plan, R, ref_rgb, exposures, floor):
     spp, target = 1, floor.get(ERROR, 0.0)
     while spp <= plan.ladder_max:
         errs, t = [], math.inf
-        for rep in range(2):  # the first run may compile; the second is the warm time
+        for rep in range(2 if spp <= plan.ladder_twice else 1):  # the first may compile; the second is warm
             fr, dt = _timed(R.reference, scene, spp=spp, seed=1000 + 2 * spp + rep)
-            t = dt if rep == 1 else t
+            t = dt
             errs.append(_measure(fr.rgb, ref_rgb, exposures)[ERROR])
         points.append(Point("reference", f"path tracer {spp} spp", t, float(np.mean(errs)),
                             float(min(errs)), float(max(errs)), params={"spp": spp}))

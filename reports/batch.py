@@ -1,7 +1,7 @@
 """`lightgap report [SCENE|DIR ...] [-o DIR] [--jobs N] [--quick]`: the batch report.
 
-Default: the built-in suite into `out/report`. Each scene runs in its own worker
-process (spawned, one scene per process: Mitsuba traces the Python BSDFs of every
+Default: the built-in suite into `out/report`. Each scene runs in its own fresh
+worker process (one scene per process: Mitsuba traces the Python BSDFs of every
 live scene into each kernel, and a crash in one scene cannot take the batch down),
 at most `--jobs` at a time. A scene that fails — a bad file, an exception, a worker
 that dies — gets a page saying why and a row in the index, and the batch goes on;
@@ -79,6 +79,24 @@ def _work(what: str, folder: str, quick: bool, result: str) -> None:
     Path(result).write_text(json.dumps(summary, default=str), encoding="utf-8")
 
 
+# Pure-Python libraries every worker needs, imported once by the fork server and
+# inherited by each worker. Mitsuba and Dr.Jit are not among them: they start
+# threads, so each worker imports them itself, after the fork.
+PRELOAD = ["numpy", "scipy.ndimage", "matplotlib", "colour", "colour.plotting", "jinja2",
+           "PIL.Image", "pyvista", "reports.metrics", "reports.charts", "reports.html", "tqdm"]
+
+
+def _context():
+    """A fork server with the libraries above preloaded (each scene still gets its own
+    fresh process); spawn where there is no fork server (macOS, Windows: slower start)."""
+    try:
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(PRELOAD)
+        return ctx
+    except ValueError:
+        return mp.get_context("spawn")
+
+
 def _collect(slug: str, what: str, folder: Path, result: Path, proc, quick: bool) -> dict:
     from . import html
 
@@ -111,7 +129,7 @@ def run_report(args) -> int:
     jobs = max(1, int(getattr(args, "jobs", 1) or 1))
     quick = bool(getattr(args, "quick", False))
     tmp = temp_dir_for(out)
-    ctx = mp.get_context("spawn")
+    ctx = _context()
     summaries: dict[str, dict] = {}
     try:
         html.copy_assets(tmp)

@@ -63,7 +63,11 @@ def render_view(scene: Scene, path: Path, *, size=(560, 420)) -> SceneView:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
-        _pyvista(scene, path, size)
+        import pyvista as pv
+
+        # VTK tries X first and logs a warning before it falls back to off-screen EGL/OSMesa
+        with pv.vtk_verbosity("off"):
+            _pyvista(scene, path, size)
         return SceneView(path, "pyvista")
     except Exception as e:  # no render window here: draw it with matplotlib instead
         _matplotlib(scene, path, size)

@@ -141,7 +141,7 @@ def test_scene_page(report, browser):
     assert len(hashes) == 3
 
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    page.keyboard.press("a")
+    page.locator("#show button[data-show=local]").click()
     page.screenshot(path=str(ARTIFACTS / "report-scene.png"), full_page=True)
     assert errors == []
 
