@@ -12,15 +12,18 @@ from .shading import render as _render
 BACKENDS = ("phong", "opengl")
 
 
-def render(scene, *, shading=None, shadows=None, supersampling=None, backend="phong"):
+def render(scene, *, shading=None, shadows=None, supersampling=None, cull=None, backend="phong"):
     """Render `scene` with the local model (see `phong.shading.render`); backend
-    "opengl" draws it through real fixed-function OpenGL instead."""
+    "opengl" draws it through real fixed-function OpenGL instead.
+
+    Keyword options override the scene's [render] table; `shading` applies to every
+    object, those with a shading of their own included."""
     if backend == "phong":
-        return _render(scene, shading=shading, shadows=shadows, supersampling=supersampling)
+        return _render(scene, shading=shading, shadows=shadows, supersampling=supersampling, cull=cull)
     if backend == "opengl":
         from . import opengl
 
-        return opengl.render(scene, shading=shading, shadows=shadows, supersampling=supersampling)
+        return opengl.render(scene, shading=shading, shadows=shadows, supersampling=supersampling, cull=cull)
     raise ValueError(f"backend={backend!r}: allowed: {', '.join(BACKENDS)}")
 
 

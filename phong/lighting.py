@@ -99,10 +99,19 @@ class MaterialTable:
     def row(self, material: Material) -> int:
         return next(k for k, m in enumerate(self.materials) if m is material or m == material)
 
+    def jit(self, xp: "JitOps") -> dict:
+        """The same table as Dr.Jit arrays (made once)."""
+        cache = self.__dict__.setdefault("_jit", {})
+        if not cache:
+            for name in ("ambient", "diffuse", "specular", "emission"):
+                cache[name] = xp.Vector3f(np.ascontiguousarray(getattr(self, name).T))
+            cache["shininess"], cache["alpha"] = xp.Float(self.shininess), xp.Float(self.alpha)
+        return cache
+
 
 @dataclass
 class Lit:
-    """What `light` returns.
+    """What `light` returns (NumPy arrays, or Dr.Jit arrays from the Dr.Jit namespace).
 
     primary, secondary : (N, 3) the colours OpenGL interpolates, each clamped to [0, 1]
         (secondary is the separate specular colour, zero unless GL_SEPARATE_SPECULAR_COLOR).
@@ -113,22 +122,23 @@ class Lit:
         fragment-stage shadowing of vertex-lit colours.
     """
 
-    primary: np.ndarray
-    secondary: np.ndarray
-    alpha: np.ndarray
-    emission: np.ndarray
-    ambient: np.ndarray
-    diffuse: np.ndarray
-    specular: np.ndarray
-    per_light: list[tuple[np.ndarray, np.ndarray]] | None = None
+    primary: object
+    secondary: object
+    alpha: object
+    emission: object
+    ambient: object
+    diffuse: object
+    specular: object
+    per_light: list | None = None
+    xp: object = None
 
     @property
-    def color(self) -> np.ndarray:
+    def color(self):
         """The fragment colour: primary + secondary, clamped (the colour sum)."""
-        return clamp01(self.primary + self.secondary)
+        return (self.xp or NUMPY).clamp01(self.primary + self.secondary)
 
 
-# -- helpers -------------------------------------------------------------------------
+# -- helpers (NumPy, (N, 3) rows) ------------------------------------------------------
 
 
 def clamp01(x: np.ndarray) -> np.ndarray:
@@ -146,92 +156,291 @@ def normalize(v: np.ndarray) -> np.ndarray:
     return v * np.divide(1.0, n, out=np.zeros_like(n), where=n > 0)[:, None]
 
 
+def _unit(xp, v):
+    """v/|v| in either namespace; a zero vector stays zero."""
+    return v * xp.safe_rcp(xp.sqrt(xp.dot(v, v)))
+
+
+def cos_threshold(cutoff_deg: float) -> np.float32:
+    """The float32 c with  s ≥ c  ⇔  s ≥ cos(cutoff) (exact, in double) for every float32 s."""
+    c64 = np.cos(np.radians(cutoff_deg))
+    c32 = np.float32(c64)
+    return np.nextafter(c32, np.float32(np.inf)) if c32 < c64 else c32
+
+
+# -- two array namespaces, one equation ---------------------------------------------------
+#
+# `light` is written once against a tiny namespace `xp`, so that the same lines run
+# on NumPy (points given as (N, 3) arrays; the lighting tests, any caller with arrays)
+# and on Dr.Jit (the renderer's vertex and fragment stages, fused into one kernel on
+# the LLVM backend). A *field* is one value per point, a *vector* three: NumPy holds
+# fields as (N, 1) columns so that they broadcast against (N, 3) vectors the way a
+# Dr.Jit Float broadcasts against an Array3f.
+
+
+class NumpyOps:
+    """The namespace over NumPy arrays: fields (N, 1), vectors (N, 3), constants (3,)."""
+
+    name = "numpy"
+
+    @staticmethod
+    def vectors(x):
+        return np.asarray(x, DTYPE)
+
+    @staticmethod
+    def rows(x):
+        return np.asarray(x)
+
+    @staticmethod
+    def mask(b):
+        return np.asarray(b, bool)[:, None]
+
+    @staticmethod
+    def size(v) -> int:
+        return len(v)
+
+    @staticmethod
+    def vec(c):
+        return np.asarray(c, DTYPE)
+
+    @staticmethod
+    def scalar(x):
+        return DTYPE(x)
+
+    @staticmethod
+    def zeros3(n: int):
+        return np.zeros((n, 3), DTYPE)
+
+    @staticmethod
+    def dot(a, b):
+        if np.ndim(a) == 1:
+            a, b = b, a
+        if np.ndim(a) == 1:  # two constants
+            return np.asarray(a @ b)
+        return (np.einsum("ij,ij->i", a, np.broadcast_to(b, a.shape)) if np.ndim(b) == 2 else a @ b)[:, None]
+
+    @staticmethod
+    def sqrt(x):
+        return np.sqrt(x)
+
+    @staticmethod
+    def safe_rcp(x):
+        """1/x, and 0 where x is 0 (a zero vector stays zero, not NaN)."""
+        return np.divide(DTYPE(1.0), x, out=np.zeros_like(x), where=x > 0)
+
+    where = staticmethod(np.where)
+    maximum = staticmethod(np.maximum)
+
+    @staticmethod
+    def power(x, y):
+        return np.power(x, y, dtype=DTYPE)
+
+    @staticmethod
+    def clamp01(x):
+        return np.clip(x, 0.0, 1.0, out=np.empty_like(x))
+
+    @staticmethod
+    def select_rows(b, x, y):
+        return np.where(b, x, y)
+
+    @staticmethod
+    def material(table: "MaterialTable", rows):
+        col = lambda a: a[rows][:, None]  # noqa: E731
+        return (table.ambient[rows], table.diffuse[rows], table.specular[rows], table.emission[rows],
+                col(table.shininess), col(table.alpha))
+
+    @staticmethod
+    def field_in(x):
+        return np.asarray(x, DTYPE)[:, None]
+
+    @staticmethod
+    def field_out(x):
+        return x[:, 0]
+
+
+class JitOps:
+    """The namespace over Dr.Jit arrays (Mitsuba's variant): Float fields, Vector3f
+    vectors. Scene constants (light colours, positions, model ambient) become
+    opaque values, so one compiled kernel serves every scene of the same structure."""
+
+    name = "drjit"
+
+    def __init__(self):
+        import drjit as dr
+
+        from scenes.runtime import mitsuba
+
+        mi = mitsuba()
+        self.dr, self.Float, self.Vector3f, self.UInt32, self.Bool = dr, mi.Float, mi.Vector3f, mi.UInt32, mi.Bool
+        self._consts: dict = {}
+
+    def vectors(self, x):
+        return x
+
+    def rows(self, x):
+        return x
+
+    def mask(self, b):
+        return b
+
+    def size(self, v) -> int:
+        return self.dr.width(v)
+
+    def vec(self, c):
+        key = ("v",) + tuple(float(x) for x in c)
+        if key not in self._consts:
+            self._consts[key] = self.dr.opaque(self.Vector3f, key[1:])
+        return self._consts[key]
+
+    def scalar(self, x):
+        key = ("s", float(x))
+        if key not in self._consts:
+            self._consts[key] = self.dr.opaque(self.Float, key[1])
+        return self._consts[key]
+
+    def zeros3(self, n: int):
+        return self.dr.zeros(self.Vector3f, n)
+
+    def dot(self, a, b):
+        return self.dr.dot(a, b)
+
+    def sqrt(self, x):
+        return self.dr.sqrt(x)
+
+    def safe_rcp(self, x):
+        return self.dr.select(x > 0, 1.0 / x, 0.0)
+
+    def where(self, m, a, b):
+        return self.dr.select(m, a, b)
+
+    def maximum(self, a, b):
+        return self.dr.maximum(a, b)
+
+    def power(self, x, y):
+        # x ≥ 0 here. exp2(y·log2 x) is undefined at x = 0: OpenGL (and NumPy) give 0^y = 0
+        # for y > 0 and 0^0 = 1.
+        dr = self.dr
+        return dr.select(x > 0, dr.power(x, y), dr.select(y == 0, 1.0, 0.0))
+
+    def clamp01(self, x):
+        return self.dr.clip(x, 0.0, 1.0)
+
+    def select_rows(self, b, x, y):
+        return self.dr.select(b, x, y)
+
+    def material(self, table: "MaterialTable", rows):
+        t = table.jit(self)
+        g = lambda T, a: self.dr.gather(T, a, rows)  # noqa: E731
+        V, F = self.Vector3f, self.Float
+        return (g(V, t["ambient"]), g(V, t["diffuse"]), g(V, t["specular"]), g(V, t["emission"]),
+                g(F, t["shininess"]), g(F, t["alpha"]))
+
+    def field_in(self, x):
+        return x
+
+    def field_out(self, x):
+        return x
+
+
+NUMPY = NumpyOps()
+_JIT: list = []
+
+
+def jit_ops() -> JitOps:
+    """The Dr.Jit namespace (made on first use: it imports Mitsuba)."""
+    if not _JIT:
+        _JIT.append(JitOps())
+    return _JIT[0]
+
+
 # -- the equation ----------------------------------------------------------------------
 
 
-def light(p_eye: np.ndarray, n_eye: np.ndarray, table: MaterialTable, front: np.ndarray,
-          back: np.ndarray | None, facing_back: np.ndarray | None, lights: list[EyeLight],
-          model: LightModel, *, shadow: list[np.ndarray] | None = None,
-          per_light: bool = False) -> Lit:
-    """OpenGL 2.1 §2.14.1 fixed-function lighting at N points (see the module docstring)."""
-    V = np.asarray(p_eye, DTYPE)
-    n = normalize(np.asarray(n_eye, DTYPE))
-    N = len(V)
+def light(p_eye, n_eye, table: MaterialTable, front, back, facing_back, lights: list[EyeLight],
+          model: LightModel, *, shadow: list | None = None, per_light: bool = False, xp=None) -> Lit:
+    """OpenGL 2.1 §2.14.1 fixed-function lighting at N points (see the module docstring).
+
+    `xp` is the array namespace (`NUMPY`, the default, or `jit_ops()` for Dr.Jit arrays:
+    p_eye, n_eye Vector3f, front/back UInt32, facing_back Bool, shadow Floats)."""
+    xp = xp or NUMPY
+    V = xp.vectors(p_eye)
+    n = _unit(xp, xp.vectors(n_eye))
+    N = xp.size(V)
 
     # Two-sided lighting: back faces use the back material and −n (§2.14.1, "two-sided").
-    mat = np.asarray(front)
+    mat = xp.rows(front)
     if model.two_side and facing_back is not None and back is not None:
-        mat = np.where(facing_back, back, front)
-        n = np.where(facing_back[:, None], -n, n)
-    a_m, d_m, s_m = table.ambient[mat], table.diffuse[mat], table.specular[mat]
-    shininess = table.shininess[mat]
+        mat = xp.select_rows(facing_back, xp.rows(back), mat)
+        n = xp.where(xp.mask(facing_back), -n, n)
+    a_m, d_m, s_m, e_m, shininess, alpha = xp.material(table, mat)
 
     # -- emission ------------------------------------------------------------------
-    emission = table.emission[mat]
+    emission = e_m
     # -- global ambient ---------------------------------------------------------------
-    ambient = a_m * np.asarray(model.ambient, DTYPE)
-    diffuse = np.zeros((N, 3), DTYPE)
-    specular = np.zeros((N, 3), DTYPE)
+    ambient = a_m * xp.vec(model.ambient)
+    diffuse = xp.zeros3(N)
+    specular = xp.zeros3(N)
     pairs = [] if per_light else None
 
     # The viewer: (0, 0, 1) at infinity, or the eye at the origin (local viewer).
-    v = normalize(-V) if model.local_viewer else np.array([0.0, 0.0, 1.0], DTYPE)
+    v = _unit(xp, -V) if model.local_viewer else xp.vec((0.0, 0.0, 1.0))
 
     for i, li in enumerate(lights):
         P = li.position
         att_spot = None
         if li.directional:
-            L = np.broadcast_to(normalize(P[None, :3].astype(DTYPE)), (N, 3))
+            L = xp.vec(normalize(P[None, :3].astype(DTYPE))[0])
         else:
-            to_light = (P[:3] / P[3]).astype(DTYPE) - V
-            d = np.sqrt(dot(to_light, to_light))
-            L = to_light * np.divide(1.0, d, out=np.zeros_like(d), where=d > 0)[:, None]
+            to_light = xp.vec((P[:3] / P[3]).astype(DTYPE)) - V
+            d = xp.sqrt(xp.dot(to_light, to_light))
+            L = to_light * xp.safe_rcp(d)
             # -- attenuation (positional lights only) -----------------------------------
             kc, kl, kq = li.attenuation
             if (kc, kl, kq) != (1.0, 0.0, 0.0):
-                att_spot = 1.0 / np.maximum(kc + kl * d + kq * d * d, ATT_DENOMINATOR_MIN)
+                kc, kl, kq = xp.scalar(kc), xp.scalar(kl), xp.scalar(kq)
+                att_spot = 1.0 / xp.maximum(kc + kl * d + kq * d * d, xp.scalar(ATT_DENOMINATOR_MIN))
         # -- spot: §2.14.1 applies it whenever the cutoff is not 180, directional
         #    lights included (Mesa does too; their L is the same everywhere) ------------
         if li.spot_cutoff != 180.0:
-            s = np.maximum(-dot(L, li.spot_direction), 0.0)
-            cone = np.where(s >= np.cos(np.radians(li.spot_cutoff)),
-                            np.power(s, li.spot_exponent, dtype=DTYPE), 0.0).astype(DTYPE)
+            s = xp.maximum(-xp.dot(L, xp.vec(li.spot_direction)), 0.0)
+            cone = xp.where(s >= xp.scalar(cos_threshold(li.spot_cutoff)),
+                            xp.power(s, xp.scalar(li.spot_exponent)), 0.0)
             att_spot = cone if att_spot is None else att_spot * cone
 
         # -- per-light ambient (scaled by attenuation and spot, not by shadow) ------------
-        a_i = a_m * li.ambient
-        ambient += a_i if att_spot is None else a_i * att_spot[:, None]
+        a_i = a_m * xp.vec(li.ambient)
+        ambient = ambient + (a_i if att_spot is None else a_i * att_spot)
 
         # -- diffuse -----------------------------------------------------------------------
-        nl = dot(n, L)
-        d_i = (np.maximum(nl, 0.0)[:, None] * d_m) * li.diffuse
+        nl = xp.dot(n, L)
+        d_i = (xp.maximum(nl, 0.0) * d_m) * xp.vec(li.diffuse)
 
         # -- specular: Blinn's n·h (OpenGL) or Phong's r·v (the lecture) -------------------
         if model.specular == "phong":
-            r = 2.0 * nl[:, None] * n - L
-            cos_spec = dot(r, v)
+            r = 2.0 * nl * n - L
+            cos_spec = xp.dot(r, v)
         else:
-            cos_spec = dot(n, normalize(L + v))
+            cos_spec = xp.dot(n, _unit(xp, L + v))
         f = nl > 0.0  # no highlight on the unlit side
-        spec = np.where(f, np.power(np.maximum(cos_spec, 0.0), shininess), 0.0).astype(DTYPE)
-        s_i = (spec[:, None] * s_m) * li.specular
+        spec = xp.where(f, xp.power(xp.maximum(cos_spec, 0.0), shininess), 0.0)
+        s_i = (spec * s_m) * xp.vec(li.specular)
 
         if att_spot is not None:
-            d_i *= att_spot[:, None]
-            s_i *= att_spot[:, None]
+            d_i = d_i * att_spot
+            s_i = s_i * att_spot
         if pairs is not None:
             pairs.append((d_i, s_i))
         if shadow is not None and shadow[i] is not None:
-            lit = shadow[i][:, None].astype(DTYPE)
+            lit = xp.field_in(shadow[i])
             d_i, s_i = d_i * lit, s_i * lit
-        diffuse += d_i
-        specular += s_i
+        diffuse = diffuse + d_i
+        specular = specular + s_i
 
     # -- clamping: each colour on its own (separate specular keeps a second colour) -------
     base = emission + ambient + diffuse
     if model.separate_specular:
-        primary, secondary = clamp01(base), clamp01(specular)
+        primary, secondary = xp.clamp01(base), xp.clamp01(specular)
     else:
-        primary, secondary = clamp01(base + specular), np.zeros_like(base)
-    return Lit(primary=primary, secondary=secondary, alpha=table.alpha[mat],
-               emission=emission, ambient=ambient, diffuse=diffuse, specular=specular, per_light=pairs)
+        primary, secondary = xp.clamp01(base + specular), xp.zeros3(N)
+    return Lit(primary=primary, secondary=secondary, alpha=xp.field_out(alpha), emission=emission,
+               ambient=ambient, diffuse=diffuse, specular=specular, per_light=pairs, xp=xp)

@@ -57,6 +57,7 @@ class RayScene:
         params["faces"] = mi.UInt32(np.ascontiguousarray(remap[sub]).ravel())
         params.update()
         self.scene = mi.load_dict({"type": "scene", "mesh": mesh})
+        self._face_ids_jit = None
 
     def __len__(self) -> int:
         return len(self.face_ids)
@@ -83,6 +84,21 @@ class RayScene:
         bary[:, 0] = 1.0 - uv[0] - uv[1]
         bary[~hit] = 0.0
         return Hits(face, bary, np.where(hit, t, np.inf).astype(np.float32))
+
+    def trace_jit(self, o, d, maxt: float):
+        """`trace` without leaving Dr.Jit (lazily: it fuses with what uses it):
+        (global face UInt32, b1, b2, hit Bool, t) of rays o + t·d, 0 ≤ t < maxt."""
+        import drjit as dr
+
+        mi = mitsuba()
+        if self._face_ids_jit is None:
+            self._face_ids_jit = mi.UInt32(self.face_ids.astype(np.uint32))
+        ray = mi.Ray3f(o, d)
+        ray.maxt = mi.Float(float(maxt))
+        pi = self.scene.ray_intersect_preliminary(ray, coherent=True)
+        hit = pi.is_valid()
+        face = dr.gather(mi.UInt32, self._face_ids_jit, pi.prim_index, hit)
+        return face, pi.prim_uv.x, pi.prim_uv.y, hit, pi.t
 
 
 _cache: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()

@@ -16,6 +16,12 @@ With shadow maps the shadow test is per fragment in every mode. For flat and
 smooth shading that is the classic multipass: an ambient + emission pass and one
 additive pass per light, each clamped per vertex, the light passes masked by the
 shadow test per fragment, the sum clamped.
+
+The stages run in Dr.Jit (`phong.lighting.jit_ops`): the primary rays, the
+attribute gathers, the interpolation, the lighting and the frame's layers are one
+kernel on the LLVM backend, and the frame comes back to NumPy once. Smooth shading
+adds one kernel before it, the vertex stage (every vertex, each side it can be seen
+from). Shadow-map lookups and transparency (depth peeling) stay in NumPy.
 """
 
 from __future__ import annotations
@@ -28,11 +34,11 @@ import numpy as np
 
 from scenes import geometry
 from scenes.frame import Frame
-from scenes.model import SHADINGS, SHADOWS, Scene, replace
+from scenes.model import CULLS, SHADINGS, SHADOWS, Scene, replace
 from scenes.runtime import mitsuba
 
 from . import lighting, raster, shadowmap
-from .lighting import EyeLight, Lit, MaterialTable, clamp01, light
+from .lighting import EyeLight, MaterialTable, jit_ops, light
 
 F32 = np.float32
 
@@ -49,7 +55,6 @@ class SceneState:
     eye_from_world: np.ndarray
     p_eye: np.ndarray  # (V, 3) float32
     n_eye: np.ndarray  # (V, 3) float32
-    pn_eye: np.ndarray  # (V, 6) float32: both, side by side
     facing_back: np.ndarray  # (M,) bool: clockwise in window coordinates
     vertex_object: np.ndarray  # (V,) int
     table: MaterialTable
@@ -59,6 +64,7 @@ class SceneState:
     lights: list[EyeLight]
     shadow_maps: dict = field(default_factory=dict)
     camera_rays: dict = field(default_factory=dict)  # n → (o_world, d_world, the same as Mitsuba arrays)
+    _jit: dict = field(default_factory=dict)
 
     def primary_rays(self, n: int):
         """The camera's rays for n × n supersampling, as numpy and as Mitsuba arrays."""
@@ -69,21 +75,18 @@ class SceneState:
                                    mi.Vector3f(np.ascontiguousarray(d_w.T)))
         return self.camera_rays[n]
 
-    def rays(self, key: str) -> raster.RayScene | None:
+    def rays(self, key: str, cull: str | None = None) -> raster.RayScene | None:
         """The cached Mitsuba scene of 'opaque' / 'transparent' (the triangles the
         camera can see after culling) or 'casters' (shadow casters, unculled)."""
         g, fo = self.geom, self.geom.face_object
-        cull = self.scene.render.cull
+        cull = self.scene.render.cull if cull is None else cull
+        if key == "casters":
+            casts = np.array([o.cast_shadows for o in self.scene.objects])
+            return raster.ray_scene(g, np.flatnonzero(casts[fo]), key)
         kept = np.ones(len(fo), bool) if cull == "none" else (
             ~self.facing_back if cull == "back" else self.facing_back)
-        if key == "opaque":
-            sel = kept & ~self.transparent[fo]
-        elif key == "transparent":
-            sel = kept & self.transparent[fo]
-        else:
-            casts = np.array([o.cast_shadows for o in self.scene.objects])
-            sel = casts[fo]
-        return raster.ray_scene(g, np.flatnonzero(sel), key)
+        sel = kept & (self.transparent[fo] if key == "transparent" else ~self.transparent[fo])
+        return raster.ray_scene(g, np.flatnonzero(sel), (key, cull))
 
     def shadow_map(self, i: int):
         if i not in self.shadow_maps:
@@ -92,6 +95,22 @@ class SceneState:
             self.shadow_maps[i] = shadowmap.build(li, world_from, self.rays("casters"), self.geom.bounds(),
                                                   self.scene.render, self.geom.positions, self.geom.faces)
         return self.shadow_maps[i]
+
+    def jit(self) -> dict:
+        """The per-scene arrays as Dr.Jit arrays (made once)."""
+        if not self._jit:
+            xp = jit_ops()
+            g = self.geom
+            self._jit.update(
+                p_eye=xp.Vector3f(np.ascontiguousarray(self.p_eye.T)),
+                n_eye=xp.Vector3f(np.ascontiguousarray(self.n_eye.T)),
+                faces=xp.UInt32(np.ascontiguousarray(g.faces, np.uint32).ravel()),
+                face_object=xp.UInt32(g.face_object.astype(np.uint32)),
+                facing_back=xp.Bool(self.facing_back),
+                vertex_object=xp.UInt32(self.vertex_object.astype(np.uint32)),
+                front_row=xp.UInt32(self.front_row.astype(np.uint32)),
+                back_row=xp.UInt32(self.back_row.astype(np.uint32)))
+        return self._jit
 
 
 _states: "weakref.WeakKeyDictionary[Scene, SceneState]" = weakref.WeakKeyDictionary()
@@ -115,7 +134,6 @@ def scene_state(scene: Scene) -> SceneState:
     counts = [len(m.positions) for m in g.meshes]
     st = SceneState(
         scene=scene, geom=g, eye_from_world=V, p_eye=p_eye, n_eye=n_eye,
-        pn_eye=np.ascontiguousarray(np.hstack([p_eye, n_eye])),
         facing_back=~raster.front_facing(g.positions, g.faces, scene.camera.eye),
         vertex_object=np.repeat(np.arange(len(counts)), counts),
         table=table,
@@ -127,33 +145,172 @@ def scene_state(scene: Scene) -> SceneState:
     return st
 
 
-# -- fragments -----------------------------------------------------------------------------
+# -- fragments (Dr.Jit) ----------------------------------------------------------------------
+
+
+@dataclass
+class Fragments:
+    """Samples that may cover a triangle: global face index, barycentrics along the ray
+    (b1, b2; b0 = 1 − b1 − b2) and which of them do (`active`). Dr.Jit arrays."""
+
+    face: object  # UInt32
+    b1: object  # Float
+    b2: object
+    active: object  # Bool
+
+    def corners(self, st: SceneState):
+        """Vertex indices (i0, i1, i2) of each fragment's triangle."""
+        dr, xp, faces = jit_ops().dr, jit_ops(), st.jit()["faces"]
+        return tuple(dr.gather(xp.UInt32, faces, 3 * self.face + k, self.active) for k in range(3))
+
+    def interp(self, values, idx):
+        """Σ_c b_c·values[i_c]: barycentric interpolation (perspective-correct, since the
+        barycentrics are those along the ray)."""
+        dr = jit_ops().dr
+        T = type(values)
+        a = [dr.gather(T, values, i, self.active) for i in idx]
+        return a[0] * (1.0 - self.b1 - self.b2) + a[1] * self.b1 + a[2] * self.b2
 
 
 @dataclass
 class Shaded:
-    """Per fragment: the colour (clamped), alpha and the unclamped terms."""
+    """Per fragment: the colour (clamped), alpha and the unclamped terms (Dr.Jit)."""
 
-    color: np.ndarray
-    alpha: np.ndarray
-    emission: np.ndarray
-    ambient: np.ndarray
-    diffuse: np.ndarray
-    specular: np.ndarray
+    color: object
+    alpha: object
+    emission: object
+    ambient: object
+    diffuse: object
+    specular: object
 
-    @classmethod
-    def empty(cls, n: int) -> "Shaded":
-        z = lambda: np.zeros((n, 3), F32)  # noqa: E731
-        return cls(z(), np.zeros(n, F32), z(), z(), z(), z())
+    NAMES = ("color", "alpha", "emission", "ambient", "diffuse", "specular")
 
-    def put(self, sel: np.ndarray, other: "Shaded"):
-        for name in ("color", "alpha", "emission", "ambient", "diffuse", "specular"):
-            getattr(self, name)[sel] = getattr(other, name)
+    def select(self, m, other: "Shaded") -> "Shaded":
+        dr = jit_ops().dr
+        return Shaded(*(dr.select(m, getattr(other, k), getattr(self, k)) for k in self.NAMES))
+
+
+def _object_rows(st: SceneState, face, active):
+    """Object, front row, back row and back-facing flag of each fragment's triangle."""
+    xp, dr, j = jit_ops(), jit_ops().dr, st.jit()
+    obj = dr.gather(xp.UInt32, j["face_object"], face, active)
+    return (obj, dr.gather(xp.UInt32, j["front_row"], obj, active), dr.gather(xp.UInt32, j["back_row"], obj, active),
+            dr.gather(xp.Bool, j["facing_back"], face, active))
+
+
+def _finish(xp, values: list, gather, shadow: list | None) -> Shaded:
+    """Fragments from lighting done at vertices or faces (`values` there; `gather` maps
+    them to fragments): interpolate the clamped colours, or with shadows recombine
+    the per-light passes under the fragment's shadow test."""
+    g = [gather(x) for x in values]
+    if shadow is None:
+        color, e, a, d, s, alpha = g
+        return Shaded(xp.clamp01(color), alpha, e, a, d, s)
+    color, e, a, alpha = g[:4]
+    d = s = 0.0
+    for i, sh in enumerate(shadow):
+        c_i, d_i, s_i = g[4 + 3 * i:7 + 3 * i]
+        color = color + sh * c_i
+        d = d + sh * d_i
+        s = s + sh * s_i
+    if not shadow:
+        d = s = xp.zeros3(xp.size(e))
+    return Shaded(xp.clamp01(color), alpha, e, a, d, s)
+
+
+def _lit_values(xp, lit, shadows: bool) -> list:
+    """What the vertex (or face) stage hands to the fragments (see `_finish`)."""
+    if not shadows:
+        return [lit.primary + lit.secondary, lit.emission, lit.ambient, lit.diffuse, lit.specular, lit.alpha]
+    out = [xp.clamp01(lit.emission + lit.ambient), lit.emission, lit.ambient, lit.alpha]
+    for d_i, s_i in lit.per_light:
+        out += [xp.clamp01(d_i + s_i), d_i, s_i]
+    return out
+
+
+def stage_flat(st, fr: Fragments, shadow, model) -> Shaded:
+    """GL_FLAT: the triangle's colour is the light at its provoking (last) vertex.
+    Lit at each fragment from that vertex's attributes, which is the same value."""
+    xp, dr, j = jit_ops(), jit_ops().dr, st.jit()
+    v = dr.gather(xp.UInt32, j["faces"], 3 * fr.face + 2, fr.active)
+    _, front, back, facing = _object_rows(st, fr.face, fr.active)
+    lit = light(dr.gather(xp.Vector3f, j["p_eye"], v, fr.active), dr.gather(xp.Vector3f, j["n_eye"], v, fr.active),
+                st.table, front, back, facing, st.lights, model, per_light=shadow is not None, xp=xp)
+    return _finish(xp, _lit_values(xp, lit, shadow is not None), lambda x: x, shadow)
+
+
+def vertex_stage(st, model, shadows: bool) -> list:
+    """GL_SMOOTH's vertex stage: light every vertex on its front side and, with
+    two-sided lighting, on its back side too (entries V … 2V−1); evaluated."""
+    xp, dr, j = jit_ops(), jit_ops().dr, st.jit()
+    nv = len(st.p_eye)
+    sides = 2 if model.two_side else 1
+    k = dr.arange(xp.UInt32, sides * nv)
+    back = k >= nv
+    v = dr.select(back, k - nv, k)
+    obj = dr.gather(xp.UInt32, j["vertex_object"], v)
+    lit = light(dr.gather(xp.Vector3f, j["p_eye"], v), dr.gather(xp.Vector3f, j["n_eye"], v), st.table,
+                dr.gather(xp.UInt32, j["front_row"], obj), dr.gather(xp.UInt32, j["back_row"], obj), back,
+                st.lights, model, per_light=shadows, xp=xp)
+    values = _lit_values(xp, lit, shadows)
+    dr.eval(*values)
+    return values
+
+
+def stage_smooth(st, fr: Fragments, shadow, model) -> Shaded:
+    """GL_SMOOTH (Gouraud): light every vertex (each side it is seen from), clamp
+    there, interpolate the colours."""
+    xp, dr = jit_ops(), jit_ops().dr
+    values = vertex_stage(st, model, shadow is not None)
+    idx = fr.corners(st)
+    if model.two_side:
+        facing = _object_rows(st, fr.face, fr.active)[3]
+        off = dr.select(facing, xp.UInt32(len(st.p_eye)), xp.UInt32(0))
+        idx = tuple(i + off for i in idx)
+    return _finish(xp, values, lambda x: fr.interp(x, idx), shadow)
+
+
+def stage_phong(st, fr: Fragments, shadow, model) -> Shaded:
+    """Per-pixel: interpolate eye-space position and normal, light every fragment."""
+    xp, j = jit_ops(), st.jit()
+    idx = fr.corners(st)
+    _, front, back, facing = _object_rows(st, fr.face, fr.active)
+    lit = light(fr.interp(j["p_eye"], idx), fr.interp(j["n_eye"], idx), st.table, front, back, facing,
+                st.lights, model, shadow=shadow, xp=xp)
+    return Shaded(lit.color, lit.alpha, lit.emission, lit.ambient, lit.diffuse, lit.specular)
+
+
+STAGES = {"flat": stage_flat, "smooth": stage_smooth, "phong": stage_phong}
+
+
+def shadow_factors(st: SceneState, face: np.ndarray, bary: np.ndarray) -> list[np.ndarray]:
+    """Per light, the shadow-map test (1 = lit) of each fragment (NumPy)."""
+    p_world = _interp(st.geom.positions, st.geom.faces[face], bary.astype(np.float64))
+    pcf = int(st.scene.render.shadow_pcf)
+    out = []
+    for i in range(len(st.lights)):
+        sm = st.shadow_map(i)
+        out.append(np.ones(len(face), F32) if sm is None else sm.lit(p_world, pcf))
+    return out
+
+
+def shade(st: SceneState, fr: Fragments, mode_of_object: np.ndarray, shadow: list | None) -> Shaded:
+    """Colour every fragment, each object in its own shading mode (Dr.Jit, lazily)."""
+    xp, dr = jit_ops(), jit_ops().dr
+    model = st.scene.light_model
+    present = sorted(set(mode_of_object.tolist()))
+    out = None
+    if len(present) > 1:
+        obj = _object_rows(st, fr.face, fr.active)[0]
+        mode = dr.gather(xp.UInt32, xp.UInt32(mode_of_object.astype(np.uint32)), obj, fr.active)
+    for code in present:
+        sh = STAGES[SHADINGS[code]](st, fr, shadow, model)
+        out = sh if out is None else out.select(mode == code, sh)
+    return out
 
 
 def _interp(a: np.ndarray, idx: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Σ_c b_c·a[idx_c]: barycentric interpolation (perspective-correct, since the
-    barycentrics are those along the ray). In place: np.take, no temporaries."""
+    """Σ_c b_c·a[idx_c] in NumPy (world positions for the shadow test, normals)."""
     out = np.take(a, idx[:, 0], axis=0)
     out *= b[:, 0:1]
     tmp = np.take(a, idx[:, 1], axis=0)
@@ -165,184 +322,162 @@ def _interp(a: np.ndarray, idx: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def _compact(ids: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
-    """(unique ids, position of each id in them) in O(size), without sorting."""
-    mark = np.zeros(size, bool)
-    mark[ids] = True
-    uniq = np.flatnonzero(mark)
-    pos = np.empty(size, np.int64)
-    pos[uniq] = np.arange(len(uniq))
-    return uniq, pos[ids]
-
-
-def _finish(st: SceneState, lit: Lit, gather, shadow: list | None) -> Shaded:
-    """Fragments from lighting done at vertices or faces (`gather` maps those
-    results to fragments): interpolate the clamped colours, or with shadows
-    recombine the per-light passes under the fragment's shadow test. Every
-    attribute goes through one gather (stacked side by side)."""
-    alpha = lit.alpha
-    if shadow is None:
-        g = gather(np.concatenate([lit.primary + lit.secondary, lit.emission, lit.ambient,
-                                   lit.diffuse, lit.specular, alpha[:, None]], axis=1))
-        return Shaded(clamp01(g[:, 0:3]), g[:, 15], g[:, 3:6], g[:, 6:9], g[:, 9:12], g[:, 12:15])
-    cols = [clamp01(lit.emission + lit.ambient), lit.emission, lit.ambient, alpha[:, None]]
-    for d_i, s_i in lit.per_light:
-        cols += [clamp01(d_i + s_i), d_i, s_i]
-    g = gather(np.concatenate(cols, axis=1))
-    color, e, a = g[:, 0:3].copy(), g[:, 3:6], g[:, 6:9]
-    d = np.zeros_like(e)
-    s = np.zeros_like(e)
-    for i, sh in enumerate(shadow):
-        w = sh[:, None]
-        k = 10 + 9 * i
-        color += w * g[:, k:k + 3]
-        d += w * g[:, k + 3:k + 6]
-        s += w * g[:, k + 6:k + 9]
-    return Shaded(clamp01(color), g[:, 9], e, a, d, s)
-
-
-def stage_flat(st, face, bary, shadow, model) -> Shaded:
-    """GL_FLAT: light each triangle once, at its provoking (last) vertex."""
-    faces = st.geom.faces
-    uf, inv = _compact(face, len(faces))
-    v = faces[uf, 2]
-    obj = st.geom.face_object[uf]
-    lit = light(st.p_eye[v], st.n_eye[v], st.table, st.front_row[obj], st.back_row[obj],
-                st.facing_back[uf], st.lights, model, per_light=shadow is not None)
-    return _finish(st, lit, lambda x: x[inv], shadow)
-
-
-def stage_smooth(st, face, bary, shadow, model) -> Shaded:
-    """GL_SMOOTH (Gouraud): light every vertex (each side it is seen from), clamp
-    there, interpolate the colours."""
-    faces = st.geom.faces
-    uf, inv = _compact(face, len(faces))
-    side = st.facing_back[uf].astype(np.int64) if model.two_side else np.zeros(len(uf), np.int64)
-    keys = 2 * faces[uf].astype(np.int64) + side[:, None]  # (vertex, side) of each corner
-    uk, corner = _compact(keys.ravel(), 2 * len(st.p_eye))
-    v, back = uk // 2, (uk % 2).astype(bool)
-    obj = st.vertex_object[v]
-    lit = light(st.p_eye[v], st.n_eye[v], st.table, st.front_row[obj], st.back_row[obj],
-                back, st.lights, model, per_light=shadow is not None)
-    idx = corner.reshape(-1, 3)[inv]
-    return _finish(st, lit, lambda x: _interp(x, idx, bary), shadow)
-
-
-def stage_phong(st, face, bary, shadow, model) -> Shaded:
-    """Per-pixel: interpolate eye-space position and normal, light every fragment."""
-    idx = st.geom.faces[face]
-    obj = st.geom.face_object[face]
-    pn = _interp(st.pn_eye, idx, bary)  # position and normal in one gather
-    lit = light(pn[:, :3], pn[:, 3:], st.table,
-                st.front_row[obj], st.back_row[obj], st.facing_back[face], st.lights, model, shadow=shadow)
-    return Shaded(lit.color, lit.alpha, lit.emission, lit.ambient, lit.diffuse, lit.specular)
-
-
-STAGES = {"flat": stage_flat, "smooth": stage_smooth, "phong": stage_phong}
-
-
-def shade(st: SceneState, face: np.ndarray, bary: np.ndarray, mode_of_object: np.ndarray,
-          shadows: bool) -> Shaded:
-    """Colour every fragment (face, bary), each object in its own shading mode."""
-    out = Shaded.empty(len(face))
-    if len(face) == 0:
-        return out
-    model = st.scene.light_model
-    obj = st.geom.face_object[face]
-    shadow_all = None
-    if shadows and st.lights:
-        p_world = _interp(st.geom.positions, st.geom.faces[face], bary.astype(np.float64))
-        pcf = int(st.scene.render.shadow_pcf)
-        shadow_all = []
-        for i in range(len(st.lights)):
-            sm = st.shadow_map(i)
-            shadow_all.append(np.ones(len(face), F32) if sm is None else sm.lit(p_world, pcf))
-    modes = mode_of_object[obj]
-    if (modes == modes[0]).all():  # one shading for every fragment: no scatter
-        return STAGES[SHADINGS[modes[0]]](st, face, bary, shadow_all, model)
-    for code, name in enumerate(SHADINGS):
-        sel = np.flatnonzero(modes == code)
-        if len(sel) == 0:
-            continue
-        sh = None if shadow_all is None else [s[sel] for s in shadow_all]
-        out.put(sel, STAGES[name](st, face[sel], bary[sel], sh, model))
-    return out
-
-
 def _finite(x: np.ndarray) -> np.ndarray:
     return x if np.isfinite(x).all() else np.nan_to_num(x, nan=0.0, posinf=0.0, neginf=0.0)
+
+
+def _numpy_vectors(x) -> np.ndarray:
+    """An Array3f as an (N, 3) float32 NumPy array."""
+    return jit_ops().dr.ravel(x, order="F").numpy().reshape(-1, 3)
 
 
 # -- the frame -----------------------------------------------------------------------------
 
 
 def render(scene: Scene, *, shading: str | None = None, shadows: str | None = None,
-           supersampling: int | None = None) -> Frame:
+           supersampling: int | None = None, cull: str | None = None) -> Frame:
     """Render `scene` with the OpenGL fixed-function local model.
 
-    Keyword options override the scene's [render] table (objects with a shading of
-    their own keep it). Returns a linear `Frame`: RGBA (A = coverage) and the layers
-    emission, ambient, diffuse, specular (RGB terms before clamping), depth (eye-space
-    −z, 0 where nothing), normal (eye space) and object (index, −1 = background).
+    Keyword options override the scene's [render] table; an explicit `shading`
+    applies to every object (as `phong.opengl.render` does), otherwise an object's own
+    `shading` beats `[render].shading`. Returns a linear `Frame`: RGBA (A = coverage)
+    and the layers emission, ambient, diffuse, specular (RGB terms before clamping),
+    depth (eye-space −z, 0 where nothing), normal (eye space) and object (index,
+    −1 = background).
     """
     t_start = time.perf_counter()
     if shading is not None and shading not in SHADINGS:
         raise ValueError(f"shading={shading!r}: allowed: {', '.join(SHADINGS)}")
     if shadows is not None and shadows not in SHADOWS:
         raise ValueError(f"shadows={shadows!r}: allowed: {', '.join(SHADOWS)}")
+    if cull is not None and cull not in CULLS:
+        raise ValueError(f"cull={cull!r}: allowed: {', '.join(CULLS)}")
     if supersampling is not None and (isinstance(supersampling, bool) or not isinstance(supersampling, int)
                                       or supersampling < 1):
         raise ValueError(f"supersampling={supersampling!r}: allowed: an integer ≥ 1")
     r = scene.render
-    r = replace(r, **{k: v for k, v in dict(shading=shading, shadows=shadows,
-                                              supersampling=supersampling).items() if v is not None})
+    r = replace(r, **{k: v for k, v in dict(shading=shading, shadows=shadows, supersampling=supersampling,
+                                              cull=cull).items() if v is not None})
     st = scene_state(scene)
+    xp = jit_ops()
+    dr = xp.dr
     cam = scene.camera
     n = r.supersampling
-    mode_of_object = np.array([SHADINGS.index(o.shading or r.shading) for o in scene.objects])
-    use_shadows = r.shadows == "map"
+    mode_of_object = np.array([SHADINGS.index(shading or scene.shading_of(o)) for o in scene.objects])
+    use_shadows = r.shadows == "map" and bool(st.lights)
 
     # -- visibility: opaque surfaces, nearest first ----------------------------------
     o_w, d_w, o_mi, d_mi = st.primary_rays(n)
     S = len(o_w)
     t_far = np.float32(cam.far - cam.near)
-    opaque = st.rays("opaque")
-    if opaque is not None:
-        h = opaque.trace(o_mi, d_mi, t_far)
-    else:
-        h = raster.Hits(np.full(S, -1, np.int32), np.zeros((S, 3), F32), np.full(S, np.inf, F32))
-    hit = np.flatnonzero(h.hit)
-    frag = shade(st, h.face[hit], h.bary[hit], mode_of_object, use_shadows)
-
+    opaque = st.rays("opaque", r.cull)
+    transparent = st.rays("transparent", r.cull)
     bg = np.asarray(cam.background, F32)
+    if opaque is not None:
+        face_j, b1_j, b2_j, hit_j, t = opaque.trace_jit(o_mi, d_mi, t_far)
+        fr = Fragments(face_j, b1_j, b2_j, hit_j)
+        shadow = None
+        if use_shadows:  # the shadow-map lookups run in NumPy, on the covered samples only
+            dr.eval(fr.face, fr.b1, fr.b2, fr.active)
+            hit = np.flatnonzero(fr.active.numpy())
+            face_h = fr.face.numpy()[hit].astype(np.int64)
+            b1, b2 = fr.b1.numpy()[hit], fr.b2.numpy()[hit]
+            bary_h = np.stack([1.0 - b1 - b2, b1, b2], axis=1).astype(F32)
+            shadow = []
+            for f_i in shadow_factors(st, face_h, bary_h):
+                full = np.ones(S, F32)
+                full[hit] = f_i
+                shadow.append(xp.Float(full))
+        frag = shade(st, fr, mode_of_object, shadow)
+    if transparent is None:
+        # -- the whole frame in Dr.Jit, one kernel, to NumPy once ------------------------------
+        if opaque is None:
+            return _assemble_numpy(st, r, S, np.full(S, -1, np.int32), np.zeros((S, 3), F32),
+                                   np.full(S, np.inf, F32), None, mode_of_object, use_shadows, t_start)
+        covered = fr.active
+        fin = lambda x: dr.select(dr.isfinite(x), x, 0.0)  # noqa: E731
+        zero3 = dr.zeros(xp.Vector3f, 1)
+        out = {"color": dr.select(covered, fin(frag.color), xp.Vector3f(*(float(c) for c in bg)))}
+        for k in ("emission", "ambient", "diffuse", "specular"):
+            out[k] = dr.select(covered, fin(getattr(frag, k)), zero3)
+        nrm = fr.interp(st.jit()["n_eye"], fr.corners(st))
+        out["normal"] = dr.select(covered, fin(nrm * xp.safe_rcp(dr.sqrt(dr.dot(nrm, nrm)))), zero3)
+        out["depth"] = dr.select(covered, fin(float(cam.near) + t), 0.0)
+        obj = _object_rows(st, fr.face, covered)[0]
+        out["object"] = dr.select(covered, xp.Float(obj), -1.0)
+        out["alpha"] = dr.select(covered, 1.0, 0.0)
+        flat = {k: (dr.ravel(v, order="F") if k not in ("depth", "object", "alpha") else v) for k, v in out.items()}
+        dr.eval(*flat.values())
+        a = {k: v.numpy() for k, v in flat.items()}
+        vec = lambda k: a[k].reshape(S, 3)  # noqa: E731
+        color = vec("color")
+        layers = {k: vec(k) for k in ("emission", "ambient", "diffuse", "specular")}
+        return _resolve(st, r, color, a["alpha"], layers, a["depth"], vec("normal"), a["object"], t_start)
+
+    # -- with transparency: the opaque image in NumPy, then the transparent layers --------------
+    if opaque is not None:
+        dr.eval(fr.face, fr.b1, fr.b2, fr.active, t)
+        hit = fr.active.numpy()
+        face = np.where(hit, fr.face.numpy().astype(np.int32), -1)
+        b1, b2 = fr.b1.numpy(), fr.b2.numpy()
+        bary = np.where(hit[:, None], np.stack([1.0 - b1 - b2, b1, b2], axis=1), 0.0).astype(F32)
+        t_np = np.where(hit, t.numpy(), np.inf).astype(F32)
+    else:
+        face, bary, t_np, frag = np.full(S, -1, np.int32), np.zeros((S, 3), F32), np.full(S, np.inf, F32), None
+    return _assemble_numpy(st, r, S, face, bary, t_np, frag, mode_of_object, use_shadows, t_start)
+
+
+def _shade_numpy(st, face: np.ndarray, bary: np.ndarray, mode_of_object, use_shadows) -> dict:
+    """`shade` on fragments given as NumPy arrays; the result as NumPy arrays."""
+    xp, dr = jit_ops(), jit_ops().dr
+    fr = Fragments(xp.UInt32(face.astype(np.uint32)), xp.Float(bary[:, 1]), xp.Float(bary[:, 2]),
+                   dr.full(xp.Bool, True, len(face)))
+    shadow = [xp.Float(s) for s in shadow_factors(st, face, bary)] if use_shadows else None
+    sh = shade(st, fr, mode_of_object, shadow)
+    vals = {k: getattr(sh, k) for k in Shaded.NAMES}
+    flat = {k: (v if k == "alpha" else dr.ravel(v, order="F")) for k, v in vals.items()}
+    dr.eval(*flat.values())
+    return {k: (v.numpy() if k == "alpha" else v.numpy().reshape(-1, 3)) for k, v in flat.items()}
+
+
+def _assemble_numpy(st, r, S, face, bary, t_surface, frag, mode_of_object, use_shadows, t_start) -> Frame:
+    """The frame with transparent objects: opaque image, then the transparent ones in
+    scene order over it, depth writes off (NumPy)."""
+    cam = st.scene.camera
+    dr = jit_ops().dr
+    t_far = np.float32(cam.far - cam.near)
+    o_w, d_w, _, _ = st.primary_rays(r.supersampling)
+    bg = np.asarray(cam.background, F32)
+    hit = face >= 0
     color = np.broadcast_to(bg, (S, 3)).copy()
     layers = {k: np.zeros((S, 3), F32) for k in ("emission", "ambient", "diffuse", "specular")}
-    color[hit] = frag.color
-    for k in layers:
-        layers[k][hit] = getattr(frag, k)
-    face = h.face.copy()
-    bary = h.bary
-    t_surface = h.t.copy()
+    if frag is not None:
+        flat = {k: dr.ravel(getattr(frag, k), order="F") for k in ("color", *layers)}
+        dr.eval(*flat.values())
+        color[hit] = flat["color"].numpy().reshape(-1, 3)[hit]
+        for k in layers:
+            layers[k][hit] = flat[k].numpy().reshape(-1, 3)[hit]
+    face = face.copy()
+    t_surface = t_surface.copy()
 
-    # -- transparency: in scene order over the opaque image, depth writes off ------------
-    transparent = st.rays("transparent")
+    transparent = st.rays("transparent", r.cull)
     if transparent is not None:
-        t_max = np.minimum(h.t, t_far)
+        t_max = np.minimum(t_surface, t_far)
         ray, tf, tb, tt = raster.all_hits(transparent, o_w, d_w, t_max)
         if len(ray):
             order = np.lexsort((tf, ray))  # by ray, then by (object, triangle) = global face
             ray, tf, tb, tt = ray[order], tf[order], tb[order], tt[order]
             keep = np.r_[True, (ray[1:] != ray[:-1]) | (tf[1:] != tf[:-1])]  # a triangle hit twice
             ray, tf, tb, tt = ray[keep], tf[keep], tb[keep], tt[keep]
-            tr = shade(st, tf, tb, mode_of_object, use_shadows)
+            tr = _shade_numpy(st, tf, tb, mode_of_object, use_shadows)
             first = np.r_[0, np.flatnonzero(ray[1:] != ray[:-1]) + 1]
             rank = np.arange(len(ray)) - np.repeat(first, np.diff(np.r_[first, len(ray)]))
             for k in range(rank.max() + 1):
                 s = rank == k
-                rr, a = ray[s], tr.alpha[s][:, None]
-                color[rr] = a * tr.color[s] + (1 - a) * color[rr]
+                rr, a = ray[s], tr["alpha"][s][:, None]
+                color[rr] = a * tr["color"][s] + (1 - a) * color[rr]
                 for name, layer in layers.items():
-                    layer[rr] = a * getattr(tr, name)[s] + (1 - a) * layer[rr]
+                    layer[rr] = a * tr[name][s] + (1 - a) * layer[rr]
             # transparent-only samples take their depth / normal / object from the nearest hit
             near_first = np.lexsort((tt, ray))
             r_n = ray[near_first]
@@ -360,15 +495,23 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
     c = np.flatnonzero(covered)
     normal[c] = lighting.normalize(_interp(st.n_eye, st.geom.faces[face[c]], bary[c]))
     obj_index = np.where(covered, st.geom.face_object[np.maximum(face, 0)], -1).astype(F32)
+    return _resolve(st, r, color, covered.astype(F32), layers, depth, normal, obj_index, t_start)
 
-    # -- resolve the n × n samples of each pixel (box filter) ----------------------------
+
+def _resolve(st, r, color, coverage, layers, depth, normal, obj_index, t_start) -> Frame:
+    """Resolve the n × n samples of each pixel (box filter) and make the frame."""
+    cam = st.scene.camera
+    n = r.supersampling
     W, H = cam.width, cam.height
     if n == 1:
         rs = lambda x: x.reshape(H, W, *x.shape[1:])  # noqa: E731
-        rgba = np.dstack([rs(color), rs(covered.astype(F32))])
+        rgba = np.empty((H, W, 4), F32)
+        rgba[..., :3] = rs(color)
+        rgba[..., 3] = rs(coverage)
         out_layers = {k: rs(v) for k, v in layers.items()}
         out_layers.update(depth=rs(depth), normal=rs(normal), object=rs(obj_index))
     else:
+        covered = coverage > 0
         blocks = lambda x: x.reshape(H, n, W, n, -1).transpose(0, 2, 1, 3, 4).reshape(H, W, n * n, -1)  # noqa: E731
         box = lambda x: blocks(x).mean(axis=2)  # noqa: E731
         cov = blocks(covered.astype(F32))

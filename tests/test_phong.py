@@ -326,11 +326,17 @@ faces = [[0, 1, 2]]
 
 
 def test_per_object_shading_override():
+    """An object's own shading beats [render].shading; an explicit shading= keyword
+    beats both (as phong.opengl.render does), so "everything per pixel" is one call."""
     text = SPHERE_LAMBERT.replace('material = "m"', 'material = "m"\nshading = "flat"')
-    sc = scene(text.replace("tessellation = 96", "tessellation = 8"))
-    a = phong.render(sc, shading="phong")
-    b = phong.render(sc, shading="flat")
-    np.testing.assert_array_equal(a.rgb, b.rgb)  # the object keeps its own shading
+    sc = scene(text.replace("tessellation = 96", "tessellation = 8") + '\n[render]\nshading = "phong"\n')
+    own = phong.render(sc)
+    flat = phong.render(sc, shading="flat")
+    np.testing.assert_array_equal(own.rgb, flat.rgb)  # the object keeps its own shading over [render]
+    per_pixel = phong.render(sc, shading="phong")
+    assert np.abs(per_pixel.rgb - flat.rgb).max() > 0.05  # the keyword overrides the object's own
+    np.testing.assert_allclose(per_pixel.rgb, phong.render(scene(text.replace(
+        "tessellation = 96", "tessellation = 8").replace('shading = "flat"', 'shading = "phong"'))).rgb, atol=1e-6)
 
 
 def test_two_sided_back_material_rendered():
@@ -368,6 +374,11 @@ def test_culling_and_clipping():
     np.testing.assert_array_equal(out.rgb, back.rgb)  # a closed sphere from outside: only front faces show
     front = phong.render(scene(base + '[render]\ncull = "front"\n'))
     assert (front.alpha == out.alpha).mean() > 0.99
+    np.testing.assert_array_equal(phong.render(scene(base), cull="front").rgb, front.rgb)  # cull= overrides
+    np.testing.assert_array_equal(phong.render(scene(base + '[render]\ncull = "front"\n'), cull="none").rgb,
+                                  out.rgb)
+    with pytest.raises(ValueError, match="cull"):
+        phong.render(scene(base), cull="sideways")
     assert front.layers["depth"][32, 32] - out.layers["depth"][32, 32] == pytest.approx(2.0, abs=0.01)  # far side
     inside = phong.render(scene(base + '[render]\ncull = "back"\n', eye=[0, 0, 0.2], target=[0, 0, -1]))
     assert inside.alpha.max() == 0  # inside the sphere all faces are back faces
