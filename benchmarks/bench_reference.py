@@ -144,8 +144,10 @@ def main(argv=None):
         sc = scenes.load(SUITE / f"{name}.toml")
         px = sc.camera.width * sc.camera.height
         job = {"scene": name, "spp": args.spp, "repeat": args.repeat}
-        ref = spawn({**job, "kind": "reference"})
-        plain = spawn({**job, "kind": "plain"})
+        # interleaved, best of two processes each: the machine's load drifts
+        runs = [spawn({**job, "kind": kind}) for kind in ("reference", "plain", "reference", "plain")]
+        ref = min(runs[0::2], key=lambda r: r["s"])
+        plain = min(runs[1::2], key=lambda r: r["s"])
         ratio = ref["s"] / plain["s"]
         ratios.append(ratio)
         print(f"{name:28s} {ref['mode']:6s} {px:6d} {ref['s']:12.3f} {plain['s']:9.3f} "

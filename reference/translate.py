@@ -176,25 +176,29 @@ def _reflects(m: Material) -> bool:
 def _sees_itself(mesh) -> bool:
     """Can a point of this mesh receive light reflected by another point of it?
 
-    No when the mesh is convex and closed (every vertex behind or on every face's
-    plane, every edge shared by two faces), or flat (every vertex on every plane)."""
+    No when the mesh is flat (every vertex in one plane), or convex and closed:
+    every vertex behind or on every face's plane (the largest n·p over the vertices
+    is the largest over the convex hull's vertices, so only those are tested) and
+    every edge shared by two faces."""
     p, f = mesh.positions, mesh.faces
     if len(f) == 0:
         return False
     scale = float(np.ptp(p, axis=0).max()) or 1.0
+    tol = 1e-6 * scale
+    centred = p - p.mean(axis=0)
+    if np.linalg.svd(centred, compute_uv=False)[-1] <= tol * math.sqrt(len(p)):
+        return False  # flat
+    from scipy.spatial import ConvexHull
+
+    hull_p = p[ConvexHull(p).vertices]
     a, b, c = p[f[:, 0]], p[f[:, 1]], p[f[:, 2]]
     n = np.cross(b - a, c - a)
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    offset = np.einsum("ij,ij->i", n, a)
-    tol = 1e-6 * scale
-    flat = True
-    for chunk in range(0, len(f), 512):  # every vertex against every face plane
-        h = p @ n[chunk:chunk + 512].T - offset[chunk:chunk + 512]
-        if (h > tol).any():
-            return True
-        flat &= bool((np.abs(h) <= tol).all())
-    if flat:
-        return False
+    keep = np.linalg.norm(n, axis=1) > 0
+    n = n[keep] / np.linalg.norm(n[keep], axis=1, keepdims=True)
+    offset = np.einsum("ij,ij->i", n, a[keep])
+    for i in range(0, len(n), 4096):  # in chunks: a concave mesh usually fails in the first
+        if ((hull_p @ n[i:i + 4096].T) - offset[i:i + 4096] > tol).any():
+            return True  # some vertex in front of some face: concave (or inside out)
     # closed: weld positions, then every undirected edge belongs to exactly two faces
     _, weld = np.unique(np.round(p / (tol * 10)).astype(np.int64), axis=0, return_inverse=True)
     fw = weld.ravel()[f]
@@ -268,6 +272,14 @@ def translate(scene: Scene, *, bsdf: str | None = None, max_depth: int | None = 
             faces=np.ascontiguousarray(m.faces, np.uint32),
             bsdf_key=key,
             emission=tuple(map(float, front.emission)) if front.emissive else None))
+    for front, back in materials.values():
+        for m in {id(front): front, id(back): back}.values():
+            if max(d + sp for d, sp in zip(m.diffuse, m.specular)) > 1.0 and mode == "physical":
+                notes.append(f"material {m.name!r}: diffuse + specular > 1 reflects more light than it "
+                             "receives (the physical BSDF conserves energy only when d_m + s_m ≤ 1)")
+    if mode == "gl" and depth not in (1, 2):
+        notes.append("the gl BSDF is neither reciprocal nor energy conserving: it reproduces the local "
+                     "model under direct light; its indirect light has no physical meaning")
     if has_mask:
         notes.append("alpha < 1 → an opacity mask (stochastic coverage; shadows see its transmission)")
     if scene.light_model.separate_specular:
