@@ -134,8 +134,18 @@ def emitter_dicts(scene: Scene, notes: list[str]) -> dict[str, dict]:
         p_world = world_from_eye @ light.position_in(eye_from_world)
         if light.directional:
             to_light = p_world[:3] / np.linalg.norm(p_world[:3])
+            scale = 1.0
+            if light.spot:  # OpenGL applies the spot factor to a directional light too: one constant
+                axis = world_from_eye[:3, :3] @ light.spot_direction_in(eye_from_world)
+                s = float(np.dot(-to_light, axis / np.linalg.norm(axis)))
+                inside = s >= math.cos(math.radians(light.spot_cutoff))
+                scale = (1.0 if light.spot_exponent == 0 else max(s, 0.0) ** light.spot_exponent) if inside else 0.0
+                notes.append(f"{key}: a spot cutoff on a directional light scales it by the constant "
+                             f"spot factor {scale:.4g}, as OpenGL does")
+            if scale == 0.0:
+                continue
             out[f"light_{i}"] = {"type": "directional", "direction": mi.ScalarVector3f(*map(float, -to_light)),
-                                 "irradiance": _rgb(math.pi * d_l)}
+                                 "irradiance": _rgb(math.pi * scale * d_l)}
             if light.radius > 0:
                 notes.append(f"{key}: radius has no meaning for a directional light; ignored")
             continue
@@ -262,9 +272,9 @@ def translate(scene: Scene, *, bsdf: str | None = None, max_depth: int | None = 
             bsdfs[key] = bsdf_dict(scene, front, back, mode)
             materials[key] = (front, back)
         has_mask |= front.alpha < 1.0
-        if front.emissive and front.back is not None and scene.light_model.two_side:
+        if front.emissive:
             notes.append(f"{m.obj.name or f'objects[{m.index}]'}: emission is one-sided in the reference "
-                         "(front faces)")
+                         "(an area emitter lights from its front faces; OpenGL adds e_m on both sides)")
         meshes.append(MeshData(
             id=f"object_{m.index}",
             positions=np.ascontiguousarray(m.positions, np.float32),

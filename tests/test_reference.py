@@ -337,3 +337,16 @@ def test_light_specular_other_than_diffuse_is_noted():
     body = SPHERE.replace("position = [1.0, 1.0, 1.0, 0.0]", "position = [1.0, 1.0, 1.0, 0.0]\nspecular = [0.2, 0.2, 0.2]")
     f = reference.render(scene(body), spp=4)
     assert any("specular" in n and "diffuse" in n for n in f.metadata["notes"])
+
+
+def test_spot_cutoff_on_a_directional_light_is_a_constant_factor():
+    """OpenGL 2.1 §2.14.1 applies the spot factor to directional lights too."""
+    base = "[[lights]]\nposition = [0.0, 0.0, 1.0, 0.0]\n" + WALL.format(d=0.5)
+    spot = base.replace("position = [0.0, 0.0, 1.0, 0.0]",
+                        "position = [0.0, 0.0, 1.0, 0.0]\nspot_direction = [0.0, -0.6, -0.8]\n"
+                        "spot_cutoff = 45.0\nspot_exponent = 2.0")
+    a = reference.render(scene(base), spp=4)
+    b = reference.render(scene(spot), spp=4)
+    np.testing.assert_allclose(b.rgb.mean(), a.rgb.mean() * 0.8 ** 2, rtol=1e-4)
+    off = spot.replace("spot_cutoff = 45.0", "spot_cutoff = 30.0")
+    assert reference.render(scene(off), spp=4).rgb.max() == 0.0
