@@ -47,10 +47,10 @@ from . import metrics as M
 
 # The error of the chain, the waterfall, speed–accuracy and sweeps.
 ERROR = "rmse"
-# What each chain image records against the reference. HDR-FLIP costs ~0.2 s a call at
-# 160×120 (one LDR-FLIP per stop of exposure), so the many renders of speed–accuracy
-# and sweeps record the error only; the chain and the final images get FLIP too.
-CHAIN_METRICS = ("rmse", "flip")
+# What each chain image records against the reference. HDR-FLIP costs 0.2–1 s a call
+# at 160×120 (one LDR-FLIP per stop of exposure), so only the final local image and
+# the noise floor get it; the chain, speed–accuracy and sweeps record the error.
+CHAIN_METRICS = (ERROR,)
 
 
 # -- the plan: how many samples, how many configurations ------------------------
@@ -475,7 +475,7 @@ def _chain(scene, plan, R, ref, ref_rgb, exposures, local_scene_cfg, notes):
 
 def _speed(scene, plan, R, ref_rgb, exposures, floor):
     points: list[Point] = []
-    R.local(scene)  # warm: the first call pays for set-up
+    # the renderers are warm here: the reference, the local image and the chain ran first
     has_builtin = any(o.shape != "mesh" for o in scene.objects)
     factors = plan.tess_factors if has_builtin else (1.0,)
     shadow_map = scene.render.shadows == "map"
@@ -486,6 +486,8 @@ def _speed(scene, plan, R, ref_rgb, exposures, floor):
         for size in sizes:
             s_ts = s_t if size is None else s_t.replace(render=replace(s_t.render, shadow_map_size=size))
             for shading in ("flat", "smooth", "phong"):
+                if size is not None and size != scene.render.shadow_map_size and shading != "phong":
+                    continue  # other shadow map sizes: per-pixel only (each map costs a render from the light)
                 frame, t = _timed(R.local, s_ts, shading=shading)
                 if t < 0.1:  # so fast that first-call overhead matters: time it again, warm
                     frame, t = _timed(R.local, s_ts, shading=shading)

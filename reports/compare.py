@@ -59,11 +59,10 @@ def format_tables(a) -> str:
     if a.chain:
         lines += ["", f"  one cause at a time ({M.METRICS['rmse'].label} against the full reference):"]
         cw = max([len(s.cause) for s in a.steps] + [len(a.chain[0].label), 5])
-        lines.append(f"  {'#':>2}  {'cause':<{cw}}  {'step RMSE':>9}  {'FLIP':>7}  {'Δ error':>9}  {'error':>8}")
-        lines.append(f"  {0:>2}  {a.chain[0].label:<{cw}}  {'':>9}  {a.chain[0].side.get('flip', math.nan):>7.4f}  {'':>9}  {a.chain[0].error:>8.4f}")
+        lines.append(f"  {'#':>2}  {'cause':<{cw}}  {'step RMSE':>9}  {'Δ error':>9}  {'error':>8}")
+        lines.append(f"  {0:>2}  {a.chain[0].label:<{cw}}  {'':>9}  {'':>9}  {a.chain[0].error:>8.4f}")
         for i, (s, img) in enumerate(zip(a.steps, a.chain[1:]), start=1):
-            lines.append(f"  {i:>2}  {s.cause:<{cw}}  {s.change['rmse']:>9.4f}  {img.side.get('flip', math.nan):>7.4f}  "
-                         f"{s.delta:>+9.4f}  {img.error:>8.4f}")
+            lines.append(f"  {i:>2}  {s.cause:<{cw}}  {s.change['rmse']:>9.4f}  {s.delta:>+9.4f}  {img.error:>8.4f}")
         b = a.best_fit
         if b and math.isfinite(b.get("k", math.nan)):
             lines += ["", f"  best-fit ambient: k* = {b['k']:.3f} (error {b['error_best']:.4f}; as is "
