@@ -447,7 +447,7 @@ def _set_key(raw: dict, path: str, value: Any, ctx: _Ctx | None = None, where: s
 def with_value(scene: Scene, key: str, value: Any) -> Scene:
     """The scene with one key path set to a value, validated as a file would be
     (a sweep's variant)."""
-    raw = _toml(scene.source, scene.path)
+    raw = scene.raw if scene.raw else _toml(scene.source, scene.path)
     s = _from_dict(_set_key(raw, key, value), file=scene.path, text_=scene.source, sweeps=False)
     return s.replace(name=scene.name, sweeps=())
 
@@ -512,7 +512,8 @@ def _from_dict(raw: dict, *, file: Path | None, text_: str, name: str | None = N
                            for i, t in enumerate(_array_of_tables(ctx, "sweeps", raw["sweeps"])))
 
     return Scene(camera=cam, objects=objects, light_model=lm, lights=lights, materials=materials,
-                 render=render, reference=reference, sweeps=sweep_list, path=file, source=text_, **top)
+                 render=render, reference=reference, sweeps=sweep_list, path=file, source=text_,
+                 raw=raw, **top)
 
 
 def load(path: str | Path) -> Scene:

@@ -264,6 +264,7 @@ class Scene:
     sweeps: tuple[Sweep, ...] = ()
     path: Path | None = None  # the file it came from
     source: str = ""  # the file's text, as written
+    raw: dict = field(default_factory=dict, repr=False, compare=False)  # the parsed TOML this scene was made from
 
     def material_of(self, obj: Object) -> Material:
         return DEFAULT_MATERIAL if obj.material is None else self.materials[obj.material]

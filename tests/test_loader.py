@@ -898,3 +898,11 @@ def test_zero_attenuation_of_a_positional_light_is_an_error(tmp_path):
         scenes.load(path)
     assert e.value.key == "lights[0].attenuation"
     assert str(path) in e.value.message() and "not all zero" in e.value.allowed
+
+
+def test_a_variant_of_a_variant_keeps_both_changes():
+    from scenes.loader import with_value
+
+    s = scenes.parse('[camera]\neye = [0, 0, 5]\ntarget = [0, 0, 0]\n[[objects]]\nshape = "sphere"\n')
+    v = with_value(with_value(s, "objects[0].tessellation", 8), "camera.resolution", [64, 48])
+    assert v.objects[0].tessellation == 8 and v.camera.resolution == (64, 48)
