@@ -272,6 +272,7 @@ class JitOps:
 
         mi = mitsuba()
         self.dr, self.Float, self.Vector3f, self.UInt32, self.Bool = dr, mi.Float, mi.Vector3f, mi.UInt32, mi.Bool
+        self.Vector4f, self.Float64 = mi.Vector4f, mi.Float64
         self._consts: dict = {}
 
     def vectors(self, x):
@@ -319,8 +320,11 @@ class JitOps:
     def power(self, x, y):
         # x ≥ 0 here. exp2(y·log2 x) is undefined at x = 0: OpenGL (and NumPy) give 0^y = 0
         # for y > 0 and 0^0 = 1.
-        dr = self.dr
-        return dr.select(x > 0, dr.power(x, y), dr.select(y == 0, 1.0, 0.0))
+        # Evaluated in double and rounded once, like libm's powf (NumPy's): float32
+        # exp2(y·log2 x) loses up to ~1e-5 at shininess 128.
+        dr, F64 = self.dr, self.Float64
+        p = self.Float(dr.exp2(F64(y) * dr.log2(F64(x))))
+        return dr.select(x > 0, p, dr.select(y == 0, 1.0, 0.0))
 
     def clamp01(self, x):
         return self.dr.clip(x, 0.0, 1.0)

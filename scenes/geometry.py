@@ -74,9 +74,33 @@ def _from_pyvista(poly) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _sphere(n: int):
-    import pyvista as pv
-
-    return _from_pyvista(pv.Sphere(radius=1.0, theta_resolution=max(n, 3), phi_resolution=max(n, 3)))
+    """pyvista's `Sphere` (VTK's vtkSphereSource, theta = phi resolution n), point for
+    point and face for face, without importing VTK (that import costs a first frame
+    more than the whole render): the poles, then the meridians (one more when the
+    360° do not add up exactly in floating point, as VTK does), points rounded to
+    float32 as VTK stores them."""
+    T = P = max(n, 3)
+    end_deg = T * (360.0 / T)
+    d_theta = (end_deg * (np.pi / 180.0)) / T
+    d_phi = (180.0 * (np.pi / 180.0)) / (P - 1)
+    meridians = T + 1 if abs(end_deg) < 360.0 else T
+    theta = np.arange(meridians) * d_theta
+    phi = np.arange(1, P - 1) * d_phi
+    r = np.sin(phi)[None, :]
+    ring = np.stack([r * np.cos(theta)[:, None], r * np.sin(theta)[:, None],
+                     np.broadcast_to(np.cos(phi)[None, :], (meridians, P - 2))], -1).reshape(-1, 3)
+    p = np.concatenate([[[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]], ring]).astype(np.float32).astype(np.float64)
+    k = P - 2  # points per meridian
+    base = k * meridians
+    i = np.arange(T)[:, None]
+    nxt = (k * (i + 1)) % base
+    north = np.concatenate([k * i + 2, nxt + 2, np.zeros_like(i)], 1)
+    south = np.concatenate([k * i + k + 1, np.ones_like(i), nxt + k + 1], 1)
+    j = np.arange(k - 1)[None, :]
+    p0 = k * i + j + 2
+    p2 = (k * (i + 1) + j) % base + 3
+    bands = np.stack([np.stack([p0, p0 + 1, p2], -1), np.stack([p0, p2, p2 - 1], -1)], 2).reshape(-1, 3)
+    return p, np.concatenate([north, south, bands]).astype(np.int64)
 
 
 def _cube(n: int):
@@ -156,8 +180,21 @@ SHAPES = {"sphere": _sphere, "cube": _cube, "plane": _plane, "cylinder": _cylind
 
 def _merge_points(p: np.ndarray, f: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
     key = np.round(p / tol).astype(np.int64)
-    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    return p[first], inverse.ravel()[f]
+    first, inverse = _unique_rows(key)
+    return p[first], inverse[f]
+
+
+def _unique_rows(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`np.unique(key, axis=0, return_index=True, return_inverse=True)[1:]` (rows in
+    lexicographic order, first occurrences), by one stable lexsort: several times faster."""
+    order = np.lexsort(key.T[::-1])
+    ks = key[order]
+    new = np.empty(len(key), bool)
+    new[:1] = True
+    np.any(ks[1:] != ks[:-1], axis=1, out=new[1:])
+    inverse = np.empty(len(key), np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    return order[new], inverse
 
 
 # -- mesh files ----------------------------------------------------------------
@@ -220,9 +257,19 @@ def _inline(obj: Object):
 # -- normals -------------------------------------------------------------------
 
 
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Row-wise u × v (what np.cross computes, without its overhead)."""
+    out = np.empty(np.broadcast_shapes(u.shape, v.shape))
+    out[:, 0] = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
+    out[:, 1] = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
+    out[:, 2] = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    return out
+
+
 def face_normals(p: np.ndarray, f: np.ndarray) -> np.ndarray:
     """Unnormalized (area-weighted) geometric normals of counter-clockwise faces."""
-    return np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]])
+    p0 = p[f[:, 0]]
+    return _cross(p[f[:, 1]] - p0, p[f[:, 2]] - p0)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -235,7 +282,7 @@ def corner_angles(p: np.ndarray, f: np.ndarray) -> np.ndarray:
     a = np.empty(f.shape)
     for k in range(3):
         u, v = p[f[:, (k + 1) % 3]] - p[f[:, k]], p[f[:, (k + 2) % 3]] - p[f[:, k]]
-        a[:, k] = np.arctan2(np.linalg.norm(np.cross(u, v), axis=1), np.einsum("ij,ij->i", u, v))
+        a[:, k] = np.arctan2(np.linalg.norm(_cross(u, v), axis=1), np.einsum("ij,ij->i", u, v))
     return a
 
 
@@ -293,8 +340,8 @@ def crease_normals(p: np.ndarray, f: np.ndarray, angle_deg: float):
     normals[order] = normals_sorted
     # One vertex per distinct (position, normal) pair.
     key = np.concatenate([corner_vertex[:, None].astype(float), np.round(normals * 1e9)], axis=1)
-    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    return p[corner_vertex[first]], normals[first], inverse.ravel().reshape(-1, 3)
+    first, inverse = _unique_rows(key)
+    return p[corner_vertex[first]], normals[first], inverse.reshape(-1, 3)
 
 
 def _make_normals(p, f, mode, file_normals):
