@@ -129,6 +129,8 @@ t0 = time.perf_counter()
 sys.path.insert(0, {root!r})
 from benchmarks.bench_phong import make_scene
 import phong
+from scenes.runtime import mitsuba
+mitsuba()  # Mitsuba and Dr.Jit are imported on first use; count them with the imports
 sc = make_scene({size!r}, 1, {res})
 t1 = time.perf_counter()
 phong.render(sc, shading="smooth")
@@ -139,28 +141,42 @@ print(json.dumps(dict(import_s=t1 - t0, first_frame_s=t2 - t1,
 
 
 def fresh(size: str, res: int) -> dict:
+    """One frame in a new interpreter: imports (Python, phong, Mitsuba/Dr.Jit), the
+    first frame after them (geometry, BVH, kernels — Dr.Jit's on-disk kernel cache
+    is warm after the first run on a machine) and, measured from outside, the whole
+    process from spawn to exit."""
+    t = time.perf_counter()
     out = subprocess.run([sys.executable, "-c", FRESH.format(root=str(ROOT), size=size, res=res)],
                          capture_output=True, text=True, cwd=ROOT)
+    process_s = time.perf_counter() - t
     if out.returncode != 0:
         return {"error": (out.stderr.strip().splitlines() or ["?"])[-1]}
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return dict(json.loads(out.stdout.strip().splitlines()[-1]), process_s=process_s)
+
+
+def _fmt_fresh(d: dict) -> str:
+    if "error" in d:
+        return d["error"]
+    return (f"first frame {d['first_frame_s']:.3f} s after imports of {d['import_s']:.3f} s; "
+            f"process spawn→exit {d['process_s']:.3f} s; peak memory {d['peak_mb']:.0f} MB")
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="1k and 100k triangles at 512² only")
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--fresh-repeat", type=int, default=3, help="fresh processes for the first frame (best)")
     ap.add_argument("--json", type=Path, help="also write the rows here")
     a = ap.parse_args(argv)
     sizes = ("1k", "100k") if a.quick else ("1k", "100k", "1M")
     resolutions = (512,) if a.quick else (512, 1024)
     rows = table(sizes, resolutions, a.repeat)
-    first = fresh("100k", 512)
-    print(f"first frame, fresh process, 100k triangles, 512²: {first}")
+    first = min((fresh("100k", 512) for _ in range(a.fresh_repeat)), key=lambda d: d.get("first_frame_s", 1e9))
+    print(f"fresh process, 100k triangles, 512² (best of {a.fresh_repeat}): {_fmt_fresh(first)}")
     peak = None
     if not a.quick:
         peak = fresh("1M", 1024)
-        print(f"first frame, fresh process, 1M triangles, 1024² (peak memory): {peak}")
+        print(f"fresh process, 1M triangles, 1024²: {_fmt_fresh(peak)}")
     if a.json:
         a.json.write_text(json.dumps(dict(rows=rows, first=first, peak=peak), indent=1))
 

@@ -48,7 +48,9 @@ class RayScene:
         mi = mitsuba()
         self.face_ids = np.asarray(face_ids, np.int32)
         sub = faces[self.face_ids]
-        used = np.unique(sub)
+        mark = np.zeros(len(positions), bool)
+        mark[sub.ravel()] = True
+        used = np.flatnonzero(mark)  # np.unique(sub), in O(V) without sorting
         remap = np.zeros(len(positions), np.uint32)
         remap[used] = np.arange(len(used), dtype=np.uint32)
         mesh = mi.Mesh("phong", len(used), len(sub), has_vertex_normals=False)

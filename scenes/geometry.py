@@ -381,7 +381,9 @@ def object_mesh(obj: Object, *, scene_file: Path | None = None, key: str = "") -
     keep = _drop_degenerate(p, f)
     # Vertices no face uses (those of dropped faces, stray ones in a file) would be
     # left with a zero normal and widen the bounds: keep only the used ones.
-    used = np.unique(keep)
+    mark = np.zeros(len(p), bool)
+    mark[keep.ravel()] = True
+    used = np.flatnonzero(mark)  # np.unique(keep), without sorting
     remap = np.full(len(p), -1)
     remap[used] = np.arange(len(used))
     p, keep = p[used], remap[keep]
