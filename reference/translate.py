@@ -126,6 +126,10 @@ def emitter_dicts(scene: Scene, notes: list[str]) -> dict[str, dict]:
     for i, light in enumerate(scene.lights):
         key = f"lights[{i}]"
         d_l = np.asarray(light.diffuse, float)
+        if light.local_only:
+            notes.append(f"{key}: local_only — the local model's stand-in for an emissive object; "
+                         "the reference lights the scene with that object instead")
+            continue
         if tuple(light.specular) != tuple(light.diffuse):
             notes.append(f"{key}: specular {tuple(light.specular)} ≠ diffuse {tuple(light.diffuse)} has no "
                          "physical meaning: the reference uses the diffuse colour for both")

@@ -232,6 +232,7 @@ SCHEMAS: dict[str, dict[str, Checker]] = {
         "spot_exponent": number(0.0, 128.0),
         "spot_cutoff": spot_cutoff,
         "radius": number(0.0),
+        "local_only": boolean,
     },
     "materials": {
         "ambient": color, "diffuse": color, "specular": color, "emission": color,

@@ -105,6 +105,8 @@ class Light:
     spot_exponent: float = 0.0
     spot_cutoff: float = 180.0
     radius: float = 0.0  # reference only: > 0 is a spherical area light of the same power
+    local_only: bool = False  # the local model's stand-in for an emissive object, which is the
+    #                           reference's light: the reference leaves this light out
 
     @property
     def directional(self) -> bool:

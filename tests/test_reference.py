@@ -167,6 +167,17 @@ def test_sphere_light_has_the_power_of_the_point_light():
     assert any("spherical area light" in n for n in b.metadata["notes"])
 
 
+def test_local_only_light_is_left_out_of_the_reference():
+    """local_only: the light stands in for an emissive object in the local model;
+    the reference is lit by the object alone."""
+    lit = "[[lights]]\nposition = [0.0, 0.0, 3.0, 1.0]\n" + WALL.format(d=0.5)
+    out = lit.replace("position = [0.0, 0.0, 3.0, 1.0]", "position = [0.0, 0.0, 3.0, 1.0]\nlocal_only = true")
+    assert reference.render(scene(lit), spp=4, max_depth=2).rgb.mean() > 0.01
+    f = reference.render(scene(out), spp=4, max_depth=2)
+    assert f.rgb.max() == 0.0
+    assert any("local_only" in n for n in f.metadata["notes"])
+
+
 def test_emissive_surface_shows_its_emission():
     body = WALL.format(d=0.0).replace("[materials.wall]", "[materials.wall]\nemission = [0.3, 0.6, 0.9]")
     f = reference.render(scene(body), spp=4)
