@@ -453,8 +453,14 @@ def _chain(scene, plan, R, ref, ref_rgb, exposures, local_scene_cfg, notes):
     else:
         g = R.reference(original, bsdf="gl", **direct)
         add("ref_direct_gl", "reference direct, gl BSDF", g.rgb.astype(np.float64) + A, vis_cause, vis_detail)
-        factors.append(("point vs area", "every light is a point or directional light in both models"))
-    if any(l.specular != l.diffuse for l in scene.lights):
+        stand_ins = [i for i, l in enumerate(scene.lights) if l.local_only]
+        if stand_ins:
+            factors.append(("point vs area", ", ".join(f"lights[{i}]" for i in stand_ins) +
+                            ": a point light in the local model only, standing in for the emissive "
+                            "object that is the reference's (area) light; this step includes that change"))
+        else:
+            factors.append(("point vs area", "every light is a point or directional light in both models"))
+    if any(l.specular != l.diffuse and not l.local_only for l in scene.lights):
         factors.append(("light specular", "a light's specular colour differs from its diffuse: no physical "
                         "meaning, the reference uses the diffuse colour"))
     if any(l.ambient != (0.0, 0.0, 0.0) for l in scene.lights):

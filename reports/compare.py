@@ -57,12 +57,15 @@ def format_tables(a) -> str:
         verdict = "within noise" if M.within_noise(name, v, f) else "diverges"
         lines.append(f"  {m.label:<{w}}  {m.format(v):>10}  {m.format(f):>11}  {verdict}")
     if a.chain:
-        lines += ["", f"  one cause at a time ({M.METRICS['rmse'].label} against the full reference):"]
+        from .analysis import ERROR
+
+        label = M.METRICS[ERROR].label
+        lines += ["", f"  one cause at a time ({label} against the full reference):"]
         cw = max([len(s.cause) for s in a.steps] + [len(a.chain[0].label), 5])
-        lines.append(f"  {'#':>2}  {'cause':<{cw}}  {'step RMSE':>9}  {'Δ error':>9}  {'error':>8}")
+        lines.append(f"  {'#':>2}  {'cause':<{cw}}  {'step ' + label:>9}  {'Δ error':>9}  {'error':>8}")
         lines.append(f"  {0:>2}  {a.chain[0].label:<{cw}}  {'':>9}  {'':>9}  {a.chain[0].error:>8.4f}")
         for i, (s, img) in enumerate(zip(a.steps, a.chain[1:]), start=1):
-            lines.append(f"  {i:>2}  {s.cause:<{cw}}  {s.change['rmse']:>9.4f}  {s.delta:>+9.4f}  {img.error:>8.4f}")
+            lines.append(f"  {i:>2}  {s.cause:<{cw}}  {s.change[ERROR]:>9.4f}  {s.delta:>+9.4f}  {img.error:>8.4f}")
         b = a.best_fit
         if b and math.isfinite(b.get("k", math.nan)):
             lines += ["", f"  best-fit ambient: k* = {b['k']:.3f} (error {b['error_best']:.4f}; as is "
