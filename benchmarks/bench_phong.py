@@ -135,8 +135,11 @@ sc = make_scene({size!r}, 1, {res})
 t1 = time.perf_counter()
 phong.render(sc, shading="smooth")
 t2 = time.perf_counter()
-print(json.dumps(dict(import_s=t1 - t0, first_frame_s=t2 - t1,
-                      peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)))
+# VmHWM, not ru_maxrss: Linux carries ru_maxrss over exec, so it would report the
+# forking benchmark's own size; the high-water mark is this process's alone.
+hwm = [l for l in open("/proc/self/status") if l.startswith("VmHWM")]
+peak_mb = int(hwm[0].split()[1]) / 1024 if hwm else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps(dict(import_s=t1 - t0, first_frame_s=t2 - t1, peak_mb=peak_mb)))
 """
 
 
