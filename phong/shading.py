@@ -395,24 +395,28 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
             return _assemble_numpy(st, r, S, np.full(S, -1, np.int32), np.zeros((S, 3), F32),
                                    np.full(S, np.inf, F32), None, mode_of_object, use_shadows, t_start)
         covered = fr.active
-        fin = lambda x: dr.select(dr.isfinite(x), x, 0.0)  # noqa: E731
+        fin = lambda x: dr.select(dr.isfinite(x), x, 0.0)  # noqa: E731  (nothing non-finite leaves)
         zero3 = dr.zeros(xp.Vector3f, 1)
-        out = {"color": dr.select(covered, fin(frag.color), xp.Vector3f(*(float(c) for c in bg)))}
+        color = dr.select(covered, fin(frag.color), xp.vec(bg))
+        out = {"rgba": xp.Vector4f(color.x, color.y, color.z, dr.select(covered, 1.0, 0.0))}
         for k in ("emission", "ambient", "diffuse", "specular"):
             out[k] = dr.select(covered, fin(getattr(frag, k)), zero3)
         nrm = fr.interp(st.jit()["n_eye"], fr.corners(st))
         out["normal"] = dr.select(covered, fin(nrm * xp.safe_rcp(dr.sqrt(dr.dot(nrm, nrm)))), zero3)
-        out["depth"] = dr.select(covered, fin(float(cam.near) + t), 0.0)
-        obj = _object_rows(st, fr.face, covered)[0]
-        out["object"] = dr.select(covered, xp.Float(obj), -1.0)
-        out["alpha"] = dr.select(covered, 1.0, 0.0)
-        flat = {k: (dr.ravel(v, order="F") if k not in ("depth", "object", "alpha") else v) for k, v in out.items()}
+        out["depth"] = dr.select(covered, fin(xp.scalar(cam.near) + t), 0.0)
+        out["object"] = dr.select(covered, xp.Float(_object_rows(st, fr.face, covered)[0]), -1.0)
+        flat = {k: (v if k in ("depth", "object") else dr.ravel(v, order="F")) for k, v in out.items()}
         dr.eval(*flat.values())
         a = {k: v.numpy() for k, v in flat.items()}
+        if n == 1:  # the samples are the pixels
+            H, W = cam.height, cam.width
+            layers = {k: a[k].reshape(H, W, -1) if k in ("emission", "ambient", "diffuse", "specular", "normal")
+                      else a[k].reshape(H, W) for k in a if k != "rgba"}
+            return Frame(a["rgba"].reshape(H, W, 4), layers, _metadata(st, r, t_start))
         vec = lambda k: a[k].reshape(S, 3)  # noqa: E731
-        color = vec("color")
+        rgba = a["rgba"].reshape(S, 4)
         layers = {k: vec(k) for k in ("emission", "ambient", "diffuse", "specular")}
-        return _resolve(st, r, color, a["alpha"], layers, a["depth"], vec("normal"), a["object"], t_start)
+        return _resolve(st, r, rgba[:, :3], rgba[:, 3], layers, a["depth"], vec("normal"), a["object"], t_start)
 
     # -- with transparency: the opaque image in NumPy, then the transparent layers --------------
     if opaque is not None:
@@ -531,7 +535,11 @@ def _resolve(st, r, color, coverage, layers, depth, normal, obj_index, t_start) 
     rgba = _finite(rgba)
     for k, v in out_layers.items():
         out_layers[k] = _finite(v.astype(F32, copy=False))
-    meta = {"renderer": "phong", "shading": r.shading, "shadows": r.shadows, "supersampling": n,
-            "cull": r.cull, "resolution": [W, H], "triangles": int(st.geom.triangle_count),
+    return Frame(rgba, out_layers, _metadata(st, r, t_start))
+
+
+def _metadata(st, r, t_start) -> dict:
+    cam = st.scene.camera
+    return {"renderer": "phong", "shading": r.shading, "shadows": r.shadows, "supersampling": r.supersampling,
+            "cull": r.cull, "resolution": [cam.width, cam.height], "triangles": int(st.geom.triangle_count),
             "lights": len(st.lights), "time_s": time.perf_counter() - t_start}
-    return Frame(rgba, out_layers, meta)
