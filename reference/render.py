@@ -53,9 +53,11 @@ PROGRESS_AFTER_S = 2.0  # a progress bar when a render is expected to take longe
 # -----------------------------------------------------------------------------
 
 def _mis_power(a, b):
-    """Power heuristic a²/(a² + b²), 0 where both pdfs vanish."""
+    """Power heuristic a²/(a² + b²); 0 where it is not finite (both pdfs vanish, or
+    one is infinite or NaN), as Mitsuba's own `mis_weight` does."""
     a2, b2 = dr.square(a), dr.square(b)
-    return dr.select(a2 + b2 > 0.0, a2 / (a2 + b2), 0.0)
+    w = a2 / (a2 + b2)
+    return dr.select(dr.isfinite(w), w, 0.0)
 
 
 class SplitPathIntegrator(mi.SamplingIntegrator):
@@ -130,7 +132,9 @@ class SplitPathIntegrator(mi.SamplingIntegrator):
             # -- next-event estimation --------------------------------------------
             active_em = scatter & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
             ds, em_weight = scene.sample_emitter_direction(si, sampler.next_2d(), not masks, active_em)
-            active_em &= ds.pdf != 0.0
+            # a light sampled from its own surface (an emissive plane seen from itself)
+            # has a degenerate pdf (0/0): no contribution, as in Mitsuba's path tracer
+            active_em &= (ds.pdf > 0.0) & dr.isfinite(ds.pdf) & dr.all(dr.isfinite(em_weight))
             if dr.hint(masks, mode="scalar"):
                 em_weight *= self.transmittance(scene, si, ds, active_em)
             wo = si.to_local(ds.d)

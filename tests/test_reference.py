@@ -361,3 +361,17 @@ def test_spot_cutoff_on_a_directional_light_is_a_constant_factor():
     np.testing.assert_allclose(b.rgb.mean(), a.rgb.mean() * 0.8 ** 2, rtol=1e-4)
     off = spot.replace("spot_cutoff = 45.0", "spot_cutoff = 30.0")
     assert reference.render(scene(off), spp=4).rgb.max() == 0.0
+
+
+def test_an_emitter_sampled_from_its_own_surface_gives_no_nan():
+    """Next-event estimation from an emissive plane towards itself has a 0/0 pdf; it
+    must contribute nothing rather than NaN (it did whenever another Mitsuba scene was
+    alive, e.g. the local model's ray-casting scene)."""
+    from scenes.runtime import mitsuba
+
+    mi = mitsuba()
+    other = mi.load_dict({"type": "scene", "m": {"type": "rectangle"}})  # another live scene
+    body = WALL.format(d=0.5).replace("[materials.wall]", "[materials.wall]\nemission = [0.3, 0.6, 0.9]")
+    f = reference.render(scene(body), spp=4)
+    assert f.finite() and other is not None
+    np.testing.assert_allclose(f.rgb.mean((0, 1)), [0.3, 0.6, 0.9], rtol=1e-3)
