@@ -152,8 +152,9 @@ def main(argv=None):
         ratios.append(ratio)
         print(f"{name:28s} {ref['mode']:6s} {px:6d} {ref['s']:12.3f} {plain['s']:9.3f} "
               f"{px * ref['spp'] / ref['s'] / 1e6:15.2f} {px * args.spp / plain['s'] / 1e6:17.2f} {ratio:6.3f}")
-    print(f"variant {ref['variant']}; overhead reference.render / plain mi.render: "
-          f"max {max(ratios):.3f}× (goal ≤ 1.05×)")
+    if ratios:
+        print(f"variant {ref['variant']}; overhead reference.render / plain mi.render: "
+              f"max {max(ratios):.3f}× (goal ≤ 1.05×)")
 
     job = {"scene": DIFFUSE_SCENE, "spp": args.spp, "repeat": args.repeat}
     phys = spawn({**job, "kind": "bsdf-physical"})

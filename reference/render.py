@@ -189,6 +189,11 @@ register()
 # passes
 # -----------------------------------------------------------------------------
 
+def _next_power_of_two(n: int) -> int:
+    """The smallest power of two greater than n."""
+    return 1 << max(int(n), 0).bit_length()
+
+
 def sampler_count(n: int) -> int:
     """The sample count multijitter really takes for a request of n (it rounds n up
     to a ⌊√n⌋ × ⌈n/⌊√n⌋⌉ grid)."""
@@ -347,6 +352,9 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
                     # look again (a few samples' ε is itself noisy)
                     missing = acc.n * ((error / target_error) ** 2 - 1.0)
                     n = math.ceil(missing * (0.8 if missing > acc.n else 1.0))
+                    # never past the next power of two in all: a fixed budget of 2^k that
+                    # reaches the target is then never beaten by overshooting it
+                    n = min(n, _next_power_of_two(acc.n) - acc.n)
                 else:
                     n = acc.n  # doubling
                 n = min(max(n, 1), GROWTH * acc.n, spp - acc.n)
