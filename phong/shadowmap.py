@@ -31,6 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scenes.model import look_at
+
 from .raster import RayScene, sample_grid
 
 SPOT_MAP_MAX_CUTOFF = 60.0  # wider spots use a cube map
@@ -40,14 +42,8 @@ SLOPE_MAX = 1.0  # m of an edge-on triangle (the whole depth range in one texel)
 def _look(forward: np.ndarray, origin: np.ndarray) -> np.ndarray:
     """light_from_world: a rigid frame at `origin` looking down −z along `forward`."""
     f = forward / np.linalg.norm(forward)
-    up = np.array([0.0, 1.0, 0.0]) if abs(f[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    s = np.cross(f, up)
-    s /= np.linalg.norm(s)
-    u = np.cross(s, f)
-    m = np.eye(4)
-    m[0, :3], m[1, :3], m[2, :3] = s, u, -f
-    m[:3, 3] = -m[:3, :3] @ origin
-    return m
+    up = (0.0, 1.0, 0.0) if abs(f[1]) < 0.9 else (1.0, 0.0, 0.0)
+    return look_at(origin, np.asarray(origin, float) + f, up)
 
 
 @dataclass

@@ -28,6 +28,20 @@ BSDFS = ("physical", "gl")
 MAX_LIGHTS = 8  # GL_MAX_LIGHTS in every fixed-function implementation
 
 
+def look_at(eye, target, up) -> np.ndarray:
+    """gluLookAt's 4×4 matrix: a rigid frame at `eye` looking down −z towards `target`."""
+    eye = np.asarray(eye, float)
+    f = np.asarray(target, float) - eye
+    f /= np.linalg.norm(f)
+    s = np.cross(f, np.asarray(up, float))
+    s /= np.linalg.norm(s)
+    u = np.cross(s, f)
+    m = np.eye(4)
+    m[0, :3], m[1, :3], m[2, :3] = s, u, -f
+    m[:3, 3] = -m[:3, :3] @ eye
+    return m
+
+
 @dataclass(frozen=True)
 class Camera:
     """gluLookAt(eye, target, up) and gluPerspective(fov, w/h, near, far)."""
@@ -55,16 +69,7 @@ class Camera:
 
     def eye_from_world(self) -> np.ndarray:
         """The 4×4 view matrix of gluLookAt (camera at the origin looking down −z)."""
-        eye = np.asarray(self.eye, float)
-        f = np.asarray(self.target, float) - eye
-        f /= np.linalg.norm(f)
-        s = np.cross(f, np.asarray(self.up, float))
-        s /= np.linalg.norm(s)
-        u = np.cross(s, f)
-        m = np.eye(4)
-        m[0, :3], m[1, :3], m[2, :3] = s, u, -f
-        m[:3, 3] = -m[:3, :3] @ eye
-        return m
+        return look_at(self.eye, self.target, self.up)
 
     def clip_from_eye(self) -> np.ndarray:
         """The 4×4 projection matrix of gluPerspective."""
