@@ -138,6 +138,16 @@ class _PhongFamily(mi.BSDF):
                 f"shininess={f.shininess}, back_diffuse={b.d}, back_specular={b.s}, "
                 f"back_shininess={b.shininess}]")
 
+    # eval, pdf and eval_pdf share one evaluation (`_eval_pdf`, per subclass)
+    def eval(self, ctx, si, wo, active=True):
+        return self._eval_pdf(ctx, si, wo, active)[0]
+
+    def pdf(self, ctx, si, wo, active=True):
+        return self._eval_pdf(ctx, si, wo, active)[1]
+
+    def eval_pdf(self, ctx, si, wo, active=True):
+        return self._eval_pdf(ctx, si, wo, active)
+
 
 # -----------------------------------------------------------------------------
 # physical: energy-normalized modified Phong / Blinn-Phong
@@ -180,15 +190,6 @@ class PhysicalBSDF(_PhongFamily):
             value_b, pdf_b = self._lobes(self.back, wi, wo)
             value, pdf = dr.select(back, value_b, value), dr.select(back, pdf_b, pdf)
         return dr.select(active, value, 0.0), dr.select(active, pdf, 0.0)
-
-    def eval(self, ctx, si, wo, active=True):
-        return self._eval_pdf(ctx, si, wo, active)[0]
-
-    def pdf(self, ctx, si, wo, active=True):
-        return self._eval_pdf(ctx, si, wo, active)[1]
-
-    def eval_pdf(self, ctx, si, wo, active=True):
-        return self._eval_pdf(ctx, si, wo, active)
 
     def sample(self, ctx, si, sample1, sample2, active=True):
         back, wi, _, flip = self._side(si, None)
@@ -284,15 +285,6 @@ class GLBSDF(_PhongFamily):
             value = dr.select(back, self._value(self.back, l, v), value)
             pd = dr.select(back, self.back.p_diffuse, pd)
         return dr.select(active, value, 0.0), dr.select(active, self._pdf(pd, l), 0.0)
-
-    def eval(self, ctx, si, wo, active=True):
-        return self._eval_pdf(ctx, si, wo, active)[0]
-
-    def pdf(self, ctx, si, wo, active=True):
-        return self._eval_pdf(ctx, si, wo, active)[1]
-
-    def eval_pdf(self, ctx, si, wo, active=True):
-        return self._eval_pdf(ctx, si, wo, active)
 
     def sample(self, ctx, si, sample1, sample2, active=True):
         back, _, _, _, flip = self._setup(si, None)
