@@ -16,6 +16,9 @@ that cannot load Python plugins; the returned notes say what that changes:
 from __future__ import annotations
 
 import math
+import os
+import shutil
+import tempfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
@@ -113,13 +116,34 @@ def export_mitsuba(scene: Scene, out_xml, portable: bool = False) -> list[str]:
     """Write `out_xml` and its meshes (``<stem>-meshes/object_<i>.ply``); return the
     notes: what the reference cannot represent, and what `portable` changes."""
     out_xml = Path(out_xml)
-    out_xml.parent.mkdir(parents=True, exist_ok=True)
-    mesh_dir = out_xml.with_name(out_xml.stem + "-meshes")
-    mesh_dir.mkdir(exist_ok=True)
     ref = scene.reference
     from .render import sampler_count
 
+    # translate first: a scene that fails leaves nothing behind
     t: Translation = translate(scene, spp=sampler_count(ref.spp), seed=ref.seed)
+    out_xml.parent.mkdir(parents=True, exist_ok=True)
+    final_mesh_dir = out_xml.with_name(out_xml.stem + "-meshes")
+    staging = Path(tempfile.mkdtemp(dir=out_xml.parent, prefix=f".{out_xml.stem}-export-"))
+    try:
+        notes = _write(scene, t, staging / out_xml.name, staging / final_mesh_dir.name, portable)
+        os.chmod(staging / final_mesh_dir.name, 0o777 & ~_umask())
+        if final_mesh_dir.exists():
+            shutil.rmtree(final_mesh_dir)
+        os.replace(staging / final_mesh_dir.name, final_mesh_dir)
+        os.replace(staging / out_xml.name, out_xml)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return notes
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _write(scene: Scene, t: Translation, out_xml: Path, mesh_dir: Path, portable: bool) -> list[str]:
+    mesh_dir.mkdir()
     notes = list(t.notes)
     changed: set[str] = set()
 

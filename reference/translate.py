@@ -328,8 +328,8 @@ def make_mesh(md: MeshData, bsdf) -> "mi.Mesh":
         props["emitter"] = mi.load_dict({"type": "area", "radiance": _rgb(md.emission)})
     mesh = mi.Mesh(md.id, len(md.positions), len(md.faces), props=props, has_vertex_normals=True)
     params = mi.traverse(mesh)
-    params["vertex_positions"] = mi.Float(md.positions.ravel())
-    params["vertex_normals"] = mi.Float(md.normals.ravel())
-    params["faces"] = mi.UInt32(md.faces.ravel())
+    # the buffers' own types: mi.Float in the JIT variants, a dynamic array in scalar ones
+    for key, data in (("vertex_positions", md.positions), ("vertex_normals", md.normals), ("faces", md.faces)):
+        params[key] = type(params[key])(np.ascontiguousarray(data.ravel()))
     params.update()
     return mesh

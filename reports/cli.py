@@ -13,6 +13,8 @@ import time
 from pathlib import Path
 
 from scenes import SceneError
+from scenes.loader import MAX_SEED, MAX_SPP, MAX_SUPERSAMPLING
+from scenes.runtime import RuntimeSetupError
 
 
 class UsageError(Exception):
@@ -29,10 +31,25 @@ def _positive_int(text: str) -> int:
     return v
 
 
-def _nonneg_int(text: str) -> int:
-    v = int(text) if text.lstrip("-").isdigit() else None
-    if v is None or v < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number ≥ 0, got {text!r}")
+def _bounded_int(lo: int, hi: int):
+    def check(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number in [{lo}, {hi}], got {text!r}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"expected a whole number in [{lo}, {hi}], got {v}")
+        return v
+    return check
+
+
+def _seconds(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text}")
     return v
 
 
@@ -59,13 +76,16 @@ def _fraction(text: str) -> float:
 def _load(path: str):
     """A scene file, or a built-in scene's name."""
     import scenes
+    from scenes.errors import did_you_mean
 
     p = Path(path)
     if not p.exists() and not p.suffix:
-        for b in scenes.builtin_scenes():
-            if b.stem == path:
-                p = b
-                break
+        names = {b.stem: b for b in scenes.builtin_scenes()}
+        if path in names:
+            return scenes.load(names[path])
+        raise SceneError(f"no such scene file or built-in scene{did_you_mean(path, names)}",
+                         file=path, allowed="a .toml scene file, or a built-in scene's name "
+                         "(lightgap scenes lists them)")
     return scenes.load(p)
 
 
@@ -150,8 +170,12 @@ def cmd_render(args) -> int:
 def cmd_export(args) -> int:
     from reference.export import export_mitsuba
 
+    out = Path(args.output)
+    if out.suffix.lower() != ".xml" or out.is_dir():
+        raise UsageError(f"-o {args.output}: the output must be an .xml file (its meshes go beside it, "
+                         f"in {out.stem}-meshes/)")
     scene = _load(args.scene)
-    notes = export_mitsuba(scene, Path(args.output), portable=args.portable)
+    notes = export_mitsuba(scene, out, portable=args.portable)
     print(f"{scene.name}: wrote {args.output}")
     for n in notes or ():
         print(f"  note: {n}")
@@ -201,20 +225,20 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--renderer", choices=("phong", "opengl", "reference"), default="phong")
     s.add_argument("--shading", choices=("flat", "smooth", "phong"))
     s.add_argument("--shadows", choices=("none", "map"))
-    s.add_argument("--supersampling", type=_positive_int, metavar="N")
-    s.add_argument("--spp", type=_positive_int, metavar="N")
+    s.add_argument("--supersampling", type=_bounded_int(1, MAX_SUPERSAMPLING), metavar="N")
+    s.add_argument("--spp", type=_bounded_int(1, MAX_SPP), metavar="N")
     s.add_argument("--max-depth", type=_depth, metavar="D")
     s.add_argument("--bsdf", choices=("gl", "physical"))
     s.add_argument("--target-error", type=_fraction, metavar="E")
-    s.add_argument("--time-budget", type=float, metavar="SECONDS")
-    s.add_argument("--seed", type=_nonneg_int, metavar="S")
+    s.add_argument("--time-budget", type=_seconds, metavar="SECONDS")
+    s.add_argument("--seed", type=_bounded_int(0, MAX_SEED), metavar="S")
     s.add_argument("-o", "--output", required=True, metavar="OUT.exr")
     s.set_defaults(run=cmd_render)
 
     s = sub.add_parser("compare", help="render both, print the metrics, write DIR/index.html")
     s.add_argument("scene")
     s.add_argument("-o", "--output", metavar="DIR")
-    s.add_argument("--spp", type=_positive_int, metavar="N")
+    s.add_argument("--spp", type=_bounded_int(1, MAX_SPP), metavar="N")
     s.add_argument("--quick", action="store_true", help="fewer samples, smaller sweeps (said on the page)")
     s.set_defaults(run=cmd_compare)
 
@@ -251,13 +275,20 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     args = parser().parse_args(argv)
+
+    def say(message, category, filename, lineno, file=None, line=None):
+        print(f"lightgap {args.verb}: warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = say  # one line each, not Python's file:line and source
     try:
         return args.run(args)
     except SceneError as e:
         print(f"lightgap {args.verb}: {e.message()}", file=sys.stderr)
         return 2
-    except UsageError as e:
+    except (UsageError, RuntimeSetupError) as e:
         print(f"lightgap {args.verb}: {e}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # `lightgap scenes | head`

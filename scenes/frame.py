@@ -135,11 +135,18 @@ def srgb_decode(srgb8: np.ndarray) -> np.ndarray:
     return np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _atomic(path: str | Path, write) -> Path:
     """Write to a temporary file beside `path`, then rename: nothing half-written."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=path.suffix)
+    os.fchmod(fd, 0o666 & ~_umask())  # mkstemp's 0600 would outlive the rename
     os.close(fd)
     try:
         write(tmp)

@@ -23,6 +23,8 @@ MAX_RESOLUTION = 16384  # per side; more is surely a typo
 MAX_SUPERSAMPLING = 16
 MAX_SHADOW_MAP = 16384
 MAX_TESSELLATION = 2048
+MAX_SPP = 1 << 20
+MAX_SEED = 2**31 - 1
 
 
 class _Ctx:
@@ -256,10 +258,10 @@ SCHEMAS: dict[str, dict[str, Checker]] = {
         "cull": choice(CULLS),
     },
     "reference": {
-        "spp": integer(1, 1 << 20),
+        "spp": integer(1, MAX_SPP),
         "max_depth": max_depth,
         "bsdf": choice(BSDFS),
-        "seed": integer(0, 2**31 - 1),
+        "seed": integer(0, MAX_SEED),
         "target_error": number(0.0, 1.0, "a relative error in (0, 1]", lo_open=True),
         "time_budget": number(0.0, None, "a number of seconds > 0", lo_open=True),
     },

@@ -26,6 +26,12 @@ _LLVM_GLOBS = (
     "/opt/homebrew/opt/llvm/lib/libLLVM.dylib",
 )
 VARIANTS = ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb")
+INSTALL_LLVM = "apt-get install libllvm19, or set DRJIT_LIBLLVM_PATH to a libLLVM >= 16"
+
+
+class RuntimeSetupError(RuntimeError):
+    """The native parts cannot run what was asked: what is missing and how to get it.
+    The CLI prints it as one paragraph and exits with status 2."""
 
 
 def _llvm_version(path: str) -> int | None:
@@ -85,7 +91,8 @@ def variant() -> str:
     forced = os.environ.get("LIGHTGAP_VARIANT")
     if forced:
         if forced not in VARIANTS:
-            raise ValueError(f"LIGHTGAP_VARIANT={forced!r}: allowed: {', '.join(VARIANTS)}")
+            raise RuntimeSetupError(f"LIGHTGAP_VARIANT={forced!r} is not a variant lightgap uses; "
+                                    f"allowed: {', '.join(VARIANTS)}")
         if forced == "llvm_ad_rgb":
             setup_llvm()
         return forced
@@ -95,20 +102,36 @@ def variant() -> str:
     if llvm is not None:
         return "llvm_ad_rgb"
     warnings.warn(
-        "lightgap: no libLLVM >= 16 found, so Mitsuba runs its scalar variant "
-        "(much slower). Install one: apt-get install libllvm19, or set DRJIT_LIBLLVM_PATH.",
-        RuntimeWarning, stacklevel=2)
+        "lightgap: no libLLVM >= 16 found, so Mitsuba falls back to its scalar variant. "
+        f"Install one: {INSTALL_LLVM}.", RuntimeWarning, stacklevel=2)
     return "scalar_rgb"
 
 
 @functools.cache
-def mitsuba():
+def mitsuba(vectorized: bool = True):
     """Mitsuba, imported with the variant set. `import mitsuba as mi` elsewhere is
-    fine after this has run once."""
-    v = variant()
-    import mitsuba as mi  # noqa: E402  (drjit sees DRJIT_LIBLLVM_PATH now)
+    fine after this has run once.
 
-    mi.set_variant(v)
+    Both renderers work on whole arrays (ray casting, Python BSDFs traced into
+    kernels), which the scalar variant cannot run: unless `vectorized` is False (what
+    `lightgap doctor` asks), a scalar fallback raises `RuntimeSetupError` that says
+    what to install, instead of failing deep inside a render."""
+    v = variant()
+    try:
+        import mitsuba as mi  # noqa: E402  (drjit sees DRJIT_LIBLLVM_PATH now)
+
+        mi.set_variant(v)
+        if v == "cuda_ad_rgb":
+            import drjit as dr
+
+            dr.eval(dr.cuda.Float(1.0))  # a CUDA backend that cannot start fails here, clearly
+    except (ImportError, RuntimeError, AttributeError) as e:
+        raise RuntimeSetupError(f"Mitsuba's {v} variant cannot start here ({e}); "
+                                "LIGHTGAP_VARIANT=llvm_ad_rgb uses the CPU") from None
+    if vectorized and v.startswith("scalar"):
+        raise RuntimeSetupError(f"the renderers need a vectorized Mitsuba variant (llvm_ad_rgb or "
+                                f"cuda_ad_rgb), and only {v} is available: {INSTALL_LLVM} "
+                                "(the opengl backend runs without Mitsuba)")
     return mi
 
 
@@ -126,11 +149,13 @@ def report() -> dict[str, str]:
     info["CUDA GPU"] = "yes" if cuda_usable() else "no"
     try:
         info["variant"] = variant()
-        mi = mitsuba()
+        mi = mitsuba(vectorized=False)
         import drjit as dr
 
         info["mitsuba"] = mi.__version__
         info["drjit"] = dr.__version__
+        if info["variant"].startswith("scalar"):
+            info["renderers"] = f"phong and reference need llvm_ad_rgb or cuda_ad_rgb: {INSTALL_LLVM}"
     except Exception as e:  # doctor reports, it does not fail
         info["mitsuba"] = f"unusable: {e}"
     info.update(egl_report())

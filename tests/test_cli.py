@@ -206,3 +206,77 @@ def test_doctor():
     variant = keys["variant"].split()[-1]
     assert variant in ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb")
     assert "python" in keys and "mitsuba" in keys and "OpenGL (EGL)" in keys
+
+
+# -- bad command-line values, the runtime, export ------------------------------------
+
+
+@pytest.mark.parametrize("option, value, says", [
+    ("--time-budget", "0", "seconds > 0"), ("--time-budget", "-1", "seconds > 0"),
+    ("--seed", "99999999999", "[0, 2147483647]"), ("--supersampling", "17", "[1, 16]"),
+    ("--spp", "0", "[1, 1048576]"), ("--max-depth", "0", "-1"),
+])
+def test_bad_option_values_are_usage_errors(tmp_path, option, value, says):
+    scene = tmp_path / "s.toml"
+    scene.write_text(GOOD)
+    r = lightgap("render", scene, "--renderer", "reference", option, value, "-o", tmp_path / "out" / "a.exr")
+    assert r.returncode == 2 and says in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_misspelt_builtin_scene_gets_a_suggestion(tmp_path):
+    r = lightgap("render", "foley-roomm", "-o", tmp_path / "a.exr")
+    assert r.returncode == 2 and 'did you mean "foley-room"' in r.stderr and "lightgap scenes" in r.stderr
+
+
+@pytest.mark.parametrize("variant, says", [
+    ("scalar_rgb", "apt-get install libllvm19"), ("bogus_rgb", "allowed: cuda_ad_rgb"),
+])
+def test_an_unusable_variant_is_a_clear_error(tmp_path, variant, says):
+    scene = tmp_path / "s.toml"
+    scene.write_text(GOOD)
+    r = subprocess.run([str(LIGHTGAP), "render", str(scene), "--renderer", "reference", "-o", str(tmp_path / "a.exr")],
+                       capture_output=True, text=True, timeout=120, env=dict(os.environ, LIGHTGAP_VARIANT=variant))
+    assert r.returncode == 2 and says in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "a.exr").exists()
+
+
+def test_outputs_are_readable_by_others_as_the_umask_says(tmp_path):
+    scene = tmp_path / "s.toml"
+    scene.write_text(GOOD)
+    assert lightgap("render", scene, "-o", tmp_path / "a.exr").returncode == 0
+    for f in ("a.exr", "a.png"):
+        assert (tmp_path / f).stat().st_mode & 0o777 == 0o666 & ~_umask()
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def test_export_of_a_bad_scene_leaves_nothing_and_bad_outputs_are_refused(tmp_path):
+    bad = tmp_path / "flat.toml"
+    bad.write_text(GOOD.replace('shape = "sphere"\ntessellation = 8',
+                                'shape = "mesh"\nvertices = [[0, 0, 0], [1, 0, 0], [2, 0, 0]]\nfaces = [[0, 1, 2]]'))
+    r = lightgap("export-mitsuba", bad, "-o", tmp_path / "out" / "flat.xml")
+    assert r.returncode == 2 and "objects[0]" in r.stderr
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+    good = tmp_path / "s.toml"
+    good.write_text(GOOD)
+    for target in (tmp_path, tmp_path / "scene.txt"):
+        r = lightgap("export-mitsuba", good, "-o", target)
+        assert r.returncode == 2 and ".xml" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_exported_xml_loads_after_import_reference(tmp_path):
+    """In a fresh process, `import reference` is all mi.load_file needs."""
+    good = tmp_path / "s.toml"
+    good.write_text(GOOD)
+    assert lightgap("export-mitsuba", good, "-o", tmp_path / "s.xml").returncode == 0
+    code = ("import reference, mitsuba as mi, numpy as np; "
+            f"img = np.asarray(mi.render(mi.load_file({str(tmp_path / 's.xml')!r}), spp=4)); "
+            "print(float(img.mean()))")
+    r = subprocess.run([str(LIGHTGAP.parent / "python"), "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert float(r.stdout.strip().splitlines()[-1]) > 0.01
