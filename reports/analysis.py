@@ -258,18 +258,28 @@ def pareto(points: list) -> None:
 
 
 def best_fit_ambient(direct: np.ndarray, ambient: np.ndarray, ref: np.ndarray) -> dict:
-    """The constant scale k of the ambient term minimizing ‖D + k·A − R‖² (closed form:
-    k = ⟨A, R − D⟩ / ⟨A, A⟩), per image and per channel, and the RMSE it leaves."""
+    """The constant scale k ≥ 0 of the ambient term minimizing ‖D + k·A − R‖², per
+    image and per channel, and the RMSE it leaves. Closed form, clamped: the
+    objective is a parabola in k, so its minimum over k ≥ 0 is
+    max(0, ⟨A, R − D⟩ / ⟨A, A⟩). A negative scale would be a negative ambient, which
+    no scene may have; where the unconstrained optimum is negative, k* = 0 (no
+    ambient term helps: the local direct light alone is already too bright) and
+    `clamped` says so, with the unconstrained value in `k_unconstrained`."""
     D, A, R = (np.asarray(x, np.float64) for x in (direct, ambient, ref))
     aa = float(np.sum(A * A))
-    k = float(np.sum(A * (R - D)) / aa) if aa > 0 else math.nan
-    kc = [float(np.sum(A[..., c] * (R[..., c] - D[..., c])) / np.sum(A[..., c] ** 2))
-          if np.sum(A[..., c] ** 2) > 0 else math.nan for c in range(3)]
+    k_free = float(np.sum(A * (R - D)) / aa) if aa > 0 else math.nan
+    kc_free = [float(np.sum(A[..., c] * (R[..., c] - D[..., c])) / np.sum(A[..., c] ** 2))
+               if np.sum(A[..., c] ** 2) > 0 else math.nan for c in range(3)]
+    k = max(0.0, k_free) if math.isfinite(k_free) else math.nan
+    kc = [max(0.0, x) if math.isfinite(x) else math.nan for x in kc_free]
 
     def err(img):
         return float(np.sqrt(np.mean((img - R) ** 2)))
 
-    out = {"k": k, "k_rgb": kc, "error_as_is": err(D + A), "error_none": err(D)}
+    out = {"k": k, "k_rgb": kc, "k_unconstrained": k_free, "k_rgb_unconstrained": kc_free,
+           "clamped": math.isfinite(k_free) and k_free < 0,
+           "clamped_rgb": [math.isfinite(x) and x < 0 for x in kc_free],
+           "error_as_is": err(D + A), "error_none": err(D)}
     out["error_best"] = err(D + k * A) if math.isfinite(k) else math.nan
     out["error_best_rgb"] = (err(D + np.array([0 if math.isnan(x) else x for x in kc]) * A)
                              if any(math.isfinite(x) for x in kc) else math.nan)
@@ -357,7 +367,7 @@ def analyze(scene: Scene, plan: Plan | None = None, *, renderers: Renderers | No
         say("sweeps")
         with clock("sweeps"):
             try:
-                a.sweeps = _sweeps(scene, plan, R, ref_rgb, exposures)
+                a.sweeps = _sweeps(scene, plan, R, ref_rgb, exposures, notes)
             except Exception as e:
                 notes.append(f"sweeps failed: {type(e).__name__}: {e}")
     return a
@@ -533,12 +543,26 @@ def _speed(scene, plan, R, ref_rgb, exposures, floor):
     return points, summary
 
 
-def _sweeps(scene, plan, R, ref_rgb, exposures):
+def _sweeps(scene, plan, R, ref_rgb, exposures, notes=None):
     from scenes.loader import with_value
 
     curves = []
     for sw in scene.sweeps[:plan.max_sweeps]:
-        values = _pick(list(sw.values), plan.sweep_values)
+        given = list(sw.values)
+        dropped = []
+        if sw.key == "reference.spp":
+            # A sample count above the plan's reference would be rendered at that cap
+            # (and be measured against a reference no less noisy than itself): such
+            # points are left off the curve, and the page says so.
+            dropped = [v for v in given if int(v) > plan.ref_spp]
+            given = [v for v in given if int(v) <= plan.ref_spp]
+            if not given:
+                if notes is not None:
+                    notes.append(f"sweep {sw.key}: every value ({', '.join(map(str, dropped))}) is above the "
+                                 f"{plan.ref_spp} spp of this run's reference{' (--quick)' if plan.quick else ''}; "
+                                 "not plotted")
+                continue
+        values = _pick(given, plan.sweep_values)
         renders = ("reference" if sw.key.startswith("reference.") else
                    "local" if sw.key.startswith("render.") else "both")
         seeds = 1 if renders == "local" else min(sw.seeds, plan.sweep_seeds)
@@ -551,7 +575,7 @@ def _sweeps(scene, plan, R, ref_rgb, exposures):
                 if renders == "local":
                     target, test = ref_rgb, local.rgb
                 elif renders == "reference":
-                    spp = min(int(v), plan.ref_spp) if sw.key == "reference.spp" else plan.sweep_spp
+                    spp = int(v) if sw.key == "reference.spp" else plan.sweep_spp
                     test = R.reference(variant, spp=spp, seed=2000 + k).rgb
                     target = ref_rgb
                 else:
@@ -567,9 +591,18 @@ def _sweeps(scene, plan, R, ref_rgb, exposures):
                 "reference": "the path tracer against the converged reference; band: min–max over seeds",
                 "both": f"the local model against each value's own reference at {plan.sweep_spp} spp; "
                         "band: min–max over the reference's seeds"}[renders]
-        if len(values) < len(sw.values):
-            note += f"; {len(values)} of {len(sw.values)} values"
+        if dropped:
+            note += (f"; {', '.join(map(str, dropped))} spp left out: above this run's reference of "
+                     f"{plan.ref_spp} spp{' (--quick caps it)' if plan.quick else ''}, so not rendered at that count")
+        if renders != "local" and seeds == 1 and sw.seeds > 1:
+            note += f"; one seed of the sweep's {sw.seeds} under this plan: no band"
+        if len(values) < len(given):
+            note += f"; {len(values)} of {len(given)} values"
         curves.append(SweepCurve(sw.key, sw.title, renders, values, mean, lo, hi, seeds, note))
     if len(scene.sweeps) > plan.max_sweeps:
-        curves[-1].note += f"; {len(scene.sweeps) - plan.max_sweeps} more sweep(s) left out by the plan"
+        more = f"{len(scene.sweeps) - plan.max_sweeps} more sweep(s) left out by the plan"
+        if curves:
+            curves[-1].note += f"; {more}"
+        elif notes is not None:
+            notes.append(more)
     return curves

@@ -5,47 +5,84 @@ worker process (one scene per process: Mitsuba traces the Python BSDFs of every
 live scene into each kernel, and a crash in one scene cannot take the batch down),
 at most `--jobs` at a time. A scene that fails — a bad file, an exception, a worker
 that dies — gets a page saying why and a row in the index, and the batch goes on;
-the exit status is 1 if any failed. Everything is written into a temporary folder
-beside the output and moved into place at the end, so an interrupted or crashed
-run never leaves a half-written report.
+the exit status is 1 if any failed. A scene argument that names no file, folder
+with .toml files or built-in scene is a usage error (exit status 2). Everything is
+written into a temporary folder beside the output and moved into place at the end,
+so an interrupted or crashed run never leaves a half-written report; only a previous
+report (a folder holding `.lightgap-report`) or an empty folder is replaced, anything
+else at -o is refused (exit status 2).
 """
 
 from __future__ import annotations
 
 import json
 import multiprocessing as mp
-import re
 import shutil
 import sys
 import time
 import traceback
 from pathlib import Path
 
-from .compare import replace_dir, temp_dir_for
+from .compare import OutputRefused, check_output, replace_dir, slug, temp_dir_for
+
+
+class _Usage(Exception):
+    """A scene argument that names nothing: a usage error (exit 2), not a failed scene."""
 
 
 def _targets(items: list[str]) -> list[tuple[str, str]]:
     """(slug, what to load) for every scene named: files, folders of *.toml, built-in
-    names. Unknown names stay in the list: their worker records the failure."""
+    names. A name that is none of these, or a folder with no .toml, is a usage error
+    (_Usage). A file that exists stays in the list even if it is not a valid scene:
+    its worker records the failure. Slugs are the file stems made safe and unique
+    (`red`, `red-2`)."""
     import scenes
 
     if not items:
-        return [(p.stem, str(p)) for p in scenes.builtin_scenes()]
+        return [(slug(p.stem), str(p)) for p in scenes.builtin_scenes()]
+    builtin = {p.stem: p for p in scenes.builtin_scenes()}
     out = []
     for item in items:
         p = Path(item)
         if p.is_dir():
-            out += [(f.stem, str(f)) for f in sorted(p.glob("*.toml"))]
+            found = sorted(p.glob("*.toml"))
+            if not found:
+                raise _Usage(f"{item}: a folder with no .toml scene files")
+            out += [(f.stem, str(f)) for f in found]
+        elif p.exists():
+            out.append((p.stem, item))
+        elif not p.suffix and item in builtin:
+            out.append((item, str(builtin[item])))
         else:
-            out.append((p.stem if p.suffix else item, item))
+            raise _Usage(f"{item}: no such scene file, folder or built-in scene "
+                         f"(`lightgap scenes` lists the built-in ones)")
     seen: dict[str, int] = {}
     unique = []
-    for slug, what in out:
-        slug = re.sub(r"[^A-Za-z0-9._-]+", "_", slug) or "scene"
-        n = seen.get(slug, 0)
-        seen[slug] = n + 1
-        unique.append((slug if n == 0 else f"{slug}-{n + 1}", what))
+    for stem, what in out:
+        s = slug(stem)
+        n = seen.get(s, 0)
+        seen[s] = n + 1
+        unique.append((s if n == 0 else f"{s}-{n + 1}", what))
     return unique
+
+
+def _source_of(what: str) -> str:
+    """The scene file's text, for a failure page, when it can be read."""
+    try:
+        return Path(what).read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return ""
+
+
+def shorten(text: str, width: int = 120) -> str:
+    """The first line of `text`, at most `width` characters, cut at a word with "…"."""
+    line = (text.splitlines() or [""])[0]
+    if len(line) <= width:
+        return line
+    cut = line[:width - 1]
+    if " " in cut[width // 2:]:
+        cut = cut[:cut.rindex(" ")]
+    return cut.rstrip() + "…"
 
 
 def _work(what: str, folder: str, quick: bool, result: str) -> None:
@@ -58,7 +95,7 @@ def _work(what: str, folder: str, quick: bool, result: str) -> None:
 
     t0 = time.perf_counter()
     folder_ = Path(folder)
-    source, description, name = "", "", Path(what).stem or what
+    source, description, name = _source_of(what), "", Path(what).stem or what
     try:
         scene = _load(what)
         name, source, description = scene.name, scene.source, scene.description
@@ -66,7 +103,8 @@ def _work(what: str, folder: str, quick: bool, result: str) -> None:
         summary = html.write_scene(a, folder_, assets="../assets", index_href="../index.html", quick=quick,
                                    took_s=time.perf_counter() - t0)
         summary["stages"] = a.timings
-    except SceneError as e:
+        summary["time_s"] = time.perf_counter() - t0
+    except SceneError as e:  # the page and the index give the same time
         summary = html.write_failed(folder_, name=name, message=e.message(), source=source,
                                     description=description, assets="../assets", index_href="../index.html",
                                     quick=quick, took_s=time.perf_counter() - t0)
@@ -75,7 +113,6 @@ def _work(what: str, folder: str, quick: bool, result: str) -> None:
                                     detail=traceback.format_exc(), source=source, description=description,
                                     assets="../assets", index_href="../index.html", quick=quick,
                                     took_s=time.perf_counter() - t0)
-    summary["time_s"] = time.perf_counter() - t0
     Path(result).write_text(json.dumps(summary, default=str), encoding="utf-8")
 
 
@@ -97,7 +134,7 @@ def _context():
         return mp.get_context("spawn")
 
 
-def _collect(slug: str, what: str, folder: Path, result: Path, proc, quick: bool) -> dict:
+def _collect(slug: str, what: str, folder: Path, result: Path, proc, quick: bool, took_s: float) -> dict:
     from . import html
 
     if result.exists():
@@ -107,7 +144,8 @@ def _collect(slug: str, what: str, folder: Path, result: Path, proc, quick: bool
         code = proc.exitcode
         why = f"the worker process died (signal {-code})" if code and code < 0 else f"the worker exited with status {code}"
         summary = html.write_failed(folder, name=slug, message=f"{why} while rendering {what}",
-                                    assets="../assets", index_href="../index.html", quick=quick)
+                                    source=_source_of(what), assets="../assets", index_href="../index.html",
+                                    quick=quick, took_s=took_s)
     summary["href"] = f"{slug}/index.html"
     for k in ("thumb", "thumb_ref"):
         if summary.get(k):
@@ -121,11 +159,15 @@ def run_report(args) -> int:
     from . import html
 
     t0 = time.perf_counter()
-    targets = _targets(list(args.scenes or []))
-    if not targets:
-        print("lightgap report: no scenes to report on", file=sys.stderr)
-        return 1
     out = Path(args.output)
+    try:
+        targets = _targets(list(args.scenes or []))
+        if not targets:
+            raise _Usage("no scenes to report on (no built-in scenes found)")
+        check_output(out)  # before any rendering
+    except (_Usage, OutputRefused) as e:
+        print(f"lightgap report: {e}", file=sys.stderr)
+        return 2
     jobs = max(1, int(getattr(args, "jobs", 1) or 1))
     quick = bool(getattr(args, "quick", False))
     tmp = temp_dir_for(out)
@@ -152,8 +194,7 @@ def run_report(args) -> int:
                     continue
                 p.join()
                 running.remove(item)
-                s = _collect(slug, what, folder, result, p, quick)
-                s.setdefault("time_s", time.perf_counter() - started)
+                s = _collect(slug, what, folder, result, p, quick, time.perf_counter() - started)
                 summaries[slug] = s
                 bar.set_postfix_str(f"{slug} {s['status']}")
                 bar.update(1)
@@ -162,6 +203,10 @@ def run_report(args) -> int:
         total = time.perf_counter() - t0
         html.write_index(tmp, ordered, total_s=total, quick=quick, jobs=jobs)
         replace_dir(tmp, out)
+    except OutputRefused as e:  # something appeared at `out` while we rendered
+        shutil.rmtree(tmp, ignore_errors=True)
+        print(f"lightgap report: {e}", file=sys.stderr)
+        return 2
     except BaseException:
         for item in locals().get("running", []):
             item[4].kill()
@@ -172,7 +217,7 @@ def run_report(args) -> int:
     width = max(len(s["name"]) for s in ordered)
     for s in ordered:
         status = "ok    " if s["status"] == "ok" else "FAILED"
-        extra = "" if s["status"] == "ok" else f"  {s['message'].splitlines()[0][:120]}"
+        extra = "" if s["status"] == "ok" else f"  {shorten(s['message'])}"
         print(f"  {status} {s['name']:<{width}}  {s.get('time_s') or 0:6.1f} s{extra}")
     m = html.machine()
     print(f"report: {len(ordered)} scenes, {len(failed)} failed, {time.perf_counter() - t0:.1f} s in all "

@@ -4,6 +4,8 @@ Prints the metrics (with the reference's noise floor) and the cause-by-cause cha
 and writes `DIR/index.html` (default `out/compare/<scene>`), the same page as the
 batch report's, with its assets beside it. The folder is written to a temporary
 sibling and moved into place, so an interrupted run leaves the old one intact.
+Only a folder lightgap wrote (it holds `.lightgap-report`) or an empty one is
+replaced; any other folder or file at DIR is refused (exit status 2), never deleted.
 """
 
 from __future__ import annotations
@@ -25,10 +27,48 @@ def _load(name: str):
     return load(name)
 
 
+MARKER = ".lightgap-report"  # in every folder `compare` and `report` write; only such folders are replaced
+
+
+class OutputRefused(Exception):
+    """-o names something that is not ours to replace."""
+
+
+def _refusal(out: Path) -> str | None:
+    """Why `out` may not be replaced by a report folder, or None when it may: it does
+    not exist, or it is an empty folder, or a folder lightgap wrote (it has MARKER)."""
+    allowed = (f"allowed: a new path, an empty folder, or a folder lightgap wrote before "
+               f"(it holds {MARKER})")
+    if out.is_symlink():
+        return f"-o {out}: is a symbolic link, not replaced; {allowed}"
+    if not out.exists():
+        return None
+    if not out.is_dir():
+        return f"-o {out}: is a file, not replaced; {allowed}"
+    if (out / MARKER).is_file():
+        return None
+    try:
+        empty = next(out.iterdir(), None) is None
+    except OSError as e:
+        return f"-o {out}: cannot be read ({e.strerror}); {allowed}"
+    return None if empty else f"-o {out}: exists and is not a lightgap report, not replaced; {allowed}"
+
+
+def check_output(out: Path) -> None:
+    """Raise OutputRefused (a one-line message) unless `out` may take a report."""
+    if (why := _refusal(Path(out))) is not None:
+        raise OutputRefused(why)
+
+
 def replace_dir(tmp: Path, out: Path) -> None:
-    """Move the finished folder `tmp` to `out`, replacing what was there, with no
-    moment where `out` is half-written (an old one is renamed aside first)."""
+    """Move the finished folder `tmp` to `out`, replacing a previous report (or an
+    empty folder) there, with no moment where `out` is half-written (the old one is
+    renamed aside first). Anything else at `out` is refused (OutputRefused), never
+    deleted."""
     out = Path(out)
+    check_output(out)
+    (tmp / MARKER).write_text("written by lightgap; a folder holding this file is replaced by the next "
+                              "report written to it\n", encoding="utf-8")
     old = None
     if out.exists():
         old = out.with_name(f".{out.name}.old-{os.getpid()}")
@@ -44,6 +84,14 @@ def temp_dir_for(out: Path) -> Path:
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     return Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp-"))
+
+
+def slug(text: str) -> str:
+    """A safe file or folder name: runs of anything but letters, digits, `._-`
+    become `_`; no leading dot (no `..`, no hidden files)."""
+    import re
+
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).lstrip(".") or "scene"
 
 
 def format_tables(a) -> str:
@@ -68,8 +116,15 @@ def format_tables(a) -> str:
             lines.append(f"  {i:>2}  {s.cause:<{cw}}  {s.change[ERROR]:>9.4f}  {s.delta:>+9.4f}  {img.error:>8.4f}")
         b = a.best_fit
         if b and math.isfinite(b.get("k", math.nan)):
-            lines += ["", f"  best-fit ambient: k* = {b['k']:.3f} (error {b['error_best']:.4f}; as is "
-                          f"{b['error_as_is']:.4f}, without ambient {b['error_none']:.4f})"]
+            lines.append("")
+            if b.get("clamped"):
+                lines.append(f"  best-fit ambient: k* = 0: no ambient term helps here (the local direct light "
+                             f"alone is already brighter than the reference; the unconstrained optimum "
+                             f"{b['k_unconstrained']:.3f} would be a negative ambient); error at k = 0 "
+                             f"{b['error_best']:.4f}, as is {b['error_as_is']:.4f}")
+            else:
+                lines.append(f"  best-fit ambient: k* = {b['k']:.3f} (error {b['error_best']:.4f}; as is "
+                             f"{b['error_as_is']:.4f}, without ambient {b['error_none']:.4f})")
         for name, text in a.factors:
             lines.append(f"  {name}: {text}")
     if a.speed_summary:
@@ -84,7 +139,12 @@ def run_compare(args) -> int:
     from .html import copy_assets, machine, write_scene
 
     scene = _load(args.scene)
-    out = Path(args.output) if args.output else Path("out/compare") / scene.name
+    out = Path(args.output) if args.output else Path("out/compare") / slug(scene.name)
+    try:
+        check_output(out)  # before any rendering
+    except OutputRefused as e:
+        print(f"lightgap compare: {e}", file=sys.stderr)
+        return 2
     plan = Plan.make(scene, quick=args.quick, spp=args.spp)
     t0 = time.perf_counter()
     a = analyze(scene, plan, progress=lambda s: print(f"  {scene.name}: {s} …", file=sys.stderr))
@@ -93,6 +153,10 @@ def run_compare(args) -> int:
         copy_assets(tmp)
         write_scene(a, tmp, assets="assets", quick=plan.quick, took_s=time.perf_counter() - t0, machine_=machine())
         replace_dir(tmp, out)
+    except OutputRefused as e:  # something appeared at `out` while we rendered
+        shutil.rmtree(tmp, ignore_errors=True)
+        print(f"lightgap compare: {e}", file=sys.stderr)
+        return 2
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

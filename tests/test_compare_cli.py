@@ -1,6 +1,7 @@
 """`lightgap compare` and `lightgap report` end to end on a tiny scene."""
 
 import os
+import re
 from pathlib import Path
 
 import pytest
@@ -58,6 +59,7 @@ def test_compare_end_to_end(tiny, tmp_path, capsys):
     # no absolute or remote links: the folder works anywhere, offline
     assert "http://" not in page and "https://" not in page and 'src="/' not in page and 'href="/' not in page
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".cmp")]
+    assert (out / ".lightgap-report").is_file()  # so the next run may replace it
 
 
 def test_report_records_a_failure_and_goes_on(tiny, tmp_path, capsys):
@@ -65,6 +67,7 @@ def test_report_records_a_failure_and_goes_on(tiny, tmp_path, capsys):
     bad.write_text('name = "broken"\n[camera]\neye = [0, 0, 1]\n')  # no target, no objects
     out = tmp_path / "rep"
     (out).mkdir()
+    (out / ".lightgap-report").write_text("")  # a previous report
     (out / "old.txt").write_text("the previous report")
     rc = main(["report", str(tiny), str(bad), "-o", str(out), "--quick"])
     assert rc == 1
@@ -74,7 +77,13 @@ def test_report_records_a_failure_and_goes_on(tiny, tmp_path, capsys):
     assert "broken" in index and "failed" in index and "camera.target" in index
     assert "tiny/index.html" in index
     assert (out / "tiny" / "index.html").is_file()
-    assert "camera.target" in (out / "broken" / "index.html").read_text()
+    page = (out / "broken" / "index.html").read_text()
+    assert "camera.target" in page
+    assert "eye = [0, 0, 1]" in page  # the scene file, though it did not load
+    # the failed scene's time: the same on its page and in the index
+    took = re.search(r"after ([0-9.]+ m?s)<", page).group(1)
+    row = re.search(r'<tr class="failed">(.*?)</tr>', index, re.S).group(1)
+    assert f">{took}</td>" in row, (took, row)
     assert not (out / "old.txt").exists()  # replaced as a whole
     leftovers = [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]
     assert leftovers == []
@@ -85,15 +94,132 @@ def test_report_interrupted_leaves_no_half_written_folder(tiny, tmp_path, monkey
 
     out = tmp_path / "rep"
     out.mkdir()
+    (out / ".lightgap-report").write_text("")
     (out / "index.html").write_text("the old report")
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[camera]\n")
 
     def boom(*a, **k):
         raise RuntimeError("disk full")
 
     monkeypatch.setattr(html, "write_index", boom)
     with pytest.raises(RuntimeError):
-        batch.run_report(type("A", (), {"scenes": [str(tmp_path / "missing.toml")], "output": str(out),
+        batch.run_report(type("A", (), {"scenes": [str(broken)], "output": str(out),
                                         "jobs": 1, "quick": True})())
     assert (out / "index.html").read_text() == "the old report"
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
     _ = os
+
+
+# -- -o never deletes what is not a lightgap report (F14) -----------------------------------
+
+
+def test_output_refuses_a_user_folder_and_a_file(tiny, tmp_path, capsys):
+    user = tmp_path / "userdir"
+    user.mkdir()
+    (user / "thesis.tex").write_text("keep")
+    nested = tmp_path / "userdir2"
+    (nested / "sub").mkdir(parents=True)
+    (nested / "sub" / "notes.md").write_text("keep")
+    precious = tmp_path / "precious.txt"
+    precious.write_text("precious")
+    for argv, target in ((["compare", str(tiny), "-o", str(user), "--quick"], user),
+                         (["report", str(tiny), "-o", str(nested), "--quick"], nested),
+                         (["compare", str(tiny), "-o", str(precious), "--quick"], precious),
+                         (["report", str(tiny), "-o", str(precious), "--quick"], precious)):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and str(target) in err and ".lightgap-report" in err, err
+    assert (user / "thesis.tex").read_text() == "keep"
+    assert (nested / "sub" / "notes.md").read_text() == "keep"
+    assert precious.read_text() == "precious"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["precious.txt", "tiny.toml", "userdir", "userdir2"]
+
+
+def test_replace_dir_takes_a_new_path_an_empty_folder_or_a_previous_report(tmp_path):
+    from reports.compare import MARKER, OutputRefused, replace_dir, temp_dir_for
+
+    def finished(out):
+        tmp = temp_dir_for(out)
+        (tmp / "index.html").write_text("new")
+        return tmp
+
+    new = tmp_path / "a" / "new"
+    replace_dir(finished(new), new)
+    assert (new / "index.html").read_text() == "new" and (new / MARKER).is_file()
+    (new / "stale.png").write_text("old")
+    replace_dir(finished(new), new)  # a previous report: replaced as a whole
+    assert not (new / "stale.png").exists()
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    replace_dir(finished(empty), empty)
+    assert (empty / MARKER).is_file()
+    user = tmp_path / "user"
+    user.mkdir()
+    (user / "x").write_text("keep")
+    tmp = finished(user)
+    with pytest.raises(OutputRefused, match="not a lightgap report"):
+        replace_dir(tmp, user)
+    assert (user / "x").read_text() == "keep"
+    link = tmp_path / "link"
+    link.symlink_to(new)
+    with pytest.raises(OutputRefused, match="symbolic link"):
+        replace_dir(tmp, link)
+
+
+# -- report: bad scene arguments are usage errors (F16) --------------------------------------
+
+
+def test_report_bad_paths_are_usage_errors(tmp_path, capsys):
+    empty = tmp_path / "emptydir"
+    empty.mkdir()
+    for what, says in ((tmp_path / "emptydir_X", "no such scene file"), (empty, "no .toml")):
+        assert main(["report", str(what), "-o", str(tmp_path / "rep")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and says in err and str(what) in err, err
+    assert not (tmp_path / "rep").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["emptydir"]
+
+
+def test_shorten_cuts_at_a_word_with_an_ellipsis():
+    from reports.batch import shorten
+
+    msg = "objects[0]: has no triangles with any area; allowed: a mesh with at least one non-degenerate triangle"
+    assert shorten(msg, 200) == msg
+    short = shorten(msg, 80)
+    assert short.endswith("…") and len(short) <= 80 and msg.startswith(short[:-1])
+    assert msg[len(short) - 1] == " "  # the cut is between words
+    assert shorten("first line\nsecond", 80) == "first line"
+
+
+# -- sweeps of reference.spp above the plan's reference (F17) --------------------------------
+
+
+def test_spp_sweep_leaves_out_counts_above_the_reference(tiny):
+    import numpy as np
+
+    import scenes
+    from reports.analysis import Plan, _sweeps
+    from scenes import Frame
+
+    scene = scenes.parse(TINY.replace('key = "objects[0].tessellation"\nvalues = [6, 12]',
+                                      'key = "reference.spp"\nvalues = [2, 4, 64, 128]\nseeds = 2'))
+    plan = Plan.make(scene, quick=True)
+    assert plan.ref_spp == 8
+    asked = []
+
+    def reference(s, spp=None, seed=0, **_):
+        asked.append(spp)
+        rng = np.random.default_rng(seed)
+        return Frame(np.dstack([0.5 + rng.normal(0, 0.1 / np.sqrt(spp), (32, 48, 3)), np.ones((32, 48))])
+                     .astype(np.float32), {})
+
+    notes = []
+    (curve,) = _sweeps(scene, plan, type("R", (), {"reference": staticmethod(reference), "local": None})(),
+                       np.full((32, 48, 3), 0.5), None, notes)
+    assert curve.values == [2, 4] and max(asked) <= plan.ref_spp
+    assert "64, 128 spp left out" in curve.note and "--quick" in curve.note and "no band" in curve.note
+    only_high = scenes.parse(TINY.replace('key = "objects[0].tessellation"\nvalues = [6, 12]',
+                                          'key = "reference.spp"\nvalues = [64, 128]'))
+    assert _sweeps(only_high, plan, None, None, None, notes) == []
+    assert "not plotted" in notes[-1]

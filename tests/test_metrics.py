@@ -155,3 +155,53 @@ def test_evaluate_every_metric_named():
     assert set(out) == set(M.METRICS)
     with pytest.raises(M.MetricError, match="unknown metric"):
         M.evaluate(IMG, IMG, names=["nope"])
+
+
+# -- the best-fit ambient (reports.analysis.best_fit_ambient) -----------------------------
+
+
+def test_best_fit_ambient_closed_form():
+    from reports.analysis import best_fit_ambient
+
+    rng = np.random.default_rng(3)
+    D, A = rng.random((8, 8, 3)) * 0.5, rng.random((8, 8, 3)) * 0.2
+    b = best_fit_ambient(D, A, D + 0.7 * A)
+    assert b["k"] == pytest.approx(0.7) and b["error_best"] == pytest.approx(0.0, abs=1e-12)
+    assert not b["clamped"] and b["k_rgb"] == pytest.approx([0.7] * 3)
+
+
+def test_best_fit_ambient_is_never_negative():
+    """Where the local direct light alone is already brighter than the reference, the
+    unconstrained optimum is negative: no ambient any scene may have. k* = 0 then, and
+    the error left is the one without ambient."""
+    from reports.analysis import best_fit_ambient
+
+    rng = np.random.default_rng(4)
+    D, A = rng.random((8, 8, 3)) * 0.5 + 0.2, rng.random((8, 8, 3)) * 0.2
+    A[..., 0] *= 0.1
+    R = D - 2.0 * A  # the reference darker than the local direct light
+    R[..., 0] = D[..., 0] + 0.5 * A[..., 0]  # but red wants some ambient
+    b = best_fit_ambient(D, A, R)
+    assert b["k"] == 0.0 and b["clamped"] and b["k_unconstrained"] < 0
+    assert b["error_best"] == pytest.approx(b["error_none"])
+    assert b["k_rgb"][0] == pytest.approx(0.5) and b["k_rgb"][1:] == [0.0, 0.0]
+    assert b["clamped_rgb"] == [False, True, True]
+    # the clamped k is the best k ≥ 0: no k on a grid of k ≥ 0 does better
+    for k in np.linspace(0, 2, 41):
+        assert b["error_best"] <= float(np.sqrt(np.mean((D + k * A - R) ** 2))) + 1e-12
+
+
+def test_terminal_says_no_ambient_helps():
+    from types import SimpleNamespace
+
+    from reports.compare import format_tables
+
+    best = {"k": 0.0, "k_unconstrained": -4.2, "clamped": True, "error_best": 0.12, "error_as_is": 0.2,
+            "error_none": 0.12}
+    chain = [SimpleNamespace(label="local, Gouraud", error=0.2)]
+    a = SimpleNamespace(scene=SimpleNamespace(name="red", render=SimpleNamespace(shading="smooth")),
+                        local=SimpleNamespace(metadata={}), reference=SimpleNamespace(metadata={"spp": 8}),
+                        plan=SimpleNamespace(ref_spp=8), metrics={}, floor={}, chain=chain, steps=[],
+                        best_fit=best, factors=[], speed_summary="", notes=[])
+    text = format_tables(a)
+    assert "k* = 0: no ambient term helps here" in text and "-4.200" in text and "0.1200" in text
