@@ -4,25 +4,38 @@ regression tests use.
     lightgap check [SCENE|DIR ...] --baseline DIR [--update]
 
 For each scene (default: the built-in suite) both renderers run and are compared
-with `DIR/<scene>.phong.exr` and `DIR/<scene>.reference.exr`:
+with `DIR/<name>.phong.exr` and `DIR/<name>.reference.exr`, where <name> is the
+scene file's stem made safe for a file name (letters, digits, `._-`; anything else
+becomes `_`, no leading dot), never the scene's `name` key, so a baseline cannot
+land outside DIR. Two scene files that would share a baseline (`a/red.toml` and
+`b/red.toml`) are refused (exit status 2): check them against separate baselines.
 
 | renderer  | test                                                                  |
 |-----------|-----------------------------------------------------------------------|
 | phong     | deterministic: every RGBA channel within `LOCAL_ATOL` of the baseline, |
 |           | except at most `LOCAL_MAX_FRACTION` of the pixels (edge pixels a      |
 |           | rounding difference can flip)                                         |
-| reference | per-pixel Z-test with Šidák correction, as Mitsuba's own render tests |
-|           | (src/render/tests/test_render.py): z = (a − b)/sqrt(var_a + var_b),   |
-|           | two-sided p-values, α per channel = 1 − (1 − α)^(1/N) for α = 0.01    |
-|           | over N channels; passes when at most `Z_MAX_FRACTION` of them fail    |
+| reference | (1) per-pixel Z-test with Šidák correction, as Mitsuba's own render   |
+|           | tests (src/render/tests/test_render.py): z = (a − b)/sqrt(var_a +     |
+|           | var_b), two-sided p-values, α per channel = 1 − (1 − α)^(1/N) for     |
+|           | α = 0.01 over N channels; passes when at most `Z_MAX_FRACTION` of     |
+|           | them fail. (2) pooled: the image mean of each channel, fresh against  |
+|           | baseline, with var(mean) = Σ var_i / N² from the variance layers      |
+|           | (pixels are independent: box filter), Šidák-corrected over the three  |
+|           | channels at `POOLED_ALPHA`. (1) sees local changes, (2) a global one  |
+|           | (a light 2 % brighter) that is far inside each pixel's noise. Both    |
+|           | must pass.                                                            |
 
 The fresh reference uses the scene's seed + 1, the baseline the scene's seed, so
-the two estimates are independent, as the Z-test assumes. Exit status: 0 when
+the two estimates are independent, as the Z-tests assume. Exit status: 0 when
 everything passes, 1 when anything drifted or a baseline is missing (a table says
-which, and the fresh image, the baseline and a difference map of each drifted
-check go to out/check/), 2 for a scene that does not load. `--update` writes the baselines instead,
-each atomically (a temporary file renamed into place). A baseline keeps what the
-check compares: RGBA, plus the variance layer for the reference.
+which; the fresh image, the baseline and a difference map of each drifted check go
+to `<DIR>-drift/` beside the baseline folder, e.g. `tests/base` → `tests/base-drift/`,
+and the run clears that folder's earlier files of the checks it runs), 2 for a scene
+that does not load or whose geometry does not build. `--update` writes the
+baselines instead, each atomically (a temporary file renamed into place). A
+baseline keeps what the check compares: RGBA, plus the variance layer for the
+reference.
 """
 
 from __future__ import annotations
@@ -46,8 +59,14 @@ LOCAL_MAX_FRACTION = 0.001  # of the pixels, beyond LOCAL_ATOL
 Z_ALPHA = 0.01  # family-wise significance of the Z-test
 Z_MAX_FRACTION = 0.0025  # of the channels may fail (Mitsuba: 99.75 % must pass)
 SAMPLE_VARIANCE_FLOOR = 1e-4  # per sample (Mitsuba's floor); divided by the spp of each image
+POOLED_ALPHA = 1e-4  # significance of the pooled test of the image means (over the 3 channels)
 
-ARTIFACTS = Path("out") / "check"  # where `lightgap check` puts what drifted
+
+def drift_dir(baseline: str | Path) -> Path:
+    """Where `lightgap check` puts what drifted: `<baseline>-drift/` beside the
+    baseline folder."""
+    b = Path(baseline).resolve()
+    return b.parent / f"{b.name}-drift"
 
 
 # -- results -------------------------------------------------------------------------
@@ -118,6 +137,28 @@ def z_test(a: np.ndarray, var_a: np.ndarray, b: np.ndarray, var_b: np.ndarray, *
     return z, p, alpha_each
 
 
+def pooled_test(a: np.ndarray, var_a: np.ndarray, b: np.ndarray, var_b: np.ndarray, *,
+                alpha: float = POOLED_ALPHA) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """Two-sided Z-test of equal image means per channel, Šidák-corrected over the channels.
+
+    a, b : (H, W, C) estimates; var_a, var_b : their per-pixel variances. The mean
+    of N independent pixels has variance Σ var_i / N². Returns (z, p, α per
+    channel, relative change of each channel's mean, a against b)."""
+    from scipy.special import erfc
+
+    a, b = a.reshape(-1, a.shape[-1]), b.reshape(-1, b.shape[-1])
+    n = max(a.shape[0], 1)
+    ma, mb = a.mean(axis=0), b.mean(axis=0)
+    va = var_a.reshape(a.shape).sum(axis=0) / n ** 2
+    vb = var_b.reshape(b.shape).sum(axis=0) / n ** 2
+    z = (ma - mb) / np.sqrt(va + vb)
+    p = erfc(np.abs(z) / math.sqrt(2.0))
+    alpha_each = -math.expm1(math.log1p(-alpha) / max(z.size, 1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(mb != 0, (ma - mb) / np.abs(mb), 0.0)
+    return z, p, alpha_each, rel
+
+
 def _floored_variance(frame: Frame) -> np.ndarray:
     var = frame.layers.get("variance")
     var = np.zeros_like(frame.rgb, np.float64) if var is None else np.asarray(var, np.float64)
@@ -128,9 +169,9 @@ def _floored_variance(frame: Frame) -> np.ndarray:
 
 
 def compare_reference(fresh: Frame, stored: Frame, *, scene: str = "", alpha: float = Z_ALPHA,
-                      max_fraction: float = Z_MAX_FRACTION) -> Comparison:
+                      max_fraction: float = Z_MAX_FRACTION, pooled_alpha: float = POOLED_ALPHA) -> Comparison:
     """The path tracer: a per-pixel, per-channel Z-test of the RGB estimates with
-    their variance layers (module docstring)."""
+    their variance layers, and a pooled test of the image means (module docstring)."""
     if (problem := _shape_problem(fresh, stored)) is not None:
         return Comparison(scene, "reference", False, problem)
     if (bad := _nonfinite(fresh)) > 0:
@@ -139,17 +180,25 @@ def compare_reference(fresh: Frame, stored: Frame, *, scene: str = "", alpha: fl
         return Comparison(scene, "reference", False,
                           "the baseline has no variance layer (write it with --update)")
     a, b = fresh.rgb.astype(np.float64), stored.rgb.astype(np.float64)
-    z, p, alpha_each = z_test(a, _floored_variance(fresh), b, _floored_variance(stored), alpha=alpha)
+    var_a, var_b = _floored_variance(fresh), _floored_variance(stored)
+    z, p, alpha_each = z_test(a, var_a, b, var_b, alpha=alpha)
     fail = p < alpha_each
     n_fail, n = int(np.count_nonzero(fail)), fail.size
     allowed = int(math.floor(max_fraction * n))
-    passed = n_fail <= allowed
+    pixels_ok = n_fail <= allowed
     worst = float(p.min()) if p.size else 1.0
-    summary = (f"{n_fail}/{n} channels fail the Z-test at α = {alpha:g}, Šidák-corrected "
-               f"(≤ {allowed} allowed); min p {worst:.1e}, max |z| {float(np.abs(z).max()):.1f}")
+    zm, pm, alpha_mean, rel = pooled_test(a, var_a, b, var_b, alpha=pooled_alpha)
+    mean_ok = bool(np.all(pm >= alpha_mean))
+    passed = pixels_ok and mean_ok
+    max_z = float(np.abs(z).max()) if z.size else 0.0
+    summary = (f"per pixel: {n_fail}/{n} channels fail (≤ {allowed} allowed; α = {alpha:g} Šidák, "
+               f"max |z| {max_z:.1f}){'' if pixels_ok else ' DRIFT'}; image mean: "
+               f"{float(np.mean(rel)):+.2%}, z = {', '.join(f'{v:.1f}' for v in zm)} (R, G, B; "
+               f"α = {pooled_alpha:g}){'' if mean_ok else ' DRIFT'}")
     return Comparison(scene, "reference", passed, summary, fail.any(axis=-1), a - b,
                       {"fail": n_fail, "channels": n, "alpha_each": alpha_each, "min_p": worst,
-                       "z": z})
+                       "z": z, "pixels_passed": pixels_ok, "mean_passed": mean_ok, "mean_z": zm,
+                       "mean_p": pm, "mean_alpha_each": alpha_mean, "mean_rel": rel})
 
 
 COMPARE = {"phong": compare_local, "reference": compare_reference}
@@ -270,6 +319,30 @@ class _Usage(Exception):
     pass
 
 
+def baseline_name(path: str | Path) -> str:
+    """The name a scene file's baselines have: its stem made safe (module docstring)."""
+    from .compare import slug
+
+    return slug(Path(path).stem)
+
+
+def _named(paths: list[Path]) -> list[tuple[str, Path]]:
+    """(baseline name, path) per scene file, each file once; two files with the same
+    name are a usage error."""
+    seen: dict[str, Path] = {}
+    out = []
+    for p in paths:
+        name = baseline_name(p)
+        if name in seen:
+            if seen[name].resolve() == p.resolve():
+                continue  # the same file named twice (a folder and a file in it)
+            raise _Usage(f"{seen[name]} and {p} would share the baselines {name}.*.exr; rename one "
+                         f"or check them against separate --baseline folders")
+        seen[name] = p
+        out.append((name, p))
+    return out
+
+
 def _table(rows: list[tuple[str, ...]]) -> str:
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
@@ -277,48 +350,73 @@ def _table(rows: list[tuple[str, ...]]) -> str:
     return "\n".join(lines)
 
 
+def _clear(directory: Path, name: str, renderer: str) -> None:
+    if directory.is_dir():
+        for old in directory.glob(f"{name}.{renderer}.*"):
+            old.unlink(missing_ok=True)
+
+
+def _remove_if_empty(directory: Path) -> None:
+    try:
+        directory.rmdir()
+    except OSError:
+        pass
+
+
 def run_check(args) -> int:
     """`lightgap check`: args.scenes (paths, folders or built-in names; none: the
     suite), args.baseline (folder), args.update (write instead of compare)."""
     import scenes
+    from scenes.geometry import build
 
     try:
-        paths = _scene_paths(list(args.scenes or []))
+        named = _named(_scene_paths(list(args.scenes or [])))
     except _Usage as e:
         print(f"lightgap check: {e}", file=sys.stderr)
         return 2
-    loaded = [scenes.load(p) for p in paths]  # a bad scene stops everything (exit 2) before any render
+    # A bad scene stops everything (exit 2, the SceneError paragraph) before any
+    # render, including one whose geometry does not build.
+    loaded = []
+    for name, p in named:
+        s = scenes.load(p)
+        build(s)
+        loaded.append((name, s))
     baseline = Path(args.baseline)
+    artifacts = drift_dir(baseline)
     t0 = time.perf_counter()
     if args.update:
-        for s in loaded:
+        for name, s in loaded:
             for r in RENDERERS:
                 t = time.perf_counter()
-                path = write_baseline(render(s, r), baseline, s.name, r)
+                path = write_baseline(render(s, r), baseline, name, r)
+                _clear(artifacts, name, r)  # drift images of the old baseline are stale now
                 print(f"wrote {path}  ({time.perf_counter() - t:.1f} s)")
+        _remove_if_empty(artifacts)
         print(f"{len(loaded)} scene(s), {len(loaded) * len(RENDERERS)} baselines in "
               f"{time.perf_counter() - t0:.1f} s")
         return 0
 
-    artifacts = ARTIFACTS
     rows = [("scene", "renderer", "result", "measured")]
-    drifted = 0
-    for s in loaded:
+    drifted = missing = 0
+    for name, s in loaded:
         for r in RENDERERS:
-            path = baseline_path(baseline, s.name, r)
+            _clear(artifacts, name, r)
+            path = baseline_path(baseline, name, r)
             if not path.is_file():
-                rows.append((s.name, r, "MISSING", f"no {path} (write it with --update)"))
-                drifted += 1
+                rows.append((name, r, "MISSING", f"no {path} (write it with --update)"))
+                missing += 1
                 continue
             stored = Frame.read_exr(path)
-            result = check_frame(s.name, r, render(s, r, seed_offset=1), stored, artifacts=artifacts)
+            result = check_frame(name, r, render(s, r, seed_offset=1), stored, artifacts=artifacts)
             drifted += not result.passed
-            rows.append((s.name, r, result.status, result.summary))
+            rows.append((name, r, result.status, result.summary))
+    _remove_if_empty(artifacts)
     print(_table(rows))
     took = time.perf_counter() - t0
-    if drifted:
-        print(f"\n{drifted} of {len(rows) - 1} checks drifted or are missing ({took:.1f} s); "
-              f"images, baselines and difference maps of the drifted ones: {artifacts}/")
+    if drifted or missing:
+        said = [f"{drifted} drifted" if drifted else "", f"{missing} missing" if missing else ""]
+        print(f"\n{' and '.join(x for x in said if x)} of {len(rows) - 1} checks ({took:.1f} s)"
+              + (f"; images, baselines and difference maps of the drifted ones: {artifacts}/" if drifted else ""))
         return 1
     print(f"\nall {len(rows) - 1} checks pass ({took:.1f} s)")
     return 0

@@ -135,10 +135,27 @@ def test_z_test_passes_same_distribution_fails_a_shift():
                     a.layers, a.metadata)
     result = check.compare_reference(shifted, b)
     assert not result.passed and result.stats["fail"] > 0.99 * result.stats["channels"]
-    # 1 standard deviation: far below what a single-pixel test at Šidák's level can see
+    # 1 standard deviation everywhere: far below what a single-pixel test at Šidák's
+    # level can see, but a global shift the pooled test of the image means catches
     nudged = Frame(a.rgba + np.float32(0.01 * np.sqrt(2)) * np.array([1, 1, 1, 0], np.float32),
                    a.layers, a.metadata)
-    assert check.compare_reference(nudged, b).passed
+    result = check.compare_reference(nudged, b)
+    assert result.stats["pixels_passed"] and not result.stats["mean_passed"] and not result.passed
+    assert "image mean" in result.summary
+
+
+def test_pooled_test_of_the_means():
+    """var(mean) = Σ var_i / N²: a shift of 3 standard errors of the mean is not
+    significant at α = 1e-4, one of 6 is."""
+    n, var = 10_000, 0.04
+    se = np.sqrt(2 * var / n)  # of the difference of the two means
+    a = np.zeros((100, 100, 3))
+    v = np.full_like(a, var)
+    z, p, alpha_each, _ = check.pooled_test(a + 3 * se, v, a, v)
+    assert np.allclose(z, 3.0) and np.all(p >= alpha_each)
+    z, p, alpha_each, _ = check.pooled_test(a + 6 * se, v, a, v)
+    assert np.allclose(z, 6.0) and np.all(p < alpha_each)
+    assert alpha_each == pytest.approx(1 - (1 - check.POOLED_ALPHA) ** (1 / 3), rel=1e-9)
 
 
 def test_z_test_sidak_level():
@@ -218,7 +235,8 @@ def test_cli_check_update_then_pass_then_drift(tmp_path, capsys, monkeypatch):
     assert _cli("check", str(scene_dir), "--baseline", "base") == 1
     out = capsys.readouterr().out
     assert "DRIFT" in out and "mine" in out
-    assert (tmp_path / "out" / "check" / "mine.phong.diff.png").is_file()
+    assert (tmp_path / "base-drift" / "mine.phong.diff.png").is_file()  # beside the baseline folder
+    assert not (tmp_path / "out").exists()
 
 
 def test_cli_check_missing_baseline_and_bad_names(tmp_path, capsys):
