@@ -83,7 +83,8 @@ class RayScene:
         uv = np.asarray(pi.prim_uv, np.float32)
         bary = np.empty((len(t), 3), np.float32)
         bary[:, 1], bary[:, 2] = uv[0], uv[1]
-        bary[:, 0] = 1.0 - uv[0] - uv[1]
+        with np.errstate(invalid="ignore"):  # a missed ray's uv is not a number; zeroed below
+            bary[:, 0] = 1.0 - uv[0] - uv[1]
         bary[~hit] = 0.0
         return Hits(face, bary, np.where(hit, t, np.inf).astype(np.float32))
 

@@ -260,6 +260,10 @@ class _Accumulator:
         return rgb, alpha, direct, var
 
     def error(self) -> float:
+        """The relative standard error; unknown (∞) from fewer than 2 samples a pixel,
+        whose sample variance does not exist."""
+        if self.n < 2:
+            return math.inf
         rgb, alpha, _, var = self.split()
         return relative_error(rgb, var, alpha > 0)
 
@@ -371,7 +375,8 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
 
     mean, alpha, direct, var = acc.split()
     indirect = mean - direct
-    error = relative_error(mean, var, alpha > 0)
+    # with one sample a pixel there is no sample variance: the error is unknown
+    error = relative_error(mean, var, alpha > 0) if acc.n >= 2 else None
     elapsed = time.perf_counter() - t0
     mode = "direct" if tr.max_depth in (1, 2) else "full"
     frame = Frame(
@@ -399,7 +404,7 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
             "seed": int(seed),
             "target_error": target_error,
             "time_budget": time_budget,
-            "relative_error": None if not math.isfinite(error) else round(error, 6),
+            "relative_error": None if error is None or not math.isfinite(error) else round(error, 6),
             "stopped_by": stop,
             "notes": list(tr.notes),
         },

@@ -127,8 +127,12 @@ def emitter_dicts(scene: Scene, notes: list[str]) -> dict[str, dict]:
         key = f"lights[{i}]"
         d_l = np.asarray(light.diffuse, float)
         if light.local_only:
-            notes.append(f"{key}: local_only — the local model's stand-in for an emissive object; "
-                         "the reference lights the scene with that object instead")
+            if any(m.emissive for m in scene.materials.values()):
+                notes.append(f"{key}: local_only — the local model's stand-in for an emissive object; "
+                             "the reference lights the scene with that object instead")
+            else:
+                notes.append(f"{key}: local_only, but no material of the scene is emissive: the "
+                             "reference has no light in its place")
             continue
         if tuple(light.specular) != tuple(light.diffuse):
             notes.append(f"{key}: specular {tuple(light.specular)} ≠ diffuse {tuple(light.diffuse)} has no "

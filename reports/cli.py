@@ -144,6 +144,7 @@ def cmd_render(args) -> int:
     out = Path(args.output)
     if out.suffix.lower() != ".exr":
         raise UsageError(f"-o {args.output}: the output must be an .exr file (the .png preview is written beside it)")
+    _refuse_foreign_options(args)
     t0 = time.perf_counter()
     if args.renderer == "phong":
         import phong
@@ -165,6 +166,21 @@ def cmd_render(args) -> int:
     took = time.perf_counter() - t0
     print(f"{scene.name}: {args.renderer} {frame.width}×{frame.height} in {took:.2f} s → {exr}, {png}")
     return 0
+
+
+LOCAL_OPTIONS = ("shading", "shadows", "supersampling")
+REFERENCE_OPTIONS = ("spp", "max_depth", "bsdf", "target_error", "time_budget", "seed")
+
+
+def _refuse_foreign_options(args) -> None:
+    """An option of the other renderer would be silently ignored: say so instead."""
+    foreign = REFERENCE_OPTIONS if args.renderer in ("phong", "opengl") else LOCAL_OPTIONS
+    given = [o for o in foreign if getattr(args, o) is not None]
+    if given:
+        names = ", ".join("--" + o.replace("_", "-") for o in given)
+        owner = "the reference" if args.renderer != "reference" else "the local model (phong, opengl)"
+        raise UsageError(f"{names} {"is an option" if len(given) == 1 else "are options"} of {owner}, "
+                         f"not of --renderer {args.renderer}")
 
 
 def cmd_export(args) -> int:

@@ -280,3 +280,13 @@ def test_exported_xml_loads_after_import_reference(tmp_path):
     r = subprocess.run([str(LIGHTGAP.parent / "python"), "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert float(r.stdout.strip().splitlines()[-1]) > 0.01
+
+
+def test_an_option_of_the_other_renderer_is_refused(tmp_path):
+    scene = tmp_path / "s.toml"
+    scene.write_text(GOOD)
+    r = lightgap("render", scene, "--renderer", "phong", "--spp", "5", "-o", tmp_path / "a.exr")
+    assert r.returncode == 2 and "--spp" in r.stderr and "reference" in r.stderr
+    r = lightgap("render", scene, "--renderer", "reference", "--shading", "flat", "-o", tmp_path / "a.exr")
+    assert r.returncode == 2 and "--shading" in r.stderr
+    assert not (tmp_path / "a.exr").exists()

@@ -375,3 +375,11 @@ def test_an_emitter_sampled_from_its_own_surface_gives_no_nan():
     f = reference.render(scene(body), spp=4)
     assert f.finite() and other is not None
     np.testing.assert_allclose(f.rgb.mean((0, 1)), [0.3, 0.6, 0.9], rtol=1e-3)
+
+
+def test_one_sample_a_pixel_has_no_error_estimate():
+    """With one sample a pixel there is no sample variance: a target error is not met
+    by it, and the frame says the error is unknown."""
+    f = reference.render(scene(SPHERE), spp=1, target_error=0.001)
+    assert f.metadata["stopped_by"] != "target_error" and f.metadata["relative_error"] is None
+    assert f.finite()
