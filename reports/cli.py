@@ -179,7 +179,7 @@ def _refuse_foreign_options(args) -> None:
     if given:
         names = ", ".join("--" + o.replace("_", "-") for o in given)
         owner = "the reference" if args.renderer != "reference" else "the local model (phong, opengl)"
-        raise UsageError(f"{names} {"is an option" if len(given) == 1 else "are options"} of {owner}, "
+        raise UsageError(f"{names} {'is an option' if len(given) == 1 else 'are options'} of {owner}, "
                          f"not of --renderer {args.renderer}")
 
 
