@@ -32,6 +32,7 @@ tested with stand-ins.
 
 from __future__ import annotations
 
+import contextvars
 import math
 import time
 import traceback
@@ -225,7 +226,43 @@ def _ambient(frame: Frame) -> np.ndarray:
     return np.zeros(frame.rgb.shape) if a is None else a.astype(np.float64)
 
 
+# Pixels left out of every error of one analysis: where the camera sees a light
+# source brighter than 1 (a lamp drawn as an emissive surface). The local model can
+# only clamp it to 1, and it would dominate every linear error (foley-room's lamp is
+# 46 times brighter than white), while the comparison is about how the scene is lit.
+_EXCLUDED: contextvars.ContextVar[np.ndarray | None] = contextvars.ContextVar("excluded", default=None)
+
+
+def seen_bright_emitters(scene: Scene, local: Frame) -> np.ndarray | None:
+    """(H, W) bool: pixels whose visible object emits more than 1 in some channel."""
+    bright = [i for i, o in enumerate(scene.objects)
+              if max(scene.material_of(o).emission) > 1.0 or max(scene.back_material_of(o).emission) > 1.0]
+    obj = local.layers.get("object")
+    if not bright or obj is None:
+        return None
+    mask = np.isin(np.rint(obj).astype(np.int64), bright)
+    if not mask.any():
+        return None
+    # and the pixels around it: the reference's pixels are box-filtered areas, so its
+    # edge pixels hold part of the light where the local model's centre sample missed it
+    from scipy.ndimage import binary_dilation
+
+    return binary_dilation(mask, iterations=1)
+
+
+def _masked(img):
+    """`img` with the excluded pixels set to 0 (when it has the analysis' size)."""
+    mask = _EXCLUDED.get()
+    img = np.asarray(img)
+    if mask is None or img.shape[:2] != mask.shape:
+        return img
+    out = np.array(img, dtype=np.float64, copy=True)
+    out[mask] = 0.0
+    return out
+
+
 def _measure(test, ref, exposures, names=(ERROR,)) -> dict:
+    test, ref = _masked(test), _masked(ref)
     out = {}
     for name in names:
         kw = {"full": False}
@@ -339,8 +376,15 @@ def analyze(scene: Scene, plan: Plan | None = None, *, renderers: Renderers | No
     say("local")
     with clock("local"):
         local = R.local(scene)
-    full = M.evaluate(local.rgb, ref_rgb, full=True, flip_exposure_from=ref_rgb)
-    floor = M.noise_floor(ha.rgb, hb.rgb, flip_exposure_from=ref_rgb)
+    excluded = seen_bright_emitters(scene, local)
+    _EXCLUDED.set(excluded)
+    if excluded is not None:
+        names = ", ".join(sorted({scene.objects[i].name for i in np.unique(np.rint(local.layers["object"][excluded]).astype(int))}))
+        notes.append(f"{excluded.mean():.1%} of the pixels see a light source brighter than 1 directly "
+                     f"({names}): the local model can only clamp it to 1, so they are left out of every "
+                     "error on this page")
+    full = M.evaluate(_masked(local.rgb), _masked(ref_rgb), full=True, flip_exposure_from=ref_rgb)
+    floor = M.noise_floor(_masked(ha.rgb), _masked(hb.rgb), flip_exposure_from=ref_rgb)
     metrics_ = {k: v.value for k, v in full.items()}
     maps = {k: v.map for k, v in full.items()}
 
@@ -432,7 +476,8 @@ def _chain(scene, plan, R, ref, ref_rgb, exposures, local_scene_cfg, notes):
         names = ", ".join(f"lights[{i}] {scene.lights[i].attenuation}" for i in off)
         add("local_invsq", "local, inverse-square fall-off", colour(last), "light fall-off",
             f"OpenGL attenuation 1/(kc + kl·d + kq·d²) of {names} → the physical 1/d²")
-        factors.append(("light fall-off", f"{names}: not inverse-square; the reference's point lights are"))
+        factors.append(("light fall-off", f"{names}: not inverse-square, while the reference's point "
+                        "lights fall off as 1/d²; the step above separates that"))
     elif positional:
         factors.append(("light fall-off", "every positional light has attenuation (0, 0, 1): the physical 1/d²"))
     else:
@@ -483,7 +528,7 @@ def _chain(scene, plan, R, ref, ref_rgb, exposures, local_scene_cfg, notes):
         "the constant ambient term A → interreflection and colour bleeding")
 
     own = _unclamped(local_scene_cfg)
-    best = best_fit_ambient(own - _ambient(local_scene_cfg), _ambient(local_scene_cfg), ref_rgb)
+    best = best_fit_ambient(_masked(own - _ambient(local_scene_cfg)), _masked(_ambient(local_scene_cfg)), _masked(ref_rgb))
     best["scene_ambient"] = list(scene.light_model.ambient)
     best["implied_ambient"] = [best["k"] * c for c in scene.light_model.ambient]
     return images, steps, factors, best

@@ -205,3 +205,46 @@ def test_terminal_says_no_ambient_helps():
                         best_fit=best, factors=[], speed_summary="", notes=[])
     text = format_tables(a)
     assert "k* = 0: no ambient term helps here" in text and "-4.200" in text and "0.1200" in text
+
+
+def test_a_light_source_seen_directly_is_left_out_of_the_errors():
+    """A lamp brighter than 1 (an emissive quad of radiance 30) can only be clamped by
+    the local model; its pixels, and the ring of edge pixels around them, are left out
+    of every error of the analysis, and nothing else is."""
+    import scenes
+    import phong
+    from reports import analysis
+
+    scene = scenes.parse("""
+[camera]
+eye = [0.0, 0.0, 5.0]
+target = [0.0, 0.0, 0.0]
+resolution = [48, 32]
+[materials.lamp]
+emission = [30.0, 30.0, 30.0]
+[[objects]]
+shape = "plane"
+rotate = [[90.0, 1.0, 0.0, 0.0]]
+scale = 5.0
+[[objects]]
+shape = "plane"
+material = "lamp"
+rotate = [[90.0, 1.0, 0.0, 0.0]]
+translate = [0.0, 0.0, 0.1]
+scale = 0.3
+""")
+    local = phong.render(scene)
+    mask = analysis.seen_bright_emitters(scene, local)
+    lamp = np.rint(local.layers["object"]) == 1
+    assert mask is not None and mask[lamp].all() and mask.sum() > lamp.sum() and mask.mean() < 0.2
+    ref = local.rgb.astype(np.float64).copy()
+    ref[lamp] = 30.0  # what the reference sees there
+    token = analysis._EXCLUDED.set(mask)
+    try:
+        assert analysis._measure(local.rgb, ref, None)["rmse"] == 0.0
+        ref[~mask] += 0.1
+        assert analysis._measure(local.rgb, ref, None)["rmse"] > 0.05
+    finally:
+        analysis._EXCLUDED.reset(token)
+    dim = scenes.parse(scene.source.replace("30.0, 30.0, 30.0", "0.5, 0.5, 0.5"))
+    assert analysis.seen_bright_emitters(dim, phong.render(dim)) is None
