@@ -23,39 +23,13 @@ import time
 import traceback
 from pathlib import Path
 
-from .compare import OutputRefused, check_output, replace_dir, slug, temp_dir_for
-
-
-class _Usage(Exception):
-    """A scene argument that names nothing: a usage error (exit 2), not a failed scene."""
+from .compare import OutputRefused, UsageError, check_output, replace_dir, scene_paths, slug, temp_dir_for
 
 
 def _targets(items: list[str]) -> list[tuple[str, str]]:
-    """(slug, what to load) for every scene named: files, folders of *.toml, built-in
-    names. A name that is none of these, or a folder with no .toml, is a usage error
-    (_Usage). A file that exists stays in the list even if it is not a valid scene:
-    its worker records the failure. Slugs are the file stems made safe and unique
-    (`red`, `red-2`)."""
-    import scenes
-
-    if not items:
-        return [(slug(p.stem), str(p)) for p in scenes.builtin_scenes()]
-    builtin = {p.stem: p for p in scenes.builtin_scenes()}
-    out = []
-    for item in items:
-        p = Path(item)
-        if p.is_dir():
-            found = sorted(p.glob("*.toml"))
-            if not found:
-                raise _Usage(f"{item}: a folder with no .toml scene files")
-            out += [(f.stem, str(f)) for f in found]
-        elif p.exists():
-            out.append((p.stem, item))
-        elif not p.suffix and item in builtin:
-            out.append((item, str(builtin[item])))
-        else:
-            raise _Usage(f"{item}: no such scene file, folder or built-in scene "
-                         f"(`lightgap scenes` lists the built-in ones)")
+    """(slug, what to load) for every scene named (`compare.scene_paths`). Slugs are
+    the file stems made safe and unique (`red`, `red-2`)."""
+    out = [(p.stem, str(p)) for p in scene_paths(items)]
     seen: dict[str, int] = {}
     unique = []
     for stem, what in out:
@@ -163,9 +137,9 @@ def run_report(args) -> int:
     try:
         targets = _targets(list(args.scenes or []))
         if not targets:
-            raise _Usage("no scenes to report on (no built-in scenes found)")
+            raise UsageError("no scenes to report on (no built-in scenes found)")
         check_output(out)  # before any rendering
-    except (_Usage, OutputRefused) as e:
+    except (UsageError, OutputRefused) as e:
         print(f"lightgap report: {e}", file=sys.stderr)
         return 2
     jobs = max(1, int(getattr(args, "jobs", 1) or 1))

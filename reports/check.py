@@ -50,6 +50,8 @@ import numpy as np
 
 from scenes import Frame, Scene
 
+from .compare import UsageError, scene_paths
+
 RENDERERS = ("phong", "reference")
 
 # -- tolerances --------------------------------------------------------------------
@@ -291,32 +293,6 @@ def write_artifacts(result: Comparison, fresh: Frame, stored: Frame, directory: 
 # -- the command ---------------------------------------------------------------------
 
 
-def _scene_paths(names: list[str]) -> list[Path]:
-    import scenes
-
-    if not names:
-        return scenes.builtin_scenes()
-    out: list[Path] = []
-    builtin = {p.stem: p for p in scenes.builtin_scenes()}
-    for name in names:
-        p = Path(name)
-        if p.is_dir():
-            found = sorted(p.glob("*.toml"))
-            if not found:
-                raise _Usage(f"{name}: a folder with no .toml scene files")
-            out.extend(found)
-        elif p.exists():
-            out.append(p)
-        elif not p.suffix and name in builtin:
-            out.append(builtin[name])
-        else:
-            raise _Usage(f"{name}: no such scene file, folder or built-in scene "
-                         f"(`lightgap scenes` lists the built-in ones)")
-    return out
-
-
-class _Usage(Exception):
-    pass
 
 
 def baseline_name(path: str | Path) -> str:
@@ -336,7 +312,7 @@ def _named(paths: list[Path]) -> list[tuple[str, Path]]:
         if name in seen:
             if seen[name].resolve() == p.resolve():
                 continue  # the same file named twice (a folder and a file in it)
-            raise _Usage(f"{seen[name]} and {p} would share the baselines {name}.*.exr; rename one "
+            raise UsageError(f"{seen[name]} and {p} would share the baselines {name}.*.exr; rename one "
                          f"or check them against separate --baseline folders")
         seen[name] = p
         out.append((name, p))
@@ -370,8 +346,8 @@ def run_check(args) -> int:
     from scenes.geometry import build
 
     try:
-        named = _named(_scene_paths(list(args.scenes or [])))
-    except _Usage as e:
+        named = _named(scene_paths(list(args.scenes or [])))
+    except UsageError as e:
         print(f"lightgap check: {e}", file=sys.stderr)
         return 2
     # A bad scene stops everything (exit 2, the SceneError paragraph) before any

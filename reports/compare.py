@@ -90,6 +90,38 @@ def temp_dir_for(out: Path) -> Path:
     return tmp
 
 
+class UsageError(Exception):
+    """A command-line argument that names nothing usable: exit status 2, one line."""
+
+
+def scene_paths(items: list[str]) -> list[Path]:
+    """The scene files named on a command line: files, folders of *.toml, built-in
+    names; none means the built-in suite. A name that is none of these, or a folder
+    with no .toml, is a UsageError. A file that exists is kept even if it is not a
+    valid scene (loading it says what is wrong)."""
+    import scenes
+
+    builtin = {p.stem: p for p in scenes.builtin_scenes()}
+    if not items:
+        return list(builtin.values())
+    out: list[Path] = []
+    for item in items:
+        p = Path(item)
+        if p.is_dir():
+            found = sorted(p.glob("*.toml"))
+            if not found:
+                raise UsageError(f"{item}: a folder with no .toml scene files")
+            out.extend(found)
+        elif p.exists():
+            out.append(p)
+        elif not p.suffix and item in builtin:
+            out.append(builtin[item])
+        else:
+            raise UsageError(f"{item}: no such scene file, folder or built-in scene "
+                             f"(`lightgap scenes` lists the built-in ones)")
+    return out
+
+
 def slug(text: str) -> str:
     """A safe file or folder name: runs of anything but letters, digits, `._-`
     become `_`; no leading dot (no `..`, no hidden files)."""
