@@ -120,6 +120,25 @@ def _half_b64(linear: np.ndarray) -> str:
 # -- the scene page -------------------------------------------------------------------
 
 
+def _copy_mesh_files(scene, folder: Path, notes: list) -> None:
+    """The mesh files the scene names, beside its scene.toml at the same relative
+    paths, so the page's scene file renders again from the report folder."""
+    if scene.path is None:
+        return
+    base = Path(scene.path).resolve().parent
+    for obj in scene.objects:
+        if obj.file is None:
+            continue
+        try:
+            rel = Path(obj.file).resolve().relative_to(base)
+        except ValueError:
+            notes.append(f"{obj.name}: mesh file {obj.file} lies outside the scene's folder; not copied")
+            continue
+        target = folder / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(obj.file, target)
+
+
 def write_scene(a, folder: Path, *, assets: str = "assets", index_href: str | None = None,
                 quick: bool = False, took_s: float | None = None, machine_: dict | None = None,
                 sceneview: bool = True) -> dict:
@@ -190,6 +209,7 @@ def write_scene(a, folder: Path, *, assets: str = "assets", index_href: str | No
             notes.append(f"scene view failed: {type(e).__name__}: {e}")
 
     (folder / "scene.toml").write_text(scene.source, encoding="utf-8")
+    _copy_mesh_files(scene, folder, notes)
     data = {"width": a.local.width, "height": a.local.height,
             "local": _half_b64(loc_rgb), "reference": _half_b64(ref_rgb),
             "flip": base64.b64encode(np.round(np.clip(a.maps["flip"], 0, 1) * 255).astype(np.uint8).tobytes()).decode()

@@ -223,3 +223,21 @@ def test_spp_sweep_leaves_out_counts_above_the_reference(tiny):
                                           'key = "reference.spp"\nvalues = [64, 128]'))
     assert _sweeps(only_high, plan, None, None, None, notes) == []
     assert "not plotted" in notes[-1]
+
+
+def test_the_page_keeps_the_scene_file_with_its_meshes(tmp_path, capsys):
+    """scene.toml in the report folder renders again: its mesh files lie beside it."""
+    import pyvista as pv
+
+    import scenes
+
+    (tmp_path / "meshes").mkdir()
+    pv.Sphere(theta_resolution=8, phi_resolution=8).save(str(tmp_path / "meshes" / "ball.ply"))
+    scene = tmp_path / "m.toml"
+    scene.write_text('[camera]\neye = [0, 0, 4]\ntarget = [0, 0, 0]\nresolution = [32, 24]\n'
+                     '[[lights]]\nposition = [1, 1, 1, 0]\n'
+                     '[[objects]]\nshape = "mesh"\nfile = "meshes/ball.ply"\n[reference]\nspp = 4\n')
+    out = tmp_path / "cmp"
+    assert main(["compare", str(scene), "-o", str(out), "--quick"]) == 0
+    assert (out / "meshes" / "ball.ply").is_file()
+    assert len(scenes.load(out / "scene.toml").objects) == 1
