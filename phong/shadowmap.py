@@ -84,11 +84,22 @@ class View:
         lam = self.near + h.t.astype(np.float64)
         z = self.window_depth(lam)
 
-        # Slope m of each hit triangle's plane in window coordinates (see module doc).
+        # Slope m of each hit triangle's plane in window coordinates (see module doc),
+        # computed once per triangle and gathered per texel.
         hit = h.hit
-        f = faces[h.face[hit]]
-        p0 = positions[f[:, 0]]
-        ng = np.cross(positions[f[:, 1]] - p0, positions[f[:, 2]] - p0) @ self.light_from_world[:3, :3].T
+        m_face = self._face_slopes(positions, faces)
+        stored = np.full(S * S, np.inf, np.float32)
+        stored[hit] = z[hit] + slope_bias * m_face[h.face[hit]] + bias
+        self.depth = stored.reshape(S, S)
+        return self
+
+    def _face_slopes(self, positions, faces) -> np.ndarray:
+        """m of every triangle's plane in this view's window coordinates (max |∂z_w/∂x_w|,
+        |∂z_w/∂y_w| per texel), capped at SLOPE_MAX."""
+        S = self.size
+        hx, hy = self.half
+        p0 = positions[faces[:, 0]]
+        ng = np.cross(positions[faces[:, 1]] - p0, positions[faces[:, 2]] - p0) @ self.light_from_world[:3, :3].T
         nx, ny, nz = np.abs(ng[:, 0]), np.abs(ng[:, 1]), np.abs(ng[:, 2])
         n_, f_ = self.near, self.far
         if self.ortho:
@@ -99,11 +110,7 @@ class View:
             c = np.abs(np.einsum("ij,ij->i", ng, p_l))
             num = f_ * n_ * (2.0 / S) * np.maximum(nx * hx, ny * hy)
             den = (f_ - n_) * c
-        m = np.minimum(np.divide(num, den, out=np.full_like(num, SLOPE_MAX), where=den > 0), SLOPE_MAX)
-        stored = np.full(S * S, np.inf, np.float32)
-        stored[hit] = z[hit] + slope_bias * m + bias
-        self.depth = stored.reshape(S, S)
-        return self
+        return np.minimum(np.divide(num, den, out=np.full_like(num, SLOPE_MAX), where=den > 0), SLOPE_MAX)
 
     def project(self, p_world: np.ndarray):
         """Texel column, row (float, continuous) and z_w of world points, and whether
