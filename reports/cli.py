@@ -122,20 +122,18 @@ def cmd_scenes(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    import scenes
+    """Load each scene and build its geometry (mesh files, degenerate meshes fail there)."""
+    from scenes.geometry import build
 
     bad = 0
     for path in args.paths:
         try:
             s = _load(path)
-            from scenes.geometry import build
-
             geom = build(s)
             print(f"ok     {path}  ({len(s.objects)} objects, {geom.triangle_count} triangles, {len(s.lights)} lights)")
         except SceneError as e:
             bad += 1
             print(f"error  {e.message()}", file=sys.stderr)
-    _ = scenes
     return 2 if bad else 0
 
 
