@@ -27,8 +27,8 @@ import pytest
 import scenes
 from scenes.model import replace
 
-phong = pytest.importorskip("phong")
-import reference  # noqa: E402
+import phong
+import reference
 
 SPP = 256
 SUPERSAMPLING = 8

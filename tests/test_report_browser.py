@@ -46,7 +46,8 @@ scale = 2.0
 spp = 8
 """
 
-pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="no /usr/bin/chromium (make browser installs it)")
+# `make test` installs Debian's chromium first (make browser): a missing browser is a
+# failure of the set-up, never a reason to skip.
 
 
 @pytest.fixture(scope="module")
@@ -61,8 +62,10 @@ def report(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def browser():
-    playwright = pytest.importorskip("playwright.sync_api")
-    with playwright.sync_playwright() as p:
+    from playwright.sync_api import sync_playwright
+
+    assert Path(CHROMIUM).exists(), f"{CHROMIUM} is missing: `make browser` installs Debian's chromium"
+    with sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
         yield b
         b.close()
