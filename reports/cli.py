@@ -21,56 +21,27 @@ class UsageError(Exception):
     """A bad command-line value that argparse cannot catch by itself."""
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a number ≥ 1, got {v}")
-    return v
-
-
-def _bounded_int(lo: int, hi: int):
-    def check(text: str) -> int:
+def _option(convert, ok, allowed: str):
+    """An argparse type: `convert` the text, check it with `ok`, or say what is allowed."""
+    def check(text: str):
         try:
-            v = int(text)
+            v = convert(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a whole number in [{lo}, {hi}], got {text!r}") from None
-        if not lo <= v <= hi:
-            raise argparse.ArgumentTypeError(f"expected a whole number in [{lo}, {hi}], got {v}")
+            raise argparse.ArgumentTypeError(f"expected {allowed}, got {text!r}") from None
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"expected {allowed}, got {text}")
         return v
     return check
 
 
-def _seconds(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not (v > 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text}")
-    return v
+def _bounded_int(lo: int, hi: int):
+    return _option(int, lambda v: lo <= v <= hi, f"a whole number in [{lo}, {hi}]")
 
 
-def _depth(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected -1 or a depth ≥ 1, got {text!r}") from None
-    if v == 0 or v < -1:
-        raise argparse.ArgumentTypeError(f"expected -1 (unbounded) or a depth ≥ 1, got {v}")
-    return v
-
-
-def _fraction(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not 0 < v <= 1:
-        raise argparse.ArgumentTypeError(f"expected a relative error in (0, 1], got {v}")
-    return v
+_positive_int = _option(int, lambda v: v >= 1, "a whole number ≥ 1")
+_seconds = _option(float, lambda v: 0 < v < float("inf"), "a number of seconds > 0")
+_depth = _option(int, lambda v: v == -1 or v >= 1, "-1 (unbounded) or a depth ≥ 1")
+_fraction = _option(float, lambda v: 0 < v <= 1, "a relative error in (0, 1]")
 
 
 def _load(path: str):
