@@ -168,9 +168,9 @@ def cmd_export(args) -> int:
 
 
 def cmd_doctor(args) -> int:
-    from scenes import runtime
+    from reports import doctor
 
-    info = runtime.report()
+    info = doctor.report()
     width = max(len(k) for k in info)
     for k, v in info.items():
         print(f"{k:<{width}}  {v}")

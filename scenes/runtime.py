@@ -142,7 +142,7 @@ def setup_egl() -> None:
 
 
 def report() -> dict[str, str]:
-    """What `lightgap doctor` prints: what was found and what it means."""
+    """Python, libLLVM, GPU and Mitsuba: what `lightgap doctor` prints of this layer."""
     info: dict[str, str] = {"python": sys.version.split()[0]}
     llvm = setup_llvm()
     info["libLLVM"] = f"{llvm[0]} (version {llvm[1]})" if llvm else f"none ≥ {MIN_LLVM} found (apt-get install libllvm19)"
@@ -158,23 +158,4 @@ def report() -> dict[str, str]:
             info["renderers"] = f"phong and reference need llvm_ad_rgb or cuda_ad_rgb: {INSTALL_LLVM}"
     except Exception as e:  # doctor reports, it does not fail
         info["mitsuba"] = f"unusable: {e}"
-    info.update(egl_report())
     return info
-
-
-def egl_report() -> dict[str, str]:
-    """OpenGL through EGL, in a subprocess (a broken driver must not take us down)."""
-    code = (
-        "from phong.opengl import context_info; i = context_info(); "
-        "print(i['vendor']); print(i['renderer']); print(i['version'])"
-    )
-    env = dict(os.environ, PYOPENGL_PLATFORM="egl", EGL_PLATFORM=os.environ.get("EGL_PLATFORM", "surfaceless"))
-    try:
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env)
-    except (OSError, subprocess.TimeoutExpired) as e:
-        return {"OpenGL (EGL)": f"unavailable: {e}"}
-    if out.returncode != 0:
-        last = (out.stderr.strip().splitlines() or ["no output"])[-1]
-        return {"OpenGL (EGL)": f"unavailable: {last}"}
-    vendor, renderer, version = (out.stdout.strip().splitlines() + ["", "", ""])[:3]
-    return {"OpenGL (EGL)": f"{renderer} — {version} ({vendor})"}
