@@ -43,6 +43,8 @@ from typing import Callable
 
 import numpy as np
 
+from scenes.frame import srgb_curve
+
 __all__ = ["MetricError", "MetricResult", "Metric", "METRICS", "display", "as_rgb", "evaluate",
            "noise_floor", "within_noise", "flip_exposures", "rmse", "relmse", "psnr", "ssim",
            "flip", "ciede2000"]
@@ -118,8 +120,7 @@ def _pair(test, ref) -> tuple[np.ndarray, np.ndarray]:
 
 def display(linear: np.ndarray) -> np.ndarray:
     """The shared display transform: clip to [0, 1], then the sRGB curve (float)."""
-    x = np.clip(linear, 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+    return srgb_curve(linear)
 
 
 # -- the metrics ---------------------------------------------------------------
@@ -141,40 +142,43 @@ def relmse(test, ref, *, eps: float = 1e-2, full: bool = True) -> MetricResult:
 
 
 def psnr(test, ref, *, full: bool = True) -> MetricResult:
-    """Peak signal-to-noise ratio in dB of the display-encoded images (peak 1).
-    Identical images give +∞. The map is the per-pixel squared error (display)."""
-    t, r = _pair(test, ref)
-    se = np.mean((display(t) - display(r)) ** 2, axis=2)
-    mse = float(se.mean())
-    value = math.inf if mse == 0.0 else 10.0 * math.log10(1.0 / mse)
-    return MetricResult(value, se.astype(np.float32) if full else None)
-
-
-def ssim(test, ref, *, sigma: float = 1.5, k1: float = 0.01, k2: float = 0.03,
-         full: bool = True) -> MetricResult:
-    """Structural similarity (Wang et al. 2004, eq. 13) of the display-encoded images,
-    data range 1: Gaussian window σ = 1.5 truncated at 3.5σ (the paper's 11 × 11),
-    C₁ = (K₁L)², C₂ = (K₂L)², unbiased covariances, per channel, averaged.
-    Images smaller than the window are handled by the filter's reflective border."""
-    from scipy.ndimage import gaussian_filter
+    """Peak signal-to-noise ratio in dB of the display-encoded images, data range 1
+    (scikit-image's `peak_signal_noise_ratio`). Identical images give +∞. The map
+    is the per-pixel squared error (display)."""
+    from skimage.metrics import peak_signal_noise_ratio
 
     t, r = _pair(test, ref)
     x, y = display(t), display(r)
-    c1, c2 = k1 ** 2, k2 ** 2
+    se = np.mean((x - y) ** 2, axis=2)
+    with np.errstate(divide="ignore"):
+        value = float(peak_signal_noise_ratio(y, x, data_range=1.0))
+    return MetricResult(value, se.astype(np.float32) if full else None)
+
+
+def ssim(test, ref, *, sigma: float = 1.5, full: bool = True) -> MetricResult:
+    """Structural similarity (Wang et al. 2004) of the display-encoded images, with
+    scikit-image's `structural_similarity`: data range 1, Gaussian window σ = 1.5
+    truncated at 3.5σ (the paper's 11 × 11), K₁ = 0.01, K₂ = 0.03, sample
+    covariances, per channel. Border convention (scikit-image's): the map is
+    filtered with a reflective border, and the value is the mean of the map with
+    a border of half a window (5 pixels) cropped, so that the reflected pixels do
+    not count; images smaller than a window fall back to the whole map's mean."""
+    from skimage.metrics import structural_similarity
+
+    t, r = _pair(test, ref)
+    x, y = display(t), display(r)
     win = 2 * int(3.5 * sigma + 0.5) + 1
-    n = win * win
-    cov_norm = n / (n - 1.0)
-
-    def blur(a):
-        return gaussian_filter(a, sigma=(sigma, sigma, 0), truncate=3.5, mode="reflect")
-
-    μx, μy = blur(x), blur(y)
-    σxx = cov_norm * (blur(x * x) - μx * μx)
-    σyy = cov_norm * (blur(y * y) - μy * μy)
-    σxy = cov_norm * (blur(x * y) - μx * μy)
-    s = ((2 * μx * μy + c1) * (2 * σxy + c2)) / ((μx ** 2 + μy ** 2 + c1) * (σxx + σyy + c2))
+    h, w = x.shape[:2]
+    small = min(h, w) < win
+    if small:  # smaller than a window: mirror it out to one, measure, keep the image's own part
+        x, y = (np.pad(a, ((win, win), (win, win), (0, 0)), mode="symmetric") for a in (x, y))
+    value, s = structural_similarity(y, x, gaussian_weights=True, sigma=sigma, use_sample_covariance=True,
+                                     data_range=1.0, channel_axis=2, full=True)
     m = s.mean(axis=2)
-    return MetricResult(float(m.mean()), m.astype(np.float32) if full else None)
+    if small:
+        m = m[win:win + h, win:win + w]
+        value = m.mean()
+    return MetricResult(float(value), m.astype(np.float32) if full else None)
 
 
 # HDR-FLIP's ACES curve, with FLIP's pre-exposure folded into the constants

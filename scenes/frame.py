@@ -121,18 +121,27 @@ class Frame:
         return cls(rgba, layers, json.loads(meta) if isinstance(meta, str) else {})
 
 
-def srgb_encode(linear: np.ndarray) -> np.ndarray:
-    """Linear RGB → 8-bit sRGB (IEC 61966-2-1), clipped to [0, 1] first. The one
-    display transform of the project: previews and reports use nothing else."""
+def srgb_curve(linear: np.ndarray) -> np.ndarray:
+    """Linear [0, 1] → the sRGB-encoded value in [0, 1] (IEC 61966-2-1, colour's
+    `eotf_inverse_sRGB`), float64. Clips to [0, 1] and maps NaN to 0 first."""
+    from colour.models import eotf_inverse_sRGB  # imported here: ~1 s, paid only when a preview is written
+
     x = np.clip(np.nan_to_num(np.asarray(linear, np.float64), nan=0.0), 0.0, 1.0)
-    v = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-    return np.round(v * 255.0).astype(np.uint8)
+    return eotf_inverse_sRGB(x)
+
+
+def srgb_encode(linear: np.ndarray) -> np.ndarray:
+    """Linear RGB → 8-bit sRGB, clipped to [0, 1] first. The one display transform of
+    the project: previews and reports use nothing else (the report's viewer.js applies
+    the same curve in the browser, tested against this one)."""
+    return np.round(srgb_curve(linear) * 255.0).astype(np.uint8)
 
 
 def srgb_decode(srgb8: np.ndarray) -> np.ndarray:
-    """8-bit sRGB → linear float."""
-    v = np.asarray(srgb8, np.float64) / 255.0
-    return np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4).astype(np.float32)
+    """8-bit sRGB → linear float (colour's `eotf_sRGB`)."""
+    from colour.models import eotf_sRGB
+
+    return eotf_sRGB(np.asarray(srgb8, np.float64) / 255.0).astype(np.float32)
 
 
 def _umask() -> int:
