@@ -248,3 +248,23 @@ scale = 0.3
         analysis._EXCLUDED.reset(token)
     dim = scenes.parse(scene.source.replace("30.0, 30.0, 30.0", "0.5, 0.5, 0.5"))
     assert analysis.seen_bright_emitters(dim, phong.render(dim)) is None
+
+
+def test_ssim_border_convention_is_scikit_images_cropped_mean():
+    """The value is the mean of the SSIM map without half a window (5 px) at each
+    border; the map itself covers the whole image (reflective border)."""
+    rng = np.random.default_rng(3)
+    a = rng.random((40, 50, 3)).astype(np.float32)
+    b = np.clip(a + rng.normal(0, 0.05, a.shape), 0, 1).astype(np.float32)
+    r = M.ssim(b, a)
+    assert r.map.shape == (40, 50)
+    assert r.value == pytest.approx(float(r.map[5:-5, 5:-5].mean()), rel=1e-5)
+    assert r.value != pytest.approx(float(r.map.mean()), rel=1e-6)
+
+
+def test_psnr_matches_its_definition_on_display_values():
+    rng = np.random.default_rng(4)
+    a = rng.random((16, 16, 3)).astype(np.float32) * 0.5
+    b = a + 0.01
+    mse = np.mean((M.display(b) - M.display(a)) ** 2)
+    assert M.psnr(b, a).value == pytest.approx(10 * np.log10(1 / mse), rel=1e-6)
