@@ -174,10 +174,11 @@ _CUBE_AXES = [np.array(v, float) for v in
 
 
 def build(light, world_from_eye_light: np.ndarray, casters: RayScene | None, bounds, render,
-          positions: np.ndarray, faces: np.ndarray) -> ShadowMap | None:
+          positions: np.ndarray, faces: np.ndarray, *, depth: bool = True) -> ShadowMap | None:
     """The shadow map of one `scenes.model.Light`. `world_from_eye_light` maps the
     light's own coordinates to world (identity for world lights, world_from_eye for
-    camera lights). None when nothing casts shadows."""
+    camera lights). None when nothing casts shadows. With ``depth=False`` only the
+    views are laid out, not rendered (`phong.glsl` renders them with OpenGL)."""
     if casters is None:
         return None
     lo, hi = (np.asarray(b, float) for b in bounds)
@@ -185,6 +186,7 @@ def build(light, world_from_eye_light: np.ndarray, casters: RayScene | None, bou
     S = int(render.shadow_map_size)
     P = world_from_eye_light @ np.asarray(light.position, float)
     args = (casters, render.shadow_bias, render.shadow_slope_bias, positions, faces)
+    made = (lambda view: view.render(*args)) if depth else (lambda view: view)  # noqa: E731
 
     if P[3] == 0.0:  # directional: orthographic, fitted to the bounds
         L = P[:3] / np.linalg.norm(P[:3])
@@ -194,7 +196,7 @@ def build(light, world_from_eye_light: np.ndarray, casters: RayScene | None, bou
         pad = 1e-3 * max(np.ptp(corners, axis=0).max(), 1e-9)
         hx, hy = np.abs(c[:, 0]).max() + pad, np.abs(c[:, 1]).max() + pad
         near, far = (-c[:, 2]).min() - pad, (-c[:, 2]).max() + pad
-        return ShadowMap([View(m, True, (hx, hy), near, far, S).render(*args)])
+        return ShadowMap([made(View(m, True, (hx, hy), near, far, S))])
 
     origin = P[:3] / P[3]
     far = np.linalg.norm(corners - origin, axis=1).max() * 1.01
@@ -203,7 +205,7 @@ def build(light, world_from_eye_light: np.ndarray, casters: RayScene | None, bou
     spot_dir = world_from_eye_light[:3, :3] @ np.asarray(light.spot_direction, float)
     if light.spot_cutoff <= SPOT_MAP_MAX_CUTOFF:
         t = np.tan(np.radians(light.spot_cutoff)) * (1.0 + 2.0 / S)
-        return ShadowMap([View(_look(spot_dir, origin), False, (t, t), near, far, S).render(*args)])
+        return ShadowMap([made(View(_look(spot_dir, origin), False, (t, t), near, far, S))])
     near = 1e-3 * far if gap == 0.0 else near
-    views = [View(_look(a, origin), False, (1.0, 1.0), near, far, S).render(*args) for a in _CUBE_AXES]
+    views = [made(View(_look(a, origin), False, (1.0, 1.0), near, far, S)) for a in _CUBE_AXES]
     return ShadowMap(views, cube_origin=origin)
