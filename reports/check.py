@@ -51,6 +51,7 @@ import numpy as np
 from scenes import Frame, Scene
 
 from .compare import UsageError, scene_paths
+from .terminal import table
 
 RENDERERS = ("phong", "reference")
 
@@ -130,10 +131,10 @@ def z_test(a: np.ndarray, var_a: np.ndarray, b: np.ndarray, var_b: np.ndarray, *
     significantly when p < α per element, so that the chance of any false alarm
     over the whole image is `alpha`.
     """
-    from scipy.special import erfc
+    from scipy.stats import norm
 
     z = (a - b) / np.sqrt(var_a + var_b)
-    p = erfc(np.abs(z) / math.sqrt(2.0))
+    p = 2.0 * norm.sf(np.abs(z))
     n = max(z.size, 1)
     alpha_each = -math.expm1(math.log1p(-alpha) / n)  # 1 − (1 − α)^(1/N), without cancellation
     return z, p, alpha_each
@@ -146,7 +147,7 @@ def pooled_test(a: np.ndarray, var_a: np.ndarray, b: np.ndarray, var_b: np.ndarr
     a, b : (H, W, C) estimates; var_a, var_b : their per-pixel variances. The mean
     of N independent pixels has variance Σ var_i / N². Returns (z, p, α per
     channel, relative change of each channel's mean, a against b)."""
-    from scipy.special import erfc
+    from scipy.stats import norm
 
     a, b = a.reshape(-1, a.shape[-1]), b.reshape(-1, b.shape[-1])
     n = max(a.shape[0], 1)
@@ -154,7 +155,7 @@ def pooled_test(a: np.ndarray, var_a: np.ndarray, b: np.ndarray, var_b: np.ndarr
     va = var_a.reshape(a.shape).sum(axis=0) / n ** 2
     vb = var_b.reshape(b.shape).sum(axis=0) / n ** 2
     z = (ma - mb) / np.sqrt(va + vb)
-    p = erfc(np.abs(z) / math.sqrt(2.0))
+    p = 2.0 * norm.sf(np.abs(z))
     alpha_each = -math.expm1(math.log1p(-alpha) / max(z.size, 1))
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = np.where(mb != 0, (ma - mb) / np.abs(mb), 0.0)
@@ -319,13 +320,6 @@ def _named(paths: list[Path]) -> list[tuple[str, Path]]:
     return out
 
 
-def _table(rows: list[tuple[str, ...]]) -> str:
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)
-
-
 def _clear(directory: Path, name: str, renderer: str) -> None:
     if directory.is_dir():
         for old in directory.glob(f"{name}.{renderer}.*"):
@@ -387,7 +381,7 @@ def run_check(args) -> int:
             drifted += not result.passed
             rows.append((name, r, result.status, result.summary))
     _remove_if_empty(artifacts)
-    print(_table(rows))
+    print(table(rows))
     took = time.perf_counter() - t0
     if drifted or missing:
         said = [f"{drifted} drifted" if drifted else "", f"{missing} missing" if missing else ""]
