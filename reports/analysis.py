@@ -45,6 +45,8 @@ from scenes import Frame, Scene
 from scenes.model import replace
 
 from . import metrics as M
+from . import speed as _speed_axis
+from .speed import Point, pareto  # noqa: F401  (the speed–accuracy record, re-exported)
 
 # The error of the chain, the waterfall, speed–accuracy and sweeps.
 ERROR = "rmse"
@@ -130,21 +132,6 @@ class Step:
 
 
 @dataclass
-class Point:
-    """One configuration of the speed–accuracy chart."""
-
-    kind: str  # "local" | "reference"
-    label: str
-    time_s: float
-    error: float
-    error_lo: float = math.nan
-    error_hi: float = math.nan
-    flip: float = math.nan
-    params: dict = field(default_factory=dict)
-    pareto: bool = False
-
-
-@dataclass
 class SweepCurve:
     key: str
     title: str
@@ -174,6 +161,7 @@ class Analysis:
     maps: dict = field(default_factory=dict)  # name → (H, W) per-pixel map, local vs reference
     speed: list = field(default_factory=list)
     speed_summary: str = ""
+    speed_load: dict = field(default_factory=dict)  # load average while timing (reports.speed)
     sweeps: list = field(default_factory=list)
     direct_layers: dict = field(default_factory=dict)
 
@@ -286,14 +274,6 @@ def mean_frame(a: Frame, b: Frame) -> Frame:
     return Frame((a.rgba + b.rgba) / 2.0, layers, meta)
 
 
-def pareto(points: list) -> None:
-    """Mark the points no other point beats in both time and error."""
-    best = math.inf
-    for p in sorted(points, key=lambda p: (p.time_s, p.error)):
-        p.pareto = p.error < best
-        best = min(best, p.error)
-
-
 def best_fit_ambient(direct: np.ndarray, ambient: np.ndarray, ref: np.ndarray) -> dict:
     """The constant scale k ≥ 0 of the ambient term minimizing ‖D + k·A − R‖², per
     image and per channel, and the RMSE it leaves. Closed form, clamped: the
@@ -332,23 +312,11 @@ def _with_invsq(scene: Scene) -> Scene:
                                       for l in scene.lights))
 
 
-def _with_tessellation(scene: Scene, factor: float) -> Scene:
-    objs = tuple(o if o.shape == "mesh" else replace(o, tessellation=int(min(2048, max(3, round(o.tessellation * factor)))))
-                 for o in scene.objects)
-    return scene.replace(objects=objs)
-
-
 def _pick(values: list, n: int) -> list:
     if len(values) <= n:
         return list(values)
     idx = np.unique(np.round(np.linspace(0, len(values) - 1, n)).astype(int))
     return [values[i] for i in idx]
-
-
-def _timed(fn, *a, **k):
-    t0 = time.perf_counter()
-    out = fn(*a, **k)
-    return out, time.perf_counter() - t0
 
 
 # -- the analysis ---------------------------------------------------------------
@@ -403,7 +371,11 @@ def analyze(scene: Scene, plan: Plan | None = None, *, renderers: Renderers | No
         say("speed–accuracy")
         with clock("speed"):
             try:
-                a.speed, a.speed_summary = _speed(scene, plan, R, ref_rgb, exposures, floor)
+                a.speed, a.speed_summary, a.speed_load = _speed_axis.sweep(
+                    scene, plan, R, lambda rgb: _measure(rgb, ref_rgb, exposures)[ERROR],
+                    flip=lambda rgb: _measure(rgb, ref_rgb, exposures, ("flip",))["flip"],
+                    floor=floor.get(ERROR, 0.0), first_frame_s=clock.times.get("local"),
+                    metric=M.METRICS[ERROR].label)
             except Exception as e:  # a section that fails is said on the page; the rest stands
                 notes.append(f"speed–accuracy failed: {type(e).__name__}: {e}")
                 notes.append(traceback.format_exc(limit=3))
@@ -532,60 +504,6 @@ def _chain(scene, plan, R, ref, ref_rgb, exposures, local_scene_cfg, notes):
     best["scene_ambient"] = list(scene.light_model.ambient)
     best["implied_ambient"] = [best["k"] * c for c in scene.light_model.ambient]
     return images, steps, factors, best
-
-
-def _speed(scene, plan, R, ref_rgb, exposures, floor):
-    points: list[Point] = []
-    # the renderers are warm here: the reference, the local image and the chain ran first
-    has_builtin = any(o.shape != "mesh" for o in scene.objects)
-    factors = plan.tess_factors if has_builtin else (1.0,)
-    shadow_map = scene.render.shadows == "map"
-    sizes = sorted({int(min(16384, max(64, scene.render.shadow_map_size * f))) for f in plan.shadow_map_factors}) \
-        if shadow_map else [None]
-    for f in factors:
-        s_t = _with_tessellation(scene, f) if f != 1.0 else scene
-        for size in sizes:
-            s_ts = s_t if size is None else s_t.replace(render=replace(s_t.render, shadow_map_size=size))
-            for shading in ("flat", "smooth", "phong"):
-                if size is not None and size != scene.render.shadow_map_size and shading != "phong":
-                    continue  # other shadow map sizes: per-pixel only (each map costs a render from the light)
-                frame, t = _timed(R.local, s_ts, shading=shading)
-                if t < 0.1:  # so fast that first-call overhead matters: time it again, warm
-                    frame, t = _timed(R.local, s_ts, shading=shading)
-                m = _measure(frame.rgb, ref_rgb, exposures)
-                label = {"flat": "flat", "smooth": "Gouraud", "phong": "per-pixel"}[shading]
-                if len(factors) > 1:
-                    label += f" ×{f:g} tess"
-                if size is not None:
-                    label += f" SM {size}"
-                points.append(Point("local", label, t, m[ERROR],
-                                    params={"shading": shading, "tessellation": f, "shadow_map": size}))
-    spp, target = 1, floor.get(ERROR, 0.0)
-    while spp <= plan.ladder_max:
-        errs, t = [], math.inf
-        for rep in range(2 if spp <= plan.ladder_twice else 1):  # the first may compile; the second is warm
-            fr, dt = _timed(R.reference, scene, spp=spp, seed=1000 + 2 * spp + rep)
-            t = dt
-            errs.append(_measure(fr.rgb, ref_rgb, exposures)[ERROR])
-        points.append(Point("reference", f"path tracer {spp} spp", t, float(np.mean(errs)),
-                            float(min(errs)), float(max(errs)), params={"spp": spp}))
-        if np.mean(errs) <= target:
-            break
-        spp *= 2
-    pareto(points)
-    best_local = min((p for p in points if p.kind == "local"), key=lambda p: p.error, default=None)
-    beat = [p for p in points if p.kind == "reference" and best_local and p.error < best_local.error]
-    if best_local is None:
-        summary = ""
-    elif beat:
-        first = min(beat, key=lambda p: p.time_s)
-        summary = (f"the path tracer beats the best local configuration ({best_local.label}, "
-                   f"{best_local.error:.4f} in {best_local.time_s * 1e3:.0f} ms) from {first.label}, "
-                   f"{first.time_s:.2f} s")
-    else:
-        summary = (f"within {plan.ladder_max} spp the path tracer does not beat the best local "
-                   f"configuration ({best_local.label}, {M.METRICS[ERROR].label} {best_local.error:.4f})")
-    return points, summary
 
 
 def _sweeps(scene, plan, R, ref_rgb, exposures, notes=None):

@@ -1,0 +1,114 @@
+"""The timing protocol of the speed axis, one place for the report and the benchmarks.
+
+A configuration (one scene object, one set of renderer options) is timed thus:
+
+| stage    | runs         | what it pays / gives                                              |
+|----------|--------------|-------------------------------------------------------------------|
+| warm-up  | `WARMUPS`    | set-up, geometry, shadow maps, kernel compilation; not counted     |
+| timed    | `WARM_RUNS`+ | the point: the median of the runs, its spread (min–max); more runs (≤ `MAX_RUNS`) while they add up to < `MIN_TOTAL_S` |
+
+A variant scene (other tessellation, other shadow-map size) is a new `Scene`
+object, so a new configuration with its own warm-up: the local model keeps its
+per-scene state by object. The first frame of the scene as it asks (the cold
+time, set-up and compilation included) is measured by whoever renders it first
+and carried beside the warm median, labelled cold.
+
+A point whose runs spread more than `SPREAD_FLAG` × (slowest / fastest) was timed
+on a busy machine: it is flagged, and the page says the load average of the time.
+`clock` is the module's clock; tests put a counting one here.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import statistics
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+WARMUPS = 1  # untimed calls before the timed ones
+WARM_RUNS = 3  # timed calls; the point is their median
+SPREAD_FLAG = 2.0  # slowest / fastest run above this: flagged
+MIN_TOTAL_S = 0.05  # more timed runs (up to MAX_RUNS) while they add up to less than this
+MAX_RUNS = 15
+
+clock: Callable[[], float] = time.perf_counter
+
+
+@dataclass(frozen=True)
+class Timing:
+    """One configuration's times: the warm runs, and its first frame when it was cold."""
+
+    runs_s: tuple  # the timed (warm) runs, in order
+    cold_s: float | None = None  # the first frame of this configuration, set-up included
+    warmups: int = WARMUPS
+
+    @property
+    def median_s(self) -> float:
+        return float(statistics.median(self.runs_s))
+
+    @property
+    def spread(self) -> tuple:
+        """(fastest, slowest) warm run."""
+        return float(min(self.runs_s)), float(max(self.runs_s))
+
+    @property
+    def ratio(self) -> float:
+        """Slowest over fastest warm run (1 when they are equal)."""
+        lo, hi = self.spread
+        if hi <= 0:
+            return 1.0
+        return hi / lo if lo > 0 else math.inf
+
+    @property
+    def flagged(self) -> bool:
+        return self.ratio > SPREAD_FLAG
+
+
+def time_config(call: Callable[[int], object], *, runs: int = WARM_RUNS, warmups: int = WARMUPS,
+                cold: bool = False, min_total_s: float = MIN_TOTAL_S, max_runs: int = MAX_RUNS) -> tuple:
+    """Time one configuration: `call(k)` for k = 0, 1 … (k lets the caller vary what
+    does not make a new configuration, e.g. the path tracer's seed); the first
+    `warmups` calls are not timed, then `runs` are, and more (up to `max_runs`) while
+    the timed runs add up to less than `min_total_s`, so a millisecond frame is not
+    judged on three samples of the scheduler's jitter. Returns (`Timing`, the outputs
+    of the timed calls). With `cold`, the first warm-up call's time is kept as the
+    configuration's cold time (say so only when it really is its first frame)."""
+    if runs < 3:
+        raise ValueError(f"runs={runs}: a point is the median of at least 3 warm runs")
+    if warmups < 1:
+        raise ValueError(f"warmups={warmups}: every configuration is warmed before it is timed (≥ 1)")
+    cold_s = None
+    for k in range(warmups):
+        t0 = clock()
+        call(k)
+        if k == 0 and cold:
+            cold_s = clock() - t0
+    times, outs = [], []
+    k = warmups
+    while len(times) < runs or (sum(times) < min_total_s and len(times) < max_runs):
+        t0 = clock()
+        out = call(k)
+        times.append(clock() - t0)
+        outs.append(out)
+        k += 1
+    return Timing(tuple(times), cold_s, warmups), outs
+
+
+def load_average() -> tuple | None:
+    """The 1, 5 and 15-minute load averages, or None where the system cannot tell."""
+    try:
+        return tuple(float(x) for x in os.getloadavg())
+    except (OSError, AttributeError):
+        return None
+
+
+def describe_load(load: tuple | None, cores: int | None = None) -> str:
+    """The load average as the page says it, e.g. "load average 1.92 (1 min), 2.10
+    (5 min) on 2 cores"."""
+    if load is None:
+        return "load average unknown on this system"
+    cores = cores or os.cpu_count()
+    busy = f" — more than the {cores} cores: other work ran beside the timing" if cores and load[0] > cores else ""
+    return f"load average {load[0]:.2f} (1 min), {load[1]:.2f} (5 min) on {cores} cores{busy}"
