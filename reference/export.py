@@ -20,7 +20,7 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
+import xml.etree.ElementTree as ET
 
 import scenes.runtime
 from scenes.model import Scene
@@ -38,36 +38,45 @@ def _num(x) -> str:
     return repr(float(x))
 
 
-def _xml(name: str | None, value, indent: str) -> list[str]:
-    """One property (or nested plugin) as XML lines."""
-    attr = f" name={quoteattr(name)}" if name is not None else ""
+def _xyz(tag: str, name: str | None, v) -> ET.Element:
+    return _el(tag, name, x=_num(v[0]), y=_num(v[1]), z=_num(v[2]))
+
+
+def _el(tag: str, name: str | None, **attrs) -> ET.Element:
+    e = ET.Element(tag)
+    if name is not None:
+        e.set("name", name)
+    for k, v in attrs.items():
+        e.set(k, v)
+    return e
+
+
+def _xml(name: str | None, value) -> ET.Element:
+    """One property (or nested plugin) as an XML element."""
     if isinstance(value, dict) and "type" in value:
         if value["type"] == "rgb":
-            v = ", ".join(_num(c) for c in value["value"])
-            return [f"{indent}<rgb{attr} value=\"{v}\"/>"]
+            return _el("rgb", name, value=", ".join(_num(c) for c in value["value"]))
         # a nested plugin: its tag from the key (or the type); order is kept (twosided: front, back)
-        tag = CATEGORY.get(name, "shape" if value["type"] in SHAPES else "emitter")
-        lines = [f"{indent}<{tag} type={quoteattr(value['type'])}>"]
-        for k, v in value.items():
-            if k != "type":
-                lines += _xml(k, v, indent + "    ")
-        return lines + [f"{indent}</{tag}>"]
+        e = _el(CATEGORY.get(name, "shape" if value["type"] in SHAPES else "emitter"), None, type=value["type"])
+        e.extend(_xml(k, v) for k, v in value.items() if k != "type")
+        return e
     if isinstance(value, bool):
-        return [f"{indent}<boolean{attr} value=\"{str(value).lower()}\"/>"]
+        return _el("boolean", name, value=str(value).lower())
     if isinstance(value, int):
-        return [f"{indent}<integer{attr} value=\"{value}\"/>"]
+        return _el("integer", name, value=str(value))
     if isinstance(value, float):
-        return [f"{indent}<float{attr} value=\"{_num(value)}\"/>"]
+        return _el("float", name, value=_num(value))
     if isinstance(value, str):
-        return [f"{indent}<string{attr} value={quoteattr(value)}/>"]
+        return _el("string", name, value=value)
     if isinstance(value, mi.ScalarPoint3f):
-        return [f"{indent}<point{attr} x=\"{_num(value[0])}\" y=\"{_num(value[1])}\" z=\"{_num(value[2])}\"/>"]
+        return _xyz("point", name, value)
     if isinstance(value, mi.ScalarVector3f):
-        return [f"{indent}<vector{attr} x=\"{_num(value[0])}\" y=\"{_num(value[1])}\" z=\"{_num(value[2])}\"/>"]
+        return _xyz("vector", name, value)
     if isinstance(value, mi.ScalarTransform4f):
+        e = _el("transform", name)
         m = [value.matrix[i][j] for i in range(4) for j in range(4)]
-        return [f"{indent}<transform{attr}>", f"{indent}    <matrix value=\"{' '.join(_num(c) for c in m)}\"/>",
-                f"{indent}</transform>"]
+        e.append(_el("matrix", None, value=" ".join(_num(c) for c in m)))
+        return e
     raise TypeError(f"export: no XML form for {name} = {value!r} ({type(value).__name__})")
 
 
@@ -156,34 +165,30 @@ def _write(scene: Scene, t: Translation, out_xml: Path, mesh_dir: Path, portable
              for k, d in t.bsdfs.items()}
     bsdf_ids = {k: f"material_{i}" for i, k in enumerate(bsdfs)}
 
-    lines = ['<?xml version="1.0" encoding="utf-8"?>',
-             f"<!-- lightgap: {scene.name}{' (portable)' if portable else ''}; "
-             f"{'Mitsuba built-in plugins only' if portable else 'load after `import reference` (Python plugins)'} -->",
-             '<scene version="3.0.0">']
-    lines += _xml("integrator", integrator, "    ")
-    lines += _xml("sensor", t.sensor, "    ")
+    root = ET.Element("scene", version="3.0.0")
+    root.append(ET.Comment(f" lightgap: {scene.name.replace('-', '‑')}{' (portable)' if portable else ''}; "
+                           f"{'Mitsuba built-in plugins only' if portable else 'load after `import reference` (Python plugins)'} "))
+    root.append(_xml("integrator", integrator))
+    root.append(_xml("sensor", t.sensor))
     for k, d in bsdfs.items():
-        body = _xml("bsdf", d, "    ")
-        body[0] = body[0][:-1] + f" id={quoteattr(bsdf_ids[k])}>"
-        lines += body
+        e = _xml("bsdf", d)
+        e.set("id", bsdf_ids[k])
+        root.append(e)
     for md in t.meshes:
         ply = mesh_dir / f"{md.id}.ply"
         make_mesh(md, mi.load_dict({"type": "diffuse"})).write_ply(str(ply))
-        lines.append(f"    <shape type=\"ply\" id={quoteattr(md.id)}>")
-        lines.append(f"        <string name=\"filename\" value={quoteattr(f'{mesh_dir.name}/{ply.name}')}/>")
-        lines.append("        <boolean name=\"face_normals\" value=\"false\"/>")
-        lines.append(f"        <ref id={quoteattr(bsdf_ids[md.bsdf_key])}/>")
+        shape = ET.SubElement(root, "shape", type="ply", id=md.id)
+        shape.append(_el("string", "filename", value=f"{mesh_dir.name}/{ply.name}"))
+        shape.append(_el("boolean", "face_normals", value="false"))
+        shape.append(ET.Element("ref", id=bsdf_ids[md.bsdf_key]))
         if md.emission is not None:
-            lines += _xml("emitter", {"type": "area", "radiance": {"type": "rgb", "value": list(md.emission)}},
-                          "        ")
-        lines.append("    </shape>")
+            shape.append(_xml("emitter", {"type": "area", "radiance": {"type": "rgb", "value": list(md.emission)}}))
     for key, d in t.emitters.items():
         if portable:
             d = _portable_emitter(d, changed)
             if d["type"] == "sphere":
                 d = dict(d, bsdf={"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}})
-        body = _xml(None, d, "    ")
-        lines += body
-    lines.append("</scene>")
-    out_xml.write_text("\n".join(lines) + "\n")
+        root.append(_xml(None, d))
+    ET.indent(root, space="    ")
+    out_xml.write_text('<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n")
     return notes + sorted(changed)
