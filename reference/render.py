@@ -283,6 +283,75 @@ def _settings(scene: Scene, spp, max_depth, bsdf, seed, target_error, time_budge
     return spp, max_depth, bsdf, seed, target_error, time_budget
 
 
+def pass_seed(seed: int, k: int) -> int:
+    """Mitsuba's seed for pass (or chunk) k of a render with `seed`: seed·1024 + k."""
+    return (int(seed) * 1024 + int(k)) % 2 ** 32
+
+
+def load(scene: Scene, *, spp: int, max_depth: int | None = None, bsdf: str | None = None,
+         seed: int | None = None):
+    """The Mitsuba scene a fixed-budget render of `spp` loads, and `_facts` of its
+    translation: what `render_chunk` renders (`reference.chunks`)."""
+    from .translate import translate
+
+    seed = scene.reference.seed if seed is None else int(seed)
+    tr = translate(scene, bsdf=bsdf, max_depth=max_depth, spp=sampler_count(spp), seed=seed)
+    return mi.load_dict(tr.scene_dict), _facts(tr)
+
+
+def render_chunk(mi_scene, seed: int, k: int, n: int) -> np.ndarray:
+    """Chunk k of a render with `seed`: n samples a pixel (a count the sampler takes
+    as it is), the film's channels as `_Accumulator.add` takes them."""
+    return np.asarray(mi.render(mi_scene, seed=pass_seed(seed, k), spp=n))
+
+
+def _facts(tr) -> dict:
+    """What a frame's metadata takes from a translation (plain values: they travel
+    between processes)."""
+    return {"integrator": tr.integrator["type"], "max_depth": int(tr.max_depth), "bsdf": tr.bsdf,
+            "direct_reason": tr.direct_reason, "notes": list(tr.notes)}
+
+
+def _frame(scene: Scene, acc: _Accumulator, tr: dict, *, spp, seed, target_error, time_budget, stop,
+           max_depth, times: dict) -> Frame:
+    """The frame of the samples in `acc` (`tr`: `_facts` of the translation)."""
+    mean, alpha, direct, var = acc.split()
+    indirect = mean - direct
+    # with one sample a pixel there is no sample variance: the error is unknown
+    error = relative_error(mean, var, alpha > 0) if acc.n >= 2 else None
+    mode = "direct" if tr["max_depth"] in (1, 2) else "full"
+    return Frame(
+        rgba=np.dstack([mean, alpha]),
+        layers={"direct": direct, "indirect": indirect, "variance": var},
+        metadata={
+            "renderer": "reference",
+            "scene": scene.name,
+            "spp": int(acc.n),
+            "spp_requested": int(spp),
+            "passes": int(acc.k),
+            "pass_spp": acc.sizes,
+            "time_s": round(times["time_s"], 4),
+            "render_s": round(times["render_s"], 4),
+            "load_s": round(times["load_s"], 4),
+            "variant": mi.variant(),
+            "integrator": tr["integrator"],
+            "integrator_mode": mode,
+            "integrator_reason": (tr["direct_reason"] if mode == "direct"
+                                  else f"full global illumination: {tr['direct_reason']}"),
+            "max_depth": int(tr["max_depth"]),
+            "max_depth_requested": int(scene.reference.max_depth if max_depth is None else max_depth),
+            "bsdf": tr["bsdf"],
+            "sampler": "multijitter",
+            "seed": int(seed),
+            "target_error": target_error,
+            "time_budget": time_budget,
+            "relative_error": None if error is None or not math.isfinite(error) else round(error, 6),
+            "stopped_by": stop,
+            "notes": list(tr["notes"]),
+        },
+    )
+
+
 def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None, bsdf: str | None = None,
            seed: int | None = None, target_error: float | None = None, time_budget: float | None = None,
            progress: bool = False) -> Frame:
@@ -315,7 +384,7 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
     def run(n: int) -> None:
         """One pass of n samples per pixel, added to the accumulator."""
         tp = time.perf_counter()
-        img = mi.render(mi_scene, seed=(seed * 1024 + acc.k) % 2 ** 32, spp=n)
+        img = mi.render(mi_scene, seed=pass_seed(seed, acc.k), spp=n)
         acc.add(n, np.asarray(img))
         clock["per_sample_s"] = (time.perf_counter() - tp) / n  # the first pass also compiles: an overestimate
         if clock["bar"] is not None:
@@ -373,41 +442,9 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
         if clock["bar"] is not None:
             clock["bar"].close()
 
-    mean, alpha, direct, var = acc.split()
-    indirect = mean - direct
-    # with one sample a pixel there is no sample variance: the error is unknown
-    error = relative_error(mean, var, alpha > 0) if acc.n >= 2 else None
-    elapsed = time.perf_counter() - t0
-    mode = "direct" if tr.max_depth in (1, 2) else "full"
-    frame = Frame(
-        rgba=np.dstack([mean, alpha]),
-        layers={"direct": direct, "indirect": indirect, "variance": var},
-        metadata={
-            "renderer": "reference",
-            "scene": scene.name,
-            "spp": int(acc.n),
-            "spp_requested": int(spp),
-            "passes": int(acc.k),
-            "pass_spp": acc.sizes,
-            "time_s": round(elapsed, 4),
-            "render_s": round(time.perf_counter() - t_start, 4),
-            "load_s": round(t_load, 4),
-            "variant": mi.variant(),
-            "integrator": tr.integrator["type"],
-            "integrator_mode": mode,
-            "integrator_reason": (tr.direct_reason if mode == "direct"
-                                  else f"full global illumination: {tr.direct_reason}"),
-            "max_depth": int(tr.max_depth),
-            "max_depth_requested": int(scene.reference.max_depth if max_depth is None else max_depth),
-            "bsdf": tr.bsdf,
-            "sampler": "multijitter",
-            "seed": int(seed),
-            "target_error": target_error,
-            "time_budget": time_budget,
-            "relative_error": None if error is None or not math.isfinite(error) else round(error, 6),
-            "stopped_by": stop,
-            "notes": list(tr.notes),
-        },
-    )
+    frame = _frame(scene, acc, _facts(tr), spp=spp, seed=seed, target_error=target_error,
+                   time_budget=time_budget, stop=stop, max_depth=max_depth,
+                   times={"time_s": time.perf_counter() - t0, "render_s": time.perf_counter() - t_start,
+                          "load_s": t_load})
     del mi_scene
     return frame
