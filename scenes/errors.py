@@ -3,7 +3,28 @@
 from __future__ import annotations
 
 import difflib
+import unicodedata
 from pathlib import Path
+
+_ESCAPES = {"\n": "\\n", "\r": "\\r", "\t": "\\t"}
+
+
+def printable(text: str) -> str:
+    """`text` safe for a terminal, on one line: control and format characters (escape
+    sequences, newlines, bidirectional overrides) written as Python escapes, so a
+    string from a scene can neither move the cursor nor print a line of its own."""
+    if text.isprintable():
+        return text
+    out = []
+    for c in text:
+        if c in _ESCAPES:
+            out.append(_ESCAPES[c])
+        elif unicodedata.category(c) in ("Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp"):
+            out.append(f"\\x{ord(c):02x}" if ord(c) < 0x100 else f"\\u{ord(c):04x}" if ord(c) < 0x10000
+                       else f"\\U{ord(c):08x}")
+        else:
+            out.append(c)
+    return "".join(out)
 
 
 class SceneError(ValueError):
@@ -28,7 +49,8 @@ class SceneError(ValueError):
         super().__init__(self.message())
 
     def message(self) -> str:
-        """One paragraph: file[:line], key path, problem, what is allowed."""
+        """One line: file[:line], key path, problem, what is allowed, with control
+        characters escaped (`printable`)."""
         where = str(self.file) if self.file else "<scene>"
         if self.line is not None:
             where += f":{self.line}"
@@ -38,7 +60,7 @@ class SceneError(ValueError):
         text += self.problem
         if self.allowed:
             text += f"; allowed: {self.allowed}"
-        return text
+        return printable(text)
 
 
 def did_you_mean(word: str, choices) -> str:

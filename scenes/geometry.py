@@ -20,6 +20,8 @@ import numpy as np
 from .errors import SceneError
 from .model import Material, Object, Scene
 
+COORD_MAX = 1e19  # |world coordinate|: squares stay finite in single precision (the renderers')
+
 # How each built-in shape's normals are made unless the object says otherwise: the
 # shape's natural normals (a sphere is smooth, a cube's faces are flat, a cylinder
 # is smooth around and flat on its caps).
@@ -229,10 +231,30 @@ def _read_mesh_cached(path: str, mtime: float):
             None if normals is None else np.asarray(normals, np.float64))
 
 
+@functools.lru_cache(maxsize=32)
+def _read_ply_stl_cached(path: str, mtime: float):
+    from . import meshfiles
+
+    return meshfiles.read(Path(path))
+
+
 def read_mesh_file(path: Path, *, key: str = "", scene_file: Path | None = None):
-    """(positions, faces, normals or None) of a mesh file; SceneError if it is not one."""
+    """(positions, faces, normals or None) of a mesh file; SceneError if it is not one
+    (PLY and STL through `scenes.meshfiles`, which never trusts a header)."""
+    path = Path(path)
     try:
-        p, f, n = _read_mesh_cached(str(path), path.stat().st_mtime)
+        if path.suffix.lower() == ".obj":  # scenes.obj: errors name the OBJ's own file and line
+            from .obj import read_obj
+
+            m = read_obj(path)
+            p, f, n = m.positions, m.faces, m.normals
+        elif path.suffix.lower() in (".ply", ".stl"):
+            try:
+                p, f, n = _read_ply_stl_cached(str(path), path.stat().st_mtime)
+            except SceneError as e:  # said for the file; re-said at the scene's key
+                raise SceneError(e.problem, file=scene_file or path, key=key, allowed=e.allowed) from None
+        else:
+            p, f, n = _read_mesh_cached(str(path), path.stat().st_mtime)
     except SceneError:
         raise
     except Exception as e:  # the readers raise anything from ValueError to vtk errors
@@ -241,6 +263,10 @@ def read_mesh_file(path: Path, *, key: str = "", scene_file: Path | None = None)
     if len(f) == 0 or len(p) == 0:
         raise SceneError(f'"{path.name}" has no triangles', file=scene_file, key=key,
                          allowed="a mesh with at least one face")
+    if not np.all(np.isfinite(p)) or (n is not None and not np.all(np.isfinite(n))):
+        what = "vertex positions" if not np.all(np.isfinite(p)) else "normals"
+        raise SceneError(f'mesh file "{path.name}": its {what} include NaN or infinity', file=scene_file,
+                         key=key, allowed="finite vertex positions and normals")
     if f.min() < 0 or f.max() >= len(p):  # the readers pass such indices through unchecked
         bad = int(f.max()) if f.max() >= len(p) else int(f.min())
         raise SceneError(f'"{path.name}" has a face with vertex index {bad}, outside its {len(p)} vertices',
@@ -372,6 +398,10 @@ def object_mesh(obj: Object, *, scene_file: Path | None = None, key: str = "") -
     file_normals = None
     if obj.shape == "mesh" and obj.file is not None:
         p, f, file_normals = read_mesh_file(obj.file, key=f"{key}.file", scene_file=scene_file)
+        if obj.group is not None:  # one usemtl group of an OBJ (materials = "file")
+            from .obj import group_faces, read_obj
+
+            f = group_faces(read_obj(obj.file), obj.group)
     elif obj.shape == "mesh":
         p, f = _inline(obj)
     else:
@@ -390,7 +420,8 @@ def object_mesh(obj: Object, *, scene_file: Path | None = None, key: str = "") -
     if file_normals is not None and len(file_normals) == len(remap):
         file_normals = file_normals[used]
     if len(keep) == 0:
-        raise SceneError("has no triangles with any area", file=scene_file, key=key or obj.name,
+        what = f'mesh file "{obj.file.name}" ' if obj.file is not None else ""
+        raise SceneError(f"{what}has no triangles with any area", file=scene_file, key=key or obj.name,
                          allowed="a mesh with at least one non-degenerate triangle")
     return _make_normals(p, keep, mode, file_normals)
 
@@ -400,7 +431,8 @@ def to_world(obj: Object, p: np.ndarray, n: np.ndarray, f: np.ndarray):
     p_world = p @ m[:3, :3].T + m[:3, 3]
     normal_from_object = np.linalg.inv(m[:3, :3]).T
     n_world = _unit(n @ normal_from_object.T)
-    if np.linalg.det(m[:3, :3]) < 0:  # a mirror turns counter-clockwise into clockwise
+    if np.linalg.slogdet(m[:3, :3])[0] < 0:  # a mirror turns counter-clockwise into clockwise (the
+        #                                       sign from slogdet: a determinant can underflow to −0)
         f = f[:, ::-1]
     return p_world, n_world, f
 
@@ -412,6 +444,11 @@ def build(scene: Scene) -> SceneGeometry:
     for i, obj in enumerate(scene.objects):
         p, n, f = object_mesh(obj, scene_file=scene.path, key=f"objects[{i}]")
         p, n, f = to_world(obj, p, n, f)
+        if not np.all(np.abs(p) <= COORD_MAX):  # NaN fails too
+            raise SceneError(f"its vertices in world space are not finite in single precision "
+                             f"(|coordinate| up to {np.nanmax(np.abs(p)):.3g})", file=scene.path,
+                             key=f"objects[{i}]", allowed=f"world coordinates of at most {COORD_MAX:.0e} in size: "
+                             "lower the scale or translate")
         meshes.append(Mesh(p, n, np.ascontiguousarray(f, dtype=np.int32), i, obj,
                            scene.material_of(obj), scene.back_material_of(obj)))
     offsets = np.cumsum([0] + [len(m.positions) for m in meshes])

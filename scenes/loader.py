@@ -9,9 +9,12 @@ left out are left out of the record's constructor, so the model's defaults apply
 from __future__ import annotations
 
 import math
+import reprlib
 import tomllib
 from pathlib import Path
 from typing import Any, Callable
+
+import numpy as np
 
 from .errors import SceneError, did_you_mean
 from .model import (
@@ -25,6 +28,12 @@ MAX_SHADOW_MAP = 16384
 MAX_TESSELLATION = 2048
 MAX_SPP = 1 << 20
 MAX_SEED = 2**31 - 1
+MAX_SWEEP_VALUES = 64
+COORD_MAX = 1e19  # what a derived number may reach: its square stays finite in single precision
+#                   (the renderers' precision: Mitsuba, OpenGL)
+
+_repr = reprlib.Repr()  # a value in a message: short, whatever it is (deep, long, huge)
+_repr.maxlevel, _repr.maxstring, _repr.maxother, _repr.maxlong, _repr.maxlist = 3, 60, 60, 40, 6
 
 
 class _Ctx:
@@ -45,10 +54,28 @@ def _type_name(v: Any) -> str:
             list: "an array", dict: "a table"}.get(type(v), type(v).__name__)
 
 
+def show(v: Any) -> str:
+    """A value as a message shows it: its repr, shortened (nested arrays, long strings)."""
+    try:
+        return _repr.repr(v)
+    except (RecursionError, ValueError):
+        return f"<{_type_name(v)}>"
+
+
+def _key_name(k: str) -> str:
+    """A key as a message names it: an empty or odd key quoted, so it is seen."""
+    import re
+
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else f'"{k}"'
+
+
 def _number(ctx: _Ctx, key: str, v: Any, *, lo=None, hi=None, allowed="a number") -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ctx.error(key, f"expected a number, got {_type_name(v)} {v!r}", allowed)
-    v = float(v)
+        raise ctx.error(key, f"expected a number, got {_type_name(v)} {show(v)}", allowed)
+    try:
+        v = float(v)
+    except OverflowError:  # an integer beyond the largest float (10**400)
+        raise ctx.error(key, f"{show(v)} is too large to be a number", allowed) from None
     if not math.isfinite(v):
         raise ctx.error(key, f"{v} is not a finite number", allowed)
     if (lo is not None and v < lo) or (hi is not None and v > hi):
@@ -74,7 +101,7 @@ def integer(lo: int, hi: int, allowed=None) -> Checker:
 
     def check(ctx, key, v):
         if isinstance(v, bool) or not isinstance(v, int):
-            raise ctx.error(key, f"expected an integer, got {_type_name(v)} {v!r}", text)
+            raise ctx.error(key, f"expected an integer, got {_type_name(v)} {show(v)}", text)
         if not lo <= v <= hi:
             raise ctx.error(key, f"{v} is out of range", text)
         return v
@@ -83,13 +110,13 @@ def integer(lo: int, hi: int, allowed=None) -> Checker:
 
 def boolean(ctx, key, v):
     if not isinstance(v, bool):
-        raise ctx.error(key, f"expected true or false, got {_type_name(v)} {v!r}", "true, false")
+        raise ctx.error(key, f"expected true or false, got {_type_name(v)} {show(v)}", "true, false")
     return v
 
 
 def text(ctx, key, v):
     if not isinstance(v, str):
-        raise ctx.error(key, f"expected a string, got {_type_name(v)} {v!r}", "a string")
+        raise ctx.error(key, f"expected a string, got {_type_name(v)} {show(v)}", "a string")
     return v
 
 
@@ -98,7 +125,7 @@ def choice(options) -> Checker:
 
     def check(ctx, key, v):
         if not isinstance(v, str):
-            raise ctx.error(key, f"expected a string, got {_type_name(v)} {v!r}", allowed)
+            raise ctx.error(key, f"expected a string, got {_type_name(v)} {show(v)}", allowed)
         if v not in options:
             raise ctx.error(key, f'"{v}" is not one of them{did_you_mean(v, options)}', allowed)
         return v
@@ -113,7 +140,7 @@ def vector(n: int | tuple[int, ...], *, lo=None, what="numbers") -> Checker:
 
     def check(ctx, key, v):
         if not isinstance(v, list):
-            raise ctx.error(key, f"expected an array, got {_type_name(v)} {v!r}", allowed)
+            raise ctx.error(key, f"expected an array, got {_type_name(v)} {show(v)}", allowed)
         if len(v) not in lengths:
             raise ctx.error(key, f"has {len(v)} elements", allowed)
         out = []
@@ -138,11 +165,23 @@ def position(ctx, key, v):
     if p[3] not in (0.0, 1.0):
         # OpenGL accepts any w; the format keeps the two cases it names, and a
         # homogeneous point is divided out here so the renderers see w ∈ {0, 1}.
-        p = (p[0] / p[3], p[1] / p[3], p[2] / p[3], 1.0)
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            p = tuple(float(x) for x in np.divide(p[:3], p[3])) + (1.0,)
+        _single(ctx, key, p[:3], "the position divided by w",
+                "a light position whose xyz / w is finite in single precision (|w| not tiny)")
     if p[3] == 0.0 and p[:3] == (0.0, 0.0, 0.0):
         raise ctx.error(key, "a directional light needs a direction (xyz is zero)",
                         "a non-zero xyz when w = 0")
     return p
+
+
+def _single(ctx: _Ctx, key: str, values, what: str, allowed: str) -> None:
+    """SceneError unless every value is finite in single precision (what the
+    renderers compute in: an input can be finite and its result overflow there)."""
+    a = np.asarray(values, np.float64)
+    if not np.all(np.abs(a) <= COORD_MAX):  # NaN fails too
+        raise ctx.error(key, f"{what} is not finite in single precision ({show(a.tolist())})",
+                        allowed + f" (magnitudes ≤ {COORD_MAX:.0e})")
 
 
 def direction(ctx, key, v):
@@ -163,10 +202,10 @@ def spot_cutoff(ctx, key, v):
 def resolution(ctx, key, v):
     allowed = f"two integers [width, height], each in [1, {MAX_RESOLUTION}]"
     if not isinstance(v, list) or len(v) != 2:
-        raise ctx.error(key, f"expected [width, height], got {v!r}", allowed)
+        raise ctx.error(key, f"expected [width, height], got {show(v)}", allowed)
     for i, x in enumerate(v):
         if isinstance(x, bool) or not isinstance(x, int):
-            raise ctx.error(f"{key}[{i}]", f"expected an integer, got {_type_name(x)} {x!r}", allowed)
+            raise ctx.error(f"{key}[{i}]", f"expected an integer, got {_type_name(x)} {show(x)}", allowed)
         if not 1 <= x <= MAX_RESOLUTION:
             raise ctx.error(f"{key}[{i}]", f"{x} is out of range", allowed)
     return (v[0], v[1])
@@ -184,7 +223,7 @@ def scale(ctx, key, v):
 def rotations(ctx, key, v):
     allowed = "an array of [angle, x, y, z] steps (glRotatef), with a non-zero axis"
     if not isinstance(v, list):
-        raise ctx.error(key, f"expected an array, got {_type_name(v)} {v!r}", allowed)
+        raise ctx.error(key, f"expected an array, got {_type_name(v)} {show(v)}", allowed)
     if len(v) == 4 and all(not isinstance(x, list) for x in v):
         v = [v]  # a single step written without the outer brackets
     steps = []
@@ -274,19 +313,24 @@ SWEEP_KEYS = ("key", "values", "label", "seeds")
 def _table(ctx: _Ctx, key: str, value: Any, schema: dict[str, Checker],
            required: tuple[str, ...] = ()) -> dict[str, Any]:
     if not isinstance(value, dict):
-        raise ctx.error(key, f"expected a table, got {_type_name(value)} {value!r}",
+        raise ctx.error(key, f"expected a table, got {_type_name(value)} {show(value)}",
                         f"a table with keys {', '.join(schema)}")
     out = {}
     for k, v in value.items():
-        path = f"{key}.{k}" if key else k
+        path = f"{key}.{_key_name(k)}" if key else _key_name(k)
         if k not in schema:
-            raise ctx.error(path, f"unknown key{did_you_mean(k, schema)}", ", ".join(schema))
+            raise ctx.error(path, _unknown(k, schema), ", ".join(schema))
         if schema[k] is not None:
             out[k] = schema[k](ctx, path, v)
     for k in required:
         if k not in value:
             raise ctx.error(f"{key}.{k}", "is required", "")
     return out
+
+
+def _unknown(k: str, choices) -> str:
+    """The problem of a key the format does not have (an empty one said as such)."""
+    return 'unknown key: an empty key ("")' if k == "" else f"unknown key{did_you_mean(k, choices)}"
 
 
 def _array_of_tables(ctx: _Ctx, key: str, value: Any) -> list:
@@ -310,10 +354,10 @@ def _inline_mesh(ctx: _Ctx, key: str, raw: dict) -> tuple[tuple, tuple]:
     for i, f in enumerate(fs):
         path = f"{key}.faces[{i}]"
         if not isinstance(f, list) or len(f) < 3:
-            raise ctx.error(path, f"expected a polygon of ≥ 3 indices, got {f!r}", allowed)
+            raise ctx.error(path, f"expected a polygon of ≥ 3 indices, got {show(f)}", allowed)
         for j, idx in enumerate(f):
             if isinstance(idx, bool) or not isinstance(idx, int):
-                raise ctx.error(f"{path}[{j}]", f"expected an integer index, got {idx!r}", allowed)
+                raise ctx.error(f"{path}[{j}]", f"expected an integer index, got {show(idx)}", allowed)
             if not 0 <= idx < len(vertices):
                 raise ctx.error(f"{path}[{j}]", f"index {idx} is outside the {len(vertices)} vertices", allowed)
         faces.append(tuple(f))
@@ -321,18 +365,19 @@ def _inline_mesh(ctx: _Ctx, key: str, raw: dict) -> tuple[tuple, tuple]:
 
 
 def _mesh_file(ctx: _Ctx, key: str, name: str, base: Path) -> Path:
+    import os
+
+    from .files import MAX_MESH_BYTES, open_regular
+
+    if "\0" in name:
+        raise ctx.error(key, f"the file name {show(name)} contains a NUL character", "a file name without NUL")
     path = (base / name).resolve() if not Path(name).is_absolute() else Path(name)
     if path.suffix.lower() not in (".obj", ".ply", ".stl"):
         raise ctx.error(key, f'"{name}" is not a mesh file', "a .obj, .ply or .stl file")
-    if path.exists() and not path.is_file():
-        raise ctx.error(key, f'mesh file "{name}" is a folder, not a file ({path})', "a readable .obj, .ply or .stl file")
-    if not path.is_file():
+    if not os.path.lexists(path):
         raise ctx.error(key, f'mesh file "{name}" not found (looked for {path})', "an existing .obj, .ply or .stl file, relative to the scene file")
-    try:
-        with open(path, "rb") as f:
-            f.read(1)
-    except OSError as e:
-        raise ctx.error(key, f'mesh file "{name}" cannot be read: {e.strerror}', "a readable file") from None
+    fd, _ = open_regular(path, limit=MAX_MESH_BYTES, what=f'mesh file "{name}"', scene_file=ctx.file, key=key)
+    os.close(fd)
     return path
 
 
@@ -359,8 +404,8 @@ def _object(ctx: _Ctx, key: str, raw: dict, base: Path, index: int) -> Object:
 
 
 def _check_camera(ctx: _Ctx, cam: Camera) -> None:
-    import numpy as np
-
+    _single(ctx, "camera.target", np.subtract(cam.target, cam.eye), "target − eye",
+            "an eye and a target whose difference is finite in single precision")
     view = np.subtract(cam.target, cam.eye)
     if not np.linalg.norm(view) > 0:
         raise ctx.error("camera.target", "equals camera.eye: the camera looks nowhere",
@@ -372,12 +417,67 @@ def _check_camera(ctx: _Ctx, cam: Camera) -> None:
     if cam.near >= cam.far:
         raise ctx.error("camera.near", f"near = {cam.near:g} is not less than far = {cam.far:g}",
                         "0 < near < far")
+    with np.errstate(all="ignore"):
+        view_m, proj = cam.eye_from_world(), cam.clip_from_eye()
+    _single(ctx, "camera.eye", view_m, "the view matrix (gluLookAt)",
+            "an eye and a target whose coordinates are finite in single precision")
+    _matrix(ctx, "camera", proj, "the projection (gluPerspective of fov, near, far)",
+            "a fov, near and far whose projection is finite and invertible in single precision "
+            "(fov not tiny, far not near the largest number, near/far not below ~1e-30)")
+
+
+def _matrix(ctx: _Ctx, key: str, m: np.ndarray, what: str, allowed: str) -> None:
+    """SceneError unless the matrix is finite and invertible in single precision
+    (the determinant taken from its logarithm, which cannot underflow)."""
+    _single(ctx, key, m, what, allowed)
+    with np.errstate(under="ignore"):
+        sign, _ = np.linalg.slogdet(m.astype(np.float32).astype(np.float64))
+    if sign == 0:
+        raise ctx.error(key, f"{what} is singular in single precision", allowed)
+
+
+def _check_derived(ctx: _Ctx, cam: Camera, lights, objects) -> None:
+    """What the inputs turn into, not only the inputs: each object's transform and each
+    light's position in eye space finite (and the transform invertible) in single precision."""
+    for i, o in enumerate(objects):
+        with np.errstate(all="ignore"):
+            m = o.world_from_object()
+        _matrix(ctx, f"objects[{i}]", m, "the transform (translate · rotate · scale)",
+                "translate, rotate and scale whose product is finite and invertible in single precision "
+                "(each scale ≥ ~1e-30 in size)")
+    eye_from_world = cam.eye_from_world()
+    for i, light in enumerate(lights):
+        with np.errstate(all="ignore"):
+            p = light.position_in(eye_from_world)
+        _single(ctx, f"lights[{i}].position", p, "the position in eye space",
+                "a position finite in single precision once in eye space")
+
+
+def _deepest_line(text_: str) -> int:
+    """The line with the most opening brackets: where a too-deep nesting is."""
+    counts = [line.count("[") + line.count("{") for line in text_.splitlines()] or [0]
+    return counts.index(max(counts)) + 1
+
+
+def _long_number_line(text_: str) -> int | None:
+    import re
+
+    m = re.search(r"[0-9_]{4000,}", text_)
+    return text_.count("\n", 0, m.start()) + 1 if m else None
 
 
 def _toml(text_: str, file: Path | None) -> dict:
+    if text_.startswith("\ufeff"):  # a UTF-8 byte-order mark, as some editors write
+        text_ = text_[1:]
     try:
         return tomllib.loads(text_)
-    except tomllib.TOMLDecodeError as e:
+    except RecursionError:
+        raise SceneError("arrays or inline tables nested too deeply for the TOML parser", file=file,
+                         line=_deepest_line(text_), allowed="nesting a few levels deep") from None
+    except ValueError as e:
+        if not isinstance(e, tomllib.TOMLDecodeError):  # int("…" * 5000): Python's digit limit
+            raise SceneError(f"a number too long to read ({str(e).split(':')[0]})", file=file,
+                             line=_long_number_line(text_), allowed="numbers of at most 4300 digits") from None
         line = getattr(e, "lineno", None)
         if line is None:
             import re
@@ -390,20 +490,29 @@ def _toml(text_: str, file: Path | None) -> dict:
 def parse(text_: str, *, file: Path | str | None = None, name: str | None = None) -> Scene:
     """Validate a scene given as TOML text. Mesh files are relative to `file`'s folder."""
     file = Path(file) if file is not None else None
-    return _from_dict(_toml(text_, file), file=file, text_=text_, name=name)
+    raw = _toml(text_, file)
+    try:
+        return _from_dict(raw, file=file, text_=text_, name=name)
+    except RecursionError:  # a value nested just below the parser's limit, copied or shown
+        raise SceneError("a value nested too deeply", file=file, line=_deepest_line(text_),
+                         allowed="nesting a few levels deep") from None
 
 
 def _sweep(ctx: _Ctx, key: str, raw: dict, scene_raw: dict, file: Path | None) -> Sweep:
     for k in raw:
         if k not in SWEEP_KEYS:
-            raise ctx.error(f"{key}.{k}", f"unknown key{did_you_mean(k, SWEEP_KEYS)}", ", ".join(SWEEP_KEYS))
+            raise ctx.error(f"{key}.{_key_name(k)}", _unknown(k, SWEEP_KEYS), ", ".join(SWEEP_KEYS))
     for k in ("key", "values"):
         if k not in raw:
             raise ctx.error(f"{key}.{k}", "is required", "")
     target = text(ctx, f"{key}.key", raw["key"])
+    _sweepable(ctx, f"{key}.key", target)
     values = raw["values"]
     if not isinstance(values, list) or not values:
         raise ctx.error(f"{key}.values", "expected a non-empty array of values", f"values for {target}")
+    if len(values) > MAX_SWEEP_VALUES:
+        raise ctx.error(f"{key}.values", f"{len(values)} values (each one a render of every renderer)",
+                        f"at most {MAX_SWEEP_VALUES} values")
     for i, v in enumerate(values):  # every value must make a valid scene
         variant = _set_key(scene_raw, target, v, ctx, f"{key}.key")  # a bad path is the key's fault
         try:
@@ -411,11 +520,34 @@ def _sweep(ctx: _Ctx, key: str, raw: dict, scene_raw: dict, file: Path | None) -
         except SceneError as e:
             if e.problem.startswith("unknown key") and (target == e.key or target.startswith(e.key + ".")):
                 raise ctx.error(f"{key}.key", f'"{target}": {e.key} is an {e.problem}', e.allowed) from None
-            raise ctx.error(f"{key}.values[{i}]", f"{v!r} for {target} is not valid: {e.problem}",
+            raise ctx.error(f"{key}.values[{i}]", f"{show(v)} for {target} is not valid: {e.problem}",
                             e.allowed) from None
     seeds = integer(1, 64)(ctx, f"{key}.seeds", raw["seeds"]) if "seeds" in raw else 1
     label = text(ctx, f"{key}.label", raw["label"]) if "label" in raw else ""
     return Sweep(key=target, values=tuple(values), label=label, seeds=seeds)
+
+
+def _sweepable(ctx: _Ctx, where: str, path: str) -> None:
+    """SceneError unless `path` names one setting a sweep can vary: a key of a table the
+    format has (`render.shadow_bias`, `lights[0].position`, `materials.red.shininess`,
+    `objects[0].tessellation`, an element `camera.eye[1]`) — not `sweeps`, `name` or a table."""
+    import re
+
+    allowed = ('a key path of one setting, e.g. "render.shadow_bias", "objects[0].tessellation", '
+               '"materials.NAME.shininess", "lights[0].position"')
+    m = re.fullmatch(r"(camera|light_model|render|reference)\.(\w+)(\[\d+\])?"
+                     r"|(lights|objects)\[\d+\]\.(\w+)(\[\d+\])?"
+                     r"|materials\.(\w+)\.(\w+)(\[\d+\])?", path)
+    if m is None:
+        head = re.match(r"\w*", path).group(0)
+        why = (f'"{path}" cannot be swept: {head} is not a setting' if head in TOP_LEVEL and head not in SCHEMAS
+               else f'"{path}" is not a key path of one setting')
+        raise ctx.error(where, why, allowed)
+    table = m.group(1) or m.group(4) or "materials"
+    name = m.group(2) or m.group(5) or m.group(8)
+    if name not in SCHEMAS[table]:
+        raise ctx.error(where, f'"{path}": {table} has no key {name}{did_you_mean(name, SCHEMAS[table])}',
+                        ", ".join(SCHEMAS[table]))
 
 
 def _set_key(raw: dict, path: str, value: Any, ctx: _Ctx | None = None, where: str = "") -> dict:
@@ -460,7 +592,7 @@ def _from_dict(raw: dict, *, file: Path | None, text_: str, name: str | None = N
     ctx = _Ctx(file)
     for k in raw:
         if k not in TOP_LEVEL:
-            raise ctx.error(k, f"unknown key{did_you_mean(k, TOP_LEVEL)}", ", ".join(TOP_LEVEL))
+            raise ctx.error(_key_name(k), _unknown(k, TOP_LEVEL), ", ".join(TOP_LEVEL))
     base = file.parent if file is not None else Path.cwd()
 
     top: dict[str, Any] = {}
@@ -501,6 +633,10 @@ def _from_dict(raw: dict, *, file: Path | None, text_: str, name: str | None = N
     if not objs_raw:
         raise ctx.error("objects", "at least one object is required", "[[objects]] tables")
     objects = tuple(_object(ctx, f"objects[{i}]", t, base, i) for i, t in enumerate(objs_raw))
+    _check_derived(ctx, cam, lights, objects)
+    from .budget import check_triangles
+
+    check_triangles(file, objects)
     for i, o in enumerate(objects):
         if o.material is not None and o.material not in materials:
             allowed = ", ".join(f'"{k}"' for k in materials) or "none are defined: add [materials.NAME]"
@@ -521,15 +657,10 @@ def _from_dict(raw: dict, *, file: Path | None, text_: str, name: str | None = N
 
 def load(path: str | Path) -> Scene:
     """Read and validate a scene file. Raises `SceneError` on any problem."""
+    from .files import MAX_SCENE_BYTES, read_regular
+
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise SceneError("scene file not found", file=path, allowed="a path to a .toml scene file") from None
-    except IsADirectoryError:
-        raise SceneError("is a folder, not a scene file", file=path, allowed="a .toml scene file") from None
-    except OSError as e:
-        raise SceneError(f"cannot be read: {e.strerror}", file=path, allowed="a readable .toml file") from None
+    data = read_regular(path, limit=MAX_SCENE_BYTES, what="scene file")
     try:
         text_ = data.decode("utf-8")
     except UnicodeDecodeError as e:
