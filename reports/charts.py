@@ -81,28 +81,67 @@ def _wrap(text: str, width: int = 11) -> str:
     return "\n".join(lines)
 
 
+def _log_axis(axis, lo: float, hi: float, fmt) -> None:
+    """Log ticks that stay readable at any range: labelled at 1–9 × 10ⁿ within half a
+    decade, at 1, 2, 5 × 10ⁿ up to 2.6 decades, 1, 3 × 10ⁿ up to 4, 10ⁿ beyond
+    (thinned to ≤ 7); minor ticks unlabelled; plain numbers rather than 3×10⁻² (`fmt`)."""
+    from matplotlib import ticker
+
+    decades = math.log10(hi / lo) if lo > 0 and hi > lo else 0.0
+    subs = ((1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0) if decades < 0.45 else
+            (1.0, 2.0, 5.0) if decades < 2.6 else (1.0, 3.0) if decades < 4.0 else (1.0,))
+    axis.set_major_locator(ticker.LogLocator(base=10, subs=subs, numticks=7 if len(subs) == 1 else 12))
+    axis.set_minor_locator(ticker.LogLocator(base=10, subs="auto", numticks=12))
+    axis.set_major_formatter(ticker.FuncFormatter(lambda v, _: fmt(v)))
+    axis.set_minor_formatter(ticker.NullFormatter())
+
+
+def _fmt_seconds(v: float) -> str:
+    if v >= 1:
+        return f"{v:g} s"
+    if v >= 1e-3:
+        return f"{v * 1e3:g} ms"
+    return f"{v * 1e6:g} µs"
+
+
+def _fmt_plain(v: float) -> str:
+    return f"{v:.10g}" if v >= 1e-3 else f"{v:.0e}"
+
+
 def speed_accuracy(points: list, path: Path, *, floor: float | None = None, metric: str = "RMSE") -> Path:
-    """Error against the converged reference versus warm time, log–log; the Pareto
-    front is the step line through the undominated points."""
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    """Error against the converged reference versus warm time (the median of the warm
+    runs; error bars: their min–max), log–log; the Pareto front is the step line
+    through the undominated points. A cold first frame is a hollow diamond joined to
+    its warm point; a point whose runs spread > 2× is ringed in red. The legend sits
+    outside the axes, clear of the data."""
+    fig, ax = plt.subplots(figsize=(6.0, 3.6))
     loc = [p for p in points if p.kind == "local"]
-    ref = [p for p in points if p.kind == "reference"]
+    ref = sorted((p for p in points if p.kind == "reference"), key=lambda p: p.params.get("spp") or 0)
     marker = {"flat": "s", "smooth": "^", "phong": "o"}
+
+    def xerr(ps):
+        return np.array([[max(0.0, p.time_s - p.time_spread[0]) for p in ps],
+                         [max(0.0, p.time_spread[1] - p.time_s) for p in ps]])
+
     for shading in ("flat", "smooth", "phong"):
         ps = [p for p in loc if p.params.get("shading") == shading]
         if ps:
+            ax.errorbar([p.time_s for p in ps], [p.error for p in ps], xerr=xerr(ps), fmt="none",
+                        ecolor=LOCAL, elinewidth=0.8, capsize=2, alpha=0.7, zorder=2)
             ax.scatter([p.time_s for p in ps], [p.error for p in ps], marker=marker[shading], s=26,
                        color=LOCAL, edgecolor="white", linewidth=0.5, zorder=3,
                        label={"flat": "local flat", "smooth": "local Gouraud", "phong": "local per-pixel"}[shading])
     if ref:
         t = [p.time_s for p in ref]
         e = [p.error for p in ref]
-        ax.plot(t, e, "-o", color=REFERENCE, ms=4, lw=1.2, zorder=3, label="path tracer (spp ×2)")
         lo = [p.error_lo if math.isfinite(p.error_lo) else p.error for p in ref]
         hi = [p.error_hi if math.isfinite(p.error_hi) else p.error for p in ref]
-        ax.fill_between(t, lo, hi, color=REFERENCE, alpha=0.15, lw=0)
+        ax.plot(t, e, "-", color=REFERENCE, lw=1.2, zorder=3)
+        ax.errorbar(t, e, xerr=xerr(ref), yerr=[np.subtract(e, lo), np.subtract(hi, e)], fmt="o", ms=4,
+                    color=REFERENCE, ecolor=REFERENCE, elinewidth=0.8, capsize=2, zorder=3,
+                    label="path tracer, spp ×2 (bars: seeds)")
         for p in ref:
-            ax.annotate(f"{p.params['spp']}", (p.time_s, p.error), textcoords="offset points", xytext=(3, 3),
+            ax.annotate(f"{p.params['spp']}", (p.time_s, p.error), textcoords="offset points", xytext=(4, 3),
                         fontsize=6.5, color=REFERENCE)
     front = sorted((p for p in points if p.pareto), key=lambda p: p.time_s)
     if front:
@@ -116,15 +155,34 @@ def speed_accuracy(points: list, path: Path, *, floor: float | None = None, metr
         ax.plot(xs, ys, color="black", lw=0.9, ls="--", zorder=2, label="Pareto front")
         ax.scatter([p.time_s for p in front], [p.error for p in front], s=70, facecolor="none",
                    edgecolor="black", lw=0.8, zorder=4)
+    cold = [p for p in points if p.cold_s is not None and math.isfinite(p.cold_s) and p.cold_s > 0]
+    for p in cold:
+        ax.annotate("", (p.cold_s, p.error), (p.time_s, p.error), zorder=2,
+                    arrowprops=dict(arrowstyle="-", color=LOCAL, alpha=0.45, lw=0.8, shrinkA=4, shrinkB=4))
+    if cold:
+        ax.scatter([p.cold_s for p in cold], [p.error for p in cold], marker="D", s=30, facecolor="white",
+                   edgecolor=LOCAL, lw=1.0, zorder=4, label="first frame, cold (set-up included)")
+    busy = [p for p in points if p.flagged]
+    if busy:
+        ax.scatter([p.time_s for p in busy], [p.error for p in busy], s=120, facecolor="none", edgecolor=BAD,
+                   lw=1.0, zorder=5, label="runs spread > 2× (busy)")
     if floor is not None and math.isfinite(floor) and floor > 0:
         ax.axhline(floor, color=GREY, ls=":", lw=0.9, label="reference noise floor")
-    pos = [p for p in points if p.time_s > 0 and p.error > 0]
-    if pos:
+    times = [v for p in points for v in (p.time_s, *p.time_spread, p.cold_s or p.time_s) if math.isfinite(v) and v > 0]
+    errors = [v for p in points for v in (p.error, p.error_lo, p.error_hi) if math.isfinite(v) and v > 0]
+    if floor is not None and math.isfinite(floor) and floor > 0:
+        errors.append(floor)
+    if times and errors:
         ax.set_xscale("log")
         ax.set_yscale("log")
-    ax.set_xlabel("time, warm (s)")
+        ax.set_xlim(min(times) / 1.5, max(times) * 1.5)
+        ax.set_ylim(min(errors) / 1.25, max(errors) * 1.25)
+        _log_axis(ax.xaxis, min(times) / 1.5, max(times) * 1.5, _fmt_seconds)
+        _log_axis(ax.yaxis, min(errors) / 1.25, max(errors) * 1.25, _fmt_plain)
+    ax.grid(which="minor", color="#f0f1f3", lw=0.4)
+    ax.set_xlabel("time a frame, warm: median of the runs (bars: min–max)")
     ax.set_ylabel(f"{metric} against the converged reference")
-    ax.legend(loc="best", ncols=2)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, ncols=1)
     return _save(fig, path)
 
 

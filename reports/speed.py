@@ -145,6 +145,9 @@ def sweep(scene: Scene, plan, R, measure: Callable, *, flip: Callable | None = N
     pareto(points)
     context["load_after"] = timing.load_average()
     context["flagged"] = sum(p.flagged for p in points)
+    loads = [x for x in (context["load_before"], context["load_after"]) if x is not None]
+    context["load_text"] = timing.describe_load(max(loads) if loads else None)
+    context["protocol"] = timing.describe_protocol()
     return points, headline(points, metric=metric, ladder_max=plan.ladder_max, floor=floor), context
 
 
@@ -161,7 +164,11 @@ def fmt_time(t: float) -> str:
     return f"{t:.2f} s"
 
 
-def fmt_ratio(r: float) -> str:
+def fmt_ratio(t: float, t_base: float) -> str:
+    """t / t_base as "30×" (≥ 10) or "2.5×"."""
+    if not t_base > 0:
+        return "∞×"
+    r = t / t_base
     return f"{r:.0f}×" if r >= 9.95 else f"{r:.1f}×"
 
 
@@ -202,11 +209,14 @@ def headline(points: list, *, metric: str = "RMSE", ladder_max: int | None = Non
         if p.time_s < b.time_s and p.error < b.error and (not on_flip or p.flip < b.flip):
             return (f"the path tracer at {spp(p)} dominates the best local configuration ({best}): a lower "
                     f"{metric} ({p.error:.4f}{flips}) in less time ({fmt_time(p.time_s)}); {judged}{unresolved}{tail}")
+        early = (f"; on {metric} alone already at {spp(reach_err[0])}, where its FLIP is {reach_err[0].flip:.3f}"
+                 if reach_err[0] is not p else "")
         return (f"the path tracer reaches the best local error ({best}) at {spp(p)} in {fmt_time(p.time_s)} — "
-                f"{fmt_ratio(p.time_s / b.time_s)} the time ({metric} {p.error:.4f}{flips}); {judged}{unresolved}{tail}")
+                f"{fmt_ratio(p.time_s, b.time_s)} the time ({metric} {p.error:.4f}{flips}); {judged}{early}"
+                f"{unresolved}{tail}")
     top = max(ladder, key=lambda p: p.params.get("spp") or 0)
-    within = f"within {spp(top)}" if ladder_max is None or top.params["spp"] >= ladder_max else \
-        f"within {spp(top)} (the ladder stopped at the reference's noise floor)"
+    stopped = ladder_max is not None and 2 * top.params["spp"] <= ladder_max  # by the noise floor, not the plan
+    within = f"within {spp(top)}" + (" (the ladder stopped at the reference's noise floor)" if stopped else "")
     if reach_err:  # the error is reached, the FLIP never is: noise, not a match
         p = reach_err[0]
         f_best = min(ladder, key=lambda q: q.flip)
@@ -217,5 +227,5 @@ def headline(points: list, *, metric: str = "RMSE", ladder_max: int | None = Non
     dom = ("; the best local configuration dominates every path-tracer point: lower error in less time"
            if all(b.time_s < p.time_s for p in ladder) else "")
     return (f"{within} the path tracer does not reach the best local error ({best}): at {spp(top)}, "
-            f"{metric} {top.error:.4f} in {fmt_time(top.time_s)} — {fmt_ratio(top.time_s / b.time_s)} the time"
+            f"{metric} {top.error:.4f} in {fmt_time(top.time_s)} — {fmt_ratio(top.time_s, b.time_s)} the time"
             f"{dom}; {judged}{unresolved}{tail}")

@@ -4,7 +4,7 @@ A configuration (one scene object, one set of renderer options) is timed thus:
 
 | stage    | runs         | what it pays / gives                                              |
 |----------|--------------|-------------------------------------------------------------------|
-| warm-up  | `WARMUPS`    | set-up, geometry, shadow maps, kernel compilation; not counted     |
+| warm-up  | `WARMUPS`+   | set-up, geometry, shadow maps, kernel compilation; not counted; more calls (≤ `MAX_WARMUPS`) while each is > `SETTLED` × faster than the one before |
 | timed    | `WARM_RUNS`+ | the point: the median of the runs, its spread (min–max); more runs (≤ `MAX_RUNS`) while they add up to < `MIN_TOTAL_S` |
 
 A variant scene (other tessellation, other shadow-map size) is a new `Scene`
@@ -27,7 +27,9 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
-WARMUPS = 1  # untimed calls before the timed ones
+WARMUPS = 2  # untimed calls before the timed ones, at least (two, to see whether the times still fall)
+MAX_WARMUPS = 5  # … and more while each is much faster than the one before (still warming), up to this
+SETTLED = 1.5  # a warm-up call no more than this × faster than the previous one: warm
 WARM_RUNS = 3  # timed calls; the point is their median
 SPREAD_FLAG = 2.0  # slowest / fastest run above this: flagged
 MIN_TOTAL_S = 0.05  # more timed runs (up to MAX_RUNS) while they add up to less than this
@@ -70,30 +72,33 @@ def time_config(call: Callable[[int], object], *, runs: int = WARM_RUNS, warmups
                 cold: bool = False, min_total_s: float = MIN_TOTAL_S, max_runs: int = MAX_RUNS) -> tuple:
     """Time one configuration: `call(k)` for k = 0, 1 … (k lets the caller vary what
     does not make a new configuration, e.g. the path tracer's seed); the first
-    `warmups` calls are not timed, then `runs` are, and more (up to `max_runs`) while
+    `warmups` calls are not timed, nor those after while each is more than `SETTLED` ×
+    faster than the one before (some state is built on the second call: up to
+    `MAX_WARMUPS` in all); then `runs` are timed, and more (up to `max_runs`) while
     the timed runs add up to less than `min_total_s`, so a millisecond frame is not
     judged on three samples of the scheduler's jitter. Returns (`Timing`, the outputs
     of the timed calls). With `cold`, the first warm-up call's time is kept as the
     configuration's cold time (say so only when it really is its first frame)."""
     if runs < 3:
         raise ValueError(f"runs={runs}: a point is the median of at least 3 warm runs")
-    if warmups < 1:
-        raise ValueError(f"warmups={warmups}: every configuration is warmed before it is timed (≥ 1)")
-    cold_s = None
-    for k in range(warmups):
+    if warmups < 2:
+        raise ValueError(f"warmups={warmups}: every configuration is warmed before it is timed, by at least "
+                         "2 calls (to see whether its times still fall)")
+    warm: list[float] = []
+    while len(warm) < warmups or (len(warm) < MAX_WARMUPS and warm[-1] * SETTLED < warm[-2]):
         t0 = clock()
-        call(k)
-        if k == 0 and cold:
-            cold_s = clock() - t0
+        call(len(warm))
+        warm.append(clock() - t0)
+    cold_s = warm[0] if cold else None
     times, outs = [], []
-    k = warmups
+    k = len(warm)
     while len(times) < runs or (sum(times) < min_total_s and len(times) < max_runs):
         t0 = clock()
         out = call(k)
         times.append(clock() - t0)
         outs.append(out)
         k += 1
-    return Timing(tuple(times), cold_s, warmups), outs
+    return Timing(tuple(times), cold_s, len(warm)), outs
 
 
 def load_average() -> tuple | None:
@@ -112,3 +117,13 @@ def describe_load(load: tuple | None, cores: int | None = None) -> str:
     cores = cores or os.cpu_count()
     busy = f" — more than the {cores} cores: other work ran beside the timing" if cores and load[0] > cores else ""
     return f"load average {load[0]:.2f} (1 min), {load[1]:.2f} (5 min) on {cores} cores{busy}"
+
+
+def describe_protocol() -> str:
+    """The protocol in one sentence, from this module's constants, for the page."""
+    return (f"every configuration is warmed by {WARMUPS}–{MAX_WARMUPS} untimed calls, until a call is no more than "
+            f"{SETTLED:g}× faster than the one before (set-up, geometry, shadow maps and kernel "
+            f"compilation paid there, each variant scene on its own), then timed {WARM_RUNS} times or more (up to "
+            f"{MAX_RUNS} while the runs add up to less than {MIN_TOTAL_S * 1e3:g} ms); a time is the median of "
+            f"those warm runs, its spread their min–max, flagged where the slowest is more than {SPREAD_FLAG:g}× "
+            "the fastest")

@@ -1,0 +1,316 @@
+"""The speed axis (reports/speed.py, reports/timing.py, the speed chart): the
+headline's wording rules, the timing protocol (every configuration warmed before it
+is timed, the median of ≥ 3 warm runs, spread, flag, cold first frame) and the
+chart's ticks and legend. The analysis runs real renders through counting
+wrappers passed in by the `Renderers` hook, on a clock that the wrappers move."""
+
+import itertools
+import json
+import math
+
+import pytest
+
+from reports import speed, timing
+from reports.speed import Point, headline
+
+
+# -- the headline ---------------------------------------------------------------
+
+
+def _local(label, t, err, flip=math.nan, **kw):
+    return Point("local", label, t, err, flip=flip, params={"shading": "phong", "tessellation": 1.0}, **kw)
+
+
+def _ladder(rows):
+    """rows: (spp, time_s, error, flip)."""
+    return [Point("reference", f"path tracer {n} spp", t, e, flip=f, params={"spp": n}) for n, t, e, f in rows]
+
+
+BEST = _local("per-pixel", 0.0019, 0.1026, flip=0.080)
+WORSE = _local("flat", 0.0012, 0.2100)
+
+
+def test_reaches_says_where_and_the_time_ratio():
+    ladder = _ladder([(1, 0.020, 0.30, 0.30), (2, 0.031, 0.16, 0.15), (4, 0.057, 0.10, 0.075), (8, 0.1, 0.07, 0.05)])
+    text = headline([WORSE, BEST] + ladder, ladder_max=8)
+    assert text.startswith("the path tracer reaches the best local error (per-pixel, RMSE 0.1026 in 1.9 ms) "
+                           "at 4 spp in 57 ms — 30× the time")
+    assert "judged on RMSE and FLIP" in text
+    assert "dominates" not in text and "already" not in text
+
+
+def test_reaching_the_error_before_the_flip_is_said():
+    """A noisy image of the right RMSE does not count: reaching waits for FLIP too,
+    and the sentence says where the RMSE alone got there."""
+    ladder = _ladder([(1, 0.02, 0.095, 0.30), (2, 0.03, 0.08, 0.12), (4, 0.05, 0.06, 0.07)])
+    text = headline([BEST] + ladder, ladder_max=4)
+    assert "reaches the best local error (per-pixel, RMSE 0.1026 in 1.9 ms) at 4 spp in 50 ms" in text
+    assert "on RMSE alone already at 1 spp, where its FLIP is 0.300" in text
+
+
+def test_never_equal_on_flip():
+    ladder = _ladder([(1, 0.02, 0.09, 0.30), (2, 0.03, 0.08, 0.20), (4, 0.05, 0.07, 0.10)])
+    text = headline([BEST] + ladder, ladder_max=4)
+    assert "reaches the best local error" not in text
+    assert text.startswith("the path tracer's RMSE reaches the best local configuration's (per-pixel, RMSE 0.1026 "
+                           "in 1.9 ms) at 1 spp in 20 ms, but within 4 spp its image is never as close on FLIP "
+                           "(at best 0.100 at 4 spp, against 0.080): noisier, not equal")
+
+
+def test_does_not_reach_within_the_ladder_and_the_local_model_dominates():
+    ladder = _ladder([(1, 0.02, 0.50, 0.3), (2, 0.03, 0.35, 0.2), (4, 0.05, 0.25, 0.1)])
+    text = headline([BEST] + ladder, ladder_max=4)
+    assert text.startswith("within 4 spp the path tracer does not reach the best local error (per-pixel, RMSE "
+                           "0.1026 in 1.9 ms): at 4 spp, RMSE 0.2500 in 50 ms — 26× the time")
+    assert "the best local configuration dominates every path-tracer point" in text
+    # slower than one path-tracer point: better on one axis only, no "dominates"
+    slow = _local("per-pixel", 0.030, 0.1026, flip=0.08)
+    assert "dominates" not in headline([slow] + ladder, ladder_max=4)
+
+
+def test_dominates_only_when_better_on_both_axes():
+    fast = _ladder([(1, 0.0010, 0.09, 0.07)])
+    assert headline([BEST] + fast, ladder_max=1).startswith(
+        "the path tracer at 1 spp dominates the best local configuration (per-pixel, RMSE 0.1026 in 1.9 ms): "
+        "a lower RMSE (0.0900, FLIP 0.070 against 0.080) in less time (1.0 ms)")
+    slower = _ladder([(1, 0.0030, 0.09, 0.07)])
+    text = headline([BEST] + slower, ladder_max=1)
+    assert "dominates" not in text and "reaches the best local error" in text and "1.6× the time" in text
+    # faster and lower RMSE, but a worse FLIP: not reached, let alone dominated
+    noisy = _ladder([(1, 0.0010, 0.09, 0.30)])
+    text = headline([BEST] + noisy, ladder_max=1)
+    assert "dominates" not in text and "never as close on FLIP" in text
+
+
+def test_without_flip_it_says_it_judged_on_the_error_only():
+    ladder = _ladder([(1, 0.02, 0.09, math.nan)])
+    text = headline([_local("per-pixel", 0.0019, 0.1026)] + ladder, ladder_max=1)
+    assert "reaches the best local error" in text and "judged on RMSE only (no FLIP)" in text
+
+
+def test_a_ladder_stopped_by_the_noise_floor_and_busy_timings_are_said():
+    ladder = _ladder([(1, 0.02, 0.30, 0.3), (2, 0.03, 0.12, 0.2)])
+    ladder[1].flagged = True
+    text = headline([BEST] + ladder, ladder_max=32, floor=0.12)
+    assert "within 2 spp (the ladder stopped at the reference's noise floor)" in text
+    assert "below the reference's noise floor (0.1200): unresolved" in text
+    assert "spread more than 2× (a busy machine)" in text
+    assert headline([], ladder_max=4) == ""
+
+
+# -- the timing protocol ----------------------------------------------------------------
+
+
+class FakeClock:
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
+@pytest.fixture
+def clock(monkeypatch):
+    c = FakeClock()
+    monkeypatch.setattr(timing, "clock", c)
+    return c
+
+
+def test_a_configuration_is_warmed_until_its_times_stop_falling(clock):
+    costs = iter([1.0, 0.3, 0.02, 0.02, 0.03, 0.02, 0.02])  # set-up, a second-call build, then warm
+    calls = []
+
+    def call(k):
+        calls.append(k)
+        clock.now += next(costs)
+        return k
+
+    t, outs = timing.time_config(call, cold=True)
+    # 1.0 → 0.3 → 0.02 still falls; the fourth (0.02) is no faster: warm, and timed from the fifth
+    assert t.warmups == 4 and t.cold_s == 1.0
+    assert t.runs_s == pytest.approx((0.03, 0.02, 0.02)) and outs == [4, 5, 6] and calls == list(range(7))
+    assert t.median_s == pytest.approx(0.02) and t.spread == pytest.approx((0.02, 0.03)) and not t.flagged
+
+
+def test_fast_configurations_get_more_runs_and_a_wide_spread_is_flagged(clock):
+    costs = itertools.cycle([0.004, 0.009])
+
+    def call(k):
+        clock.now += next(costs)
+
+    t, _ = timing.time_config(call)
+    assert 3 < len(t.runs_s) <= timing.MAX_RUNS and sum(t.runs_s) >= timing.MIN_TOTAL_S
+    assert t.ratio == pytest.approx(0.009 / 0.004) and t.flagged
+    with pytest.raises(ValueError, match="at least 3 warm runs"):
+        timing.time_config(call, runs=2)
+    with pytest.raises(ValueError, match="warmed before it is timed"):
+        timing.time_config(call, warmups=0)
+
+
+def test_the_load_average_is_said():
+    assert timing.describe_load((2.5, 1.0, 0.5), cores=2) == (
+        "load average 2.50 (1 min), 1.00 (5 min) on 2 cores — more than the 2 cores: other work ran beside the timing")
+    assert "unknown" in timing.describe_load(None)
+    assert timing.load_average() is None or len(timing.load_average()) == 3
+
+
+# -- the analysis: every configuration warmed before it is timed ----------------------
+
+
+SCENE = """
+name = "speed-tiny"
+[camera]
+eye = [0.0, 1.0, 4.0]
+target = [0.0, 0.4, 0.0]
+resolution = [48, 32]
+[[lights]]
+position = [2.0, 4.0, 3.0, 0.0]
+[materials.red]
+diffuse = [0.7, 0.1, 0.1]
+specular = [0.3, 0.3, 0.3]
+shininess = 20
+[[objects]]
+shape = "sphere"
+material = "red"
+translate = [0.0, 0.5, 0.0]
+scale = 0.5
+tessellation = 10
+[[objects]]
+shape = "plane"
+scale = 2.0
+[render]
+shadows = "map"
+shadow_map_size = 256
+[reference]
+spp = 16
+"""
+
+SETUP_S, WARM_S = 1.0, 0.02  # what the wrappers charge a configuration's first call, and every later one
+
+
+@pytest.fixture(scope="module")
+def counted(tmp_path_factory):
+    """The speed section of a real analysis (real phong and Mitsuba renders), through
+    wrappers that charge SETUP_S to a configuration's first call (its set-up) and
+    WARM_S to every later one, on the protocol's clock; and the calls they saw."""
+    import phong
+    import reference
+    import scenes
+    from reports import analysis
+
+    path = tmp_path_factory.mktemp("speed") / "speed-tiny.toml"
+    path.write_text(SCENE)
+    scene = scenes.load(path)
+    fake = FakeClock()
+    seen: dict = {}
+    keep = []  # the scenes seen, so that no id is reused while the test runs
+    log = []
+
+    def charge(key):
+        keep.append(key[0])
+        fake.now += WARM_S if key in seen else SETUP_S
+        seen[key] = seen.get(key, 0) + 1
+        log.append(key)
+
+    def local(s, **kw):
+        charge((id(s), "local", kw.get("shading"), kw.get("shadows")))
+        return phong.render(s, **kw)
+
+    def ref(s, **kw):
+        charge((id(s), "reference", kw.get("spp"), kw.get("bsdf"), kw.get("max_depth")))
+        return reference.render(s, **kw)
+
+    saved = timing.clock
+    timing.clock = fake
+    try:
+        a = analysis.analyze(scene, analysis.Plan.make(scene), sections=("speed",),
+                             renderers=analysis.Renderers(local, ref))
+    finally:
+        timing.clock = saved
+    return scene, a, seen, log
+
+
+def test_every_configuration_is_warmed_before_it_is_timed(counted):
+    scene, a, seen, log = counted
+    assert not [n for n in a.notes if "failed" in n], a.notes
+    local = [p for p in a.speed if p.kind == "local"]
+    ladder = [p for p in a.speed if p.kind == "reference"]
+    # 3 tessellations × (3 shadings at the scene's map size + per-pixel at ¼ of it); spp 1, 2, 4
+    assert len(local) == 12 and [p.params["spp"] for p in ladder] == [1, 2, 4]
+    assert {p.params["shadow_map"] for p in local} == {64, 256}
+    for p in a.speed:  # no timed run paid a set-up: each was preceded by its configuration's warm-up
+        assert p.time_s == pytest.approx(WARM_S) and p.time_spread == pytest.approx((WARM_S, WARM_S)), p.label
+        assert not p.flagged
+    # each variant scene is its own configuration, warmed on its own (the tessellation and
+    # shadow-map variants are new scene objects: id(s) differs). Each configuration: a first
+    # call (SETUP_S), a second 50× faster, so a third warm-up (no faster: warm), then 3 runs
+    calls = 3 + timing.WARM_RUNS
+    variants = {k for k in seen if k[1] == "local" and k[0] != id(scene)}
+    assert len(variants) == 12 - 3  # 12 local configurations, 3 of them on the scene itself
+    assert all(seen[k] == calls for k in variants)
+    assert all(seen[(id(scene), "local", sh, None)] == calls for sh in ("flat", "smooth", "phong"))
+    # the ladder: the same loaded scene, one configuration per sample count
+    assert all(seen[(id(scene), "reference", n, None, None)] == calls for n in (1, 2, 4))
+
+
+def test_the_scene_own_configuration_carries_its_cold_first_frame(counted):
+    scene, a, _, _ = counted
+    own = [p for p in a.speed if p.cold_s is not None]
+    assert [(p.params["shading"], p.params["tessellation"], p.params["shadow_map"]) for p in own] == \
+        [(scene.render.shading, 1.0, 256)]
+    assert own[0].cold_s == a.timings["local"] > 0  # the analysis' first local frame, on the real clock
+    assert a.speed_load["load_text"].startswith("load average") and "warmed by" in a.speed_load["protocol"]
+    assert "judged on RMSE and FLIP" in a.speed_summary
+    assert sum(math.isfinite(p.flip) for p in a.speed if p.kind == "local") == 1
+    assert all(math.isfinite(p.flip) for p in a.speed if p.kind == "reference")
+
+
+def test_points_write_the_results_fields(counted):
+    _, a, _, _ = counted
+    rows = json.loads(json.dumps([p.to_json() for p in a.speed], allow_nan=False))
+    assert set(rows[0]) == {"label", "kind", "time_s", "time_spread", "error", "pareto", "params", "cold_s", "flagged"}
+    assert all(set(r["params"]) == {"shading", "tessellation", "shadow_map", "spp"} for r in rows)
+    assert {r["kind"] for r in rows} == {"local", "reference"} and any(r["pareto"] for r in rows)
+    assert all(r["time_spread"][0] <= r["time_s"] <= r["time_spread"][1] for r in rows)
+
+
+# -- the chart ------------------------------------------------------------------
+
+
+def _overlaps(boxes):
+    return [(a, b) for a, b in itertools.combinations(boxes, 2) if a.overlaps(b)]
+
+
+@pytest.mark.parametrize("t_scale, errors", [(1.0, (0.045, 0.040, 0.035, 0.048)),  # 3×10⁻²4×10⁻² before
+                                             (1.0, (0.2, 0.1, 0.1026, 0.5)), (300.0, (0.0331, 0.0334, 0.0333, 0.034))])
+def test_chart_ticks_are_readable_and_the_legend_is_clear_of_the_data(tmp_path, t_scale, errors, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    from reports import charts
+
+    pts = [_local(sh, t * t_scale, e, time_spread=(t * t_scale * 0.9, t * t_scale * 1.3), flagged=i == 1)
+           for i, (sh, t, e) in enumerate(zip(("a", "b", "c"), (0.0012, 0.0015, 0.0019), errors))]
+    pts[0].params["shading"], pts[1].params["shading"] = "flat", "smooth"
+    pts[2].cold_s = 0.4 * t_scale
+    pts += _ladder([(n, 0.02 * t_scale * (1 + n / 4), errors[3] / math.sqrt(n), 0.1) for n in (1, 2, 4, 8, 16, 32)])
+    speed.pareto(pts)
+    figs = []
+    monkeypatch.setattr(charts, "_save", lambda fig, path: figs.append(fig) or path)
+    charts.speed_accuracy(pts, tmp_path / "speed.png", floor=0.008)
+    fig = figs[0]
+    ax = fig.axes[0]
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    for axis in (ax.xaxis, ax.yaxis):
+        labels = [t for t in axis.get_majorticklabels() if t.get_text() and t.get_visible()]
+        lo, hi = sorted(axis.get_view_interval())
+        shown = [t for t in labels if lo <= t.get_position()[axis is ax.yaxis] <= hi]
+        assert len(shown) >= 2, [t.get_text() for t in labels]
+        assert not _overlaps([t.get_window_extent(r) for t in shown]), [t.get_text() for t in shown]
+        assert not any("10^" in t.get_text() or "times" in t.get_text() for t in shown)
+        assert not any(t.get_text() for t in axis.get_minorticklabels())
+    legend = ax.get_legend()
+    assert not legend.get_window_extent(r).overlaps(ax.get_window_extent(r))
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert "first frame, cold (set-up included)" in labels and "runs spread > 2× (busy)" in labels
+    plt.close(fig)
