@@ -2,16 +2,18 @@
 
 `analyze(scene, plan)` renders the chain of `lighting-model.md` §3 and measures it:
 
-| step | from → to                                             | cause                                   |
-|------|-------------------------------------------------------|-----------------------------------------|
-| 1    | local flat / Gouraud → local per-pixel                | interpolation                           |
-| (c)  | per-pixel → the same, unclamped (sum of term layers)  | clamping at 1                           |
-| (f)  | OpenGL attenuation → inverse-square fall-off (local)  | light fall-off                          |
-| (s)  | no shadows → shadow map (local)                       | visibility by shadow map                |
-| 2    | local → reference direct light, gl BSDF               | visibility (and the shadow map's errors)|
-| (a)  | point lights → their spherical area lights            | point vs area light                     |
-| 3    | gl BSDF → physical BSDF (direct light)                | BRDF normalization and energy           |
-| 4    | direct + the local ambient term → full GI             | indirect light against constant ambient |
+| step | from → to                                                   | cause                                    |
+|------|-------------------------------------------------------------|------------------------------------------|
+| 0    | the scene's own local configuration (the metrics' image)    | —                                        |
+| (1)  | its flat / Gouraud → per-pixel (shadow map kept)            | interpolation                            |
+| (c)  | per-pixel → the same, unclamped (sum of term layers)        | clamping at 1                            |
+| (f)  | OpenGL attenuation → inverse-square fall-off (local)        | light fall-off                           |
+| (t)  | OpenGL's one-sided rule → lit on both sides (local)         | two-sided lighting                       |
+| 2    | local → reference direct light, gl BSDF, stand-ins as points| visibility / shadow map errors           |
+| (p)  | point stand-ins → the emissive objects they replace         | point stand-in vs the emitter it replaces|
+| (a)  | point lights → their spherical area lights                  | point vs area light                      |
+| 3    | gl BSDF → physical BSDF (direct light)                      | BRDF normalization (and energy)          |
+| 4    | direct + the local ambient term → full GI                   | indirect light against constant ambient  |
 
 Steps in parentheses exist only where the scene has that factor. So that every
 step changes one thing, the local model's ambient term A (its `ambient` layer) is
@@ -22,6 +24,15 @@ Each image of the chain is measured against the full reference (RMSE, linear):
 the waterfall starts at the first local image's error, each step adds its signed
 change, and the chain ends at the reference itself (0), with the reference's
 noise floor marked. Each step's own difference image is `after − before`.
+
+Every step carries its noise: the standard deviation of its Δ that the Monte Carlo
+images' noise causes (the reference's, and the direct-only images' where the step
+involves them), by first-order propagation of the per-pixel variances, which come
+from independent halves (the reference) or the samples' second moments (the
+direct-only images). A step within 3× its noise is *unresolved*. The reference is
+budgeted by that: rounds of more samples (doubling, new seeds) are added until every
+step's noise is at most a third of the step (or too small to matter), or the plan's
+`time_budget` is spent.
 
 Also here: the best-fit ambient scale (closed-form least squares), the
 speed–accuracy sweep of local configurations and of the path tracer's sample
@@ -75,36 +86,49 @@ class Plan:
     sweep_seeds: int = 2
     sweep_spp: int = 16
     max_sweeps: int = 2
+    # seconds for the reference rounds (the full reference and the chain's direct-only
+    # images), the first round included; further rounds until every step is resolved
+    time_budget: float = 30.0
 
     @classmethod
-    def make(cls, scene: Scene, *, quick: bool = False, spp: int | None = None) -> "Plan":
+    def make(cls, scene: Scene, *, quick: bool = False, spp: int | None = None,
+             time_budget: float | None = None) -> "Plan":
         want = spp or scene.reference.spp
+        budget = {} if time_budget is None else {"time_budget": float(time_budget)}
         if quick:
             ref = min(want, 32) if spp is None else want
+            budget.setdefault("time_budget", 0.0)  # --quick: one round, unless a budget is asked for
             return cls(quick=True, ref_spp=max(2, ref), direct_spp=min(8, ref), ladder_max=max(1, min(8, ref // 2)),
                        tess_factors=(1.0,), shadow_map_factors=(1.0,), sweep_values=3, sweep_seeds=1,
-                       sweep_spp=4, max_sweeps=1)
+                       sweep_spp=4, max_sweeps=1, **budget)
         ref = min(want, 128) if spp is None else want
-        return cls(ref_spp=max(2, ref), direct_spp=min(16, ref), ladder_max=max(1, min(32, ref // 4)))
+        return cls(ref_spp=max(2, ref), direct_spp=min(16, ref), ladder_max=max(1, min(32, ref // 4)), **budget)
 
     def describe(self) -> str:
         q = "quick: " if self.quick else ""
         return (f"{q}reference {self.ref_spp} spp (two halves of {self.ref_spp // 2}), direct-only "
                 f"{self.direct_spp} spp, path-tracer ladder up to {self.ladder_max} spp, sweeps ≤ "
-                f"{self.sweep_values} values × {self.sweep_seeds} seed(s) at {self.sweep_spp} spp")
+                f"{self.sweep_values} values × {self.sweep_seeds} seed(s) at {self.sweep_spp} spp; " +
+                (f"more reference samples until every step is resolved, within {self.time_budget:g} s"
+                 if self.time_budget > 0 else "one round of reference samples (no time budget for more)"))
 
 
 @dataclass
 class Renderers:
     local: Callable
     reference: Callable
+    opengl: Callable | None = None  # real fixed-function OpenGL, shown beside the local image
 
     @classmethod
     def default(cls) -> "Renderers":
         import phong
         import reference
 
-        return cls(phong.render, reference.render)
+        def opengl(scene):
+            from phong import opengl as gl
+
+            return gl.render(scene)
+        return cls(phong.render, reference.render, opengl)
 
 
 # -- results ------------------------------------------------------------------
@@ -117,6 +141,8 @@ class ChainImage:
     rgb: np.ndarray  # (H, W, 3) linear
     error: float = math.nan  # ERROR against the full reference
     side: dict = field(default_factory=dict)  # CHAIN_METRICS against the full reference
+    var: np.ndarray | None = None  # per-pixel variance of a Monte Carlo image; None: deterministic
+    spp: int | None = None  # samples of a Monte Carlo image
 
 
 @dataclass
@@ -129,6 +155,14 @@ class Step:
     diff: np.ndarray  # after − before, linear (H, W, 3)
     change: dict  # ERROR between before and after: the size of this step alone
     delta: float  # error(after) − error(before), against the full reference
+    noise: float = math.nan  # standard deviation of `delta` from the Monte Carlo images' noise
+    resolved: bool = True  # |delta| > RESOLVED · noise
+
+    @property
+    def verdict(self) -> str:
+        if self.resolved:
+            return ""
+        return f"not resolved by this reference (±{self.noise:.4f})"
 
 
 @dataclass
@@ -164,6 +198,14 @@ class Analysis:
     speed_load: dict = field(default_factory=dict)  # load average while timing (reports.speed)
     sweeps: list = field(default_factory=list)
     direct_layers: dict = field(default_factory=dict)
+    status: str = "ok"  # "ok" | "warn": the reference did not converge (`problems` say how)
+    problems: list = field(default_factory=list)  # why the reference is not to be trusted, in words
+    warnings: list = field(default_factory=list)  # scenes.lint: input the renderers do not use
+    mapping: list = field(default_factory=list)  # scenes.lint.reference_mapping: what the reference ignores
+    opengl: Frame | None = None  # the real-OpenGL image of the scene, when GL is available
+    opengl_note: str = ""  # why there is none, or what it could not draw
+    rounds: list = field(default_factory=list)  # the reference budget: one dict per round of samples
+    halves: tuple = ()  # the reference's two independent halves (Frames)
 
     def within_noise(self, name: str) -> bool:
         return M.within_noise(name, self.metrics.get(name), self.floor.get(name))
@@ -173,6 +215,7 @@ class Analysis:
         """Bars of the waterfall: start, one signed delta per step, end; and the floor."""
         return {"start": (self.chain[0].label, self.chain[0].error),
                 "steps": [(s.cause, s.delta) for s in self.steps],
+                "noise": [s.noise for s in self.steps], "resolved": [s.resolved for s in self.steps],
                 "end": (self.chain[-1].label, self.chain[-1].error),
                 "floor": self.floor.get(ERROR), "metric": M.METRICS[ERROR].label}
 
@@ -260,20 +303,6 @@ def _measure(test, ref, exposures, names=(ERROR,)) -> dict:
     return out
 
 
-def mean_frame(a: Frame, b: Frame) -> Frame:
-    """The reference from its two independent halves: the mean of each layer; the
-    variance of the mean is a quarter of the sum of the halves' variances."""
-    layers = {}
-    for k in a.layers.keys() & b.layers.keys():
-        layers[k] = (a.layers[k] + b.layers[k]) / (4.0 if k == "variance" else 2.0)
-    meta = dict(a.metadata)
-    for k in ("spp", "time_s"):
-        if isinstance(a.metadata.get(k), (int, float)) and isinstance(b.metadata.get(k), (int, float)):
-            meta[k] = a.metadata[k] + b.metadata[k]
-    meta["halves"] = [a.metadata.get("seed"), b.metadata.get("seed")]
-    return Frame((a.rgba + b.rgba) / 2.0, layers, meta)
-
-
 def best_fit_ambient(direct: np.ndarray, ambient: np.ndarray, ref: np.ndarray) -> dict:
     """The constant scale k ≥ 0 of the ambient term minimizing ‖D + k·A − R‖², per
     image and per channel, and the RMSE it leaves. Closed form, clamped: the
@@ -322,8 +351,171 @@ def _pick(values: list, n: int) -> list:
 # -- the analysis ---------------------------------------------------------------
 
 
+def merge_frames(frames: list) -> Frame:
+    """One estimate from independent renders of the same image, weighted by their
+    samples: the weighted mean of each layer, the variances as Σ wᵢ² Varᵢ."""
+    if len(frames) == 1:
+        return frames[0]
+    n = np.array([float(f.metadata.get("spp") or 1) for f in frames])
+    w = n / n.sum()
+    layers = {}
+    for k in set.intersection(*(set(f.layers) for f in frames)):
+        p = 2 if k == "variance" else 1
+        layers[k] = sum(wi ** p * f.layers[k].astype(np.float64) for wi, f in zip(w, frames))
+    meta = dict(frames[0].metadata)
+    meta["spp"] = int(n.sum())
+    meta["time_s"] = round(sum(float(f.metadata.get("time_s") or 0.0) for f in frames), 4)
+    meta["seeds"] = [f.metadata.get("seed") for f in frames]
+    if any("converged" in f.metadata for f in frames):
+        meta["converged"] = all(f.metadata.get("converged", True) for f in frames)
+    notes = [x for f in frames for x in (f.metadata.get("convergence_notes") or [])]
+    if notes:
+        meta["convergence_notes"] = list(dict.fromkeys(notes))
+    out = Frame(sum(wi * f.rgba.astype(np.float64) for wi, f in zip(w, frames)), layers, meta)
+    out.metadata["relative_error"] = _relative_error(out)
+    return out
+
+
+def mean_frame(a: Frame, b: Frame) -> Frame:
+    """The reference from its two independent halves: the mean of each layer; the
+    variance of the mean is a quarter of the sum of the halves' variances."""
+    out = merge_frames([a, b])
+    out.metadata["halves"] = [a.metadata.get("seed"), b.metadata.get("seed")]
+    return out
+
+
+def _relative_error(frame: Frame) -> float | None:
+    """ε = sqrt(mean Var[L̂]) / mean L̂ over covered pixels and channels (as reference.render)."""
+    var = frame.layers.get("variance")
+    covered = frame.alpha > 0
+    if var is None or not covered.any():
+        return frame.metadata.get("relative_error")
+    mean = float(np.mean(frame.rgb[covered]))
+    return round(float(np.sqrt(np.mean(var[covered])) / mean), 6) if mean > 0 else None
+
+
+# Where a reference counts as converged when the scene sets no target error: its
+# relative standard error ε (reference.render's) at most this.
+CONVERGED_EPSILON = 0.1
+
+
+def reference_problems(ref: Frame, scene: Scene) -> list[str]:
+    """Why this reference is not to be trusted, in words; empty when it converged.
+    Reads reference.render's metadata defensively (`converged`, `convergence_notes`,
+    `relative_error`) and checks the pixels themselves."""
+    md = ref.metadata
+    out = []
+    finite = np.isfinite(ref.rgba)
+    if not finite.all():
+        out.append(f"the reference has {int((~finite).sum())} non-finite values (NaN or ∞)")
+    target = scene.reference.target_error or CONVERGED_EPSILON
+    eps = md.get("relative_error")
+    if isinstance(eps, (int, float)) and (not math.isfinite(eps) or eps > target):
+        out.append(f"its relative error {eps:.4g} is above the target {target:g}")
+    elif eps is None:
+        out.append("its relative error is unknown (too few samples to estimate it)")
+    if md.get("converged") is False:
+        why = [str(n) for n in (md.get("convergence_notes") or [])]
+        out.append("the renderer says it did not converge" + (": " + "; ".join(why) if why else ""))
+    return out
+
+
+# The direct-only images' seeds start here (the reference's halves take seed + 0, 1, 2 …),
+# so no two renders of one analysis share a sample sequence.
+DIRECT_SEEDS = 1 << 16
+# A step is resolved when |Δ| exceeds this many times its noise.
+RESOLVED = 3.0
+# A step whose RESOLVED·noise is below this fraction of the chain's starting error
+# is not worth more samples: it stays unresolved, and negligible.
+NEGLIGIBLE = 0.01
+
+
+def _step_noise(before: ChainImage, after: ChainImage, ref: ChainImage) -> float:
+    """How much of Δ = e(after, R) − e(before, R) (e = RMSE) the Monte Carlo images'
+    noise can account for, from their per-pixel variances.
+
+    Spread, by first-order propagation: Var Δ ≈ Σ (g_a − g_b)² Var R + Σ g_a² Var after
+    + Σ g_b² Var before, g_x = (x − R) / (N e(x, R)); the reference against itself has
+    e ≡ 0 (g = 0). Bias: noise inflates e² by the mean variances of both images,
+    e(x)² = e_true² + v_x, which does not cancel between two images of different
+    noise (a direct-only render against a local image); the step's share of it,
+    b = (e_a − √(e_a² − v_a)) − (e_b − √(e_b² − v_b)), is added in quadrature.
+    The result shrinks as samples are added."""
+    R = _masked(ref.rgb)
+    var_R = None if ref.var is None else _masked(ref.var)
+
+    def grad(img):
+        if img is ref or not img.error > 0:
+            return np.zeros_like(R)
+        return (_masked(img.rgb) - R) / (R.size * img.error)
+
+    def bias(img):
+        if img is ref:
+            return 0.0
+        v = sum(float(np.mean(x)) for x in (var_R, None if img.var is None else _masked(img.var)) if x is not None)
+        return img.error - math.sqrt(max(img.error ** 2 - v, 0.0))
+
+    g_a, g_b = grad(after), grad(before)
+    var = 0.0
+    for g, v in ((g_a - g_b, var_R), (g_a, None if after is ref or after.var is None else _masked(after.var)),
+                 (g_b, None if before.var is None else _masked(before.var))):
+        if v is not None:
+            var += float(np.sum(g * g * v))
+    return math.sqrt(var + (bias(after) - bias(before)) ** 2)
+
+
+@dataclass
+class _Source:
+    """One image of the chain before it is measured: a local image (`rgb`), or a
+    Monte Carlo one (`render(spp, seed)` → Frame, accumulated over rounds, plus `add`)."""
+
+    key: str
+    label: str
+    cause: str | None
+    detail: str
+    rgb: np.ndarray | None = None
+    render: Callable | None = None
+    add: object = 0.0
+    frames: list = field(default_factory=list)
+    reference: bool = False
+
+
+def _measure_chain(sources: list, ref: Frame, exposures) -> tuple[list, list]:
+    """The chain's images and steps, with each step's noise, against `ref`."""
+    images: list[ChainImage] = []
+    for src in sources:
+        if src.reference:
+            img = ChainImage(src.key, src.label, ref.rgb.astype(np.float64), var=ref.layers.get("variance"),
+                             spp=ref.metadata.get("spp"))
+        elif src.render is not None:
+            f = merge_frames(src.frames)
+            img = ChainImage(src.key, src.label, f.rgb.astype(np.float64) + src.add,
+                             var=f.layers.get("variance"), spp=f.metadata.get("spp"))
+        else:
+            img = ChainImage(src.key, src.label, np.asarray(src.rgb, np.float64))
+        img.side = _measure(img.rgb, ref.rgb, exposures, CHAIN_METRICS)
+        img.error = img.side[ERROR]
+        images.append(img)
+    steps = []
+    for src, prev, img in zip(sources[1:], images, images[1:]):
+        noise = _step_noise(prev, img, images[-1])
+        delta = img.error - prev.error
+        steps.append(Step(src.key, src.cause, src.detail, prev.key, img.key, (img.rgb - prev.rgb).astype(np.float32),
+                          _measure(img.rgb, prev.rgb, exposures), delta, noise,
+                          bool(abs(delta) > RESOLVED * noise)))
+    return images, steps
+
+
+def _settled(images: list, steps: list) -> bool:
+    """Every step resolved, or too small to matter (module docstring)."""
+    start = images[0].error if images else 0.0
+    return all(s.resolved or RESOLVED * s.noise <= NEGLIGIBLE * start for s in steps)
+
+
 def analyze(scene: Scene, plan: Plan | None = None, *, renderers: Renderers | None = None,
             sections=("chain", "speed", "sweeps"), progress: Callable[[str], None] | None = None) -> Analysis:
+    from scenes.lint import lint, reference_mapping
+
     plan = plan or Plan.make(scene)
     R = renderers or Renderers.default()
     clock = _Clock()
@@ -331,15 +523,13 @@ def analyze(scene: Scene, plan: Plan | None = None, *, renderers: Renderers | No
     say = progress or (lambda s: None)
     seed = scene.reference.seed
     half = max(1, plan.ref_spp // 2)
+    t_budget = time.perf_counter()
 
-    # The converged reference, from two independent halves (seeds s, s + 1).
+    # The reference, from two independent halves (seeds s, s + 1; later rounds s + 2r, s + 2r + 1).
     say("reference")
     with clock("reference"):
-        ha = R.reference(scene, spp=half, seed=seed)
-        hb = R.reference(scene, spp=half, seed=seed + 1)
-    ref = mean_frame(ha, hb)
-    ref_rgb = ref.rgb.astype(np.float64)
-    exposures = M.flip_exposures(ref_rgb)
+        halves = ([R.reference(scene, spp=half, seed=seed)], [R.reference(scene, spp=half, seed=seed + 1)])
+    ref = mean_frame(halves[0][0], halves[1][0])
 
     say("local")
     with clock("local"):
@@ -351,21 +541,84 @@ def analyze(scene: Scene, plan: Plan | None = None, *, renderers: Renderers | No
         notes.append(f"{excluded.mean():.1%} of the pixels see a light source brighter than 1 directly "
                      f"({names}): the local model can only clamp it to 1, so they are left out of every "
                      "error on this page")
-    full = M.evaluate(_masked(local.rgb), _masked(ref_rgb), full=True, flip_exposure_from=ref_rgb)
-    floor = M.noise_floor(_masked(ha.rgb), _masked(hb.rgb), flip_exposure_from=ref_rgb)
-    metrics_ = {k: v.value for k, v in full.items()}
-    maps = {k: v.map for k, v in full.items()}
 
-    chain, steps, factors = [], [], []
+    chain, steps, factors, rounds = [], [], [], []
     best = {}
     if "chain" in sections:
         say("chain")
         with clock("chain"):
-            chain, steps, factors, best = _chain(scene, plan, R, ref, ref_rgb, exposures, local, notes)
+            sources, factors = _chain(scene, plan, R, local, notes)
+            direct_spp, r = plan.direct_spp, 0
+            for src in sources:
+                if src.render is not None:
+                    src.frames.append(src.render(direct_spp, seed + DIRECT_SEEDS))
+        t_round = time.perf_counter() - t_budget
+        while True:
+            chain, steps = _measure_chain(sources, ref, M.flip_exposures(ref.rgb))
+            rounds.append({"round": r, "reference_spp": int(ref.metadata.get("spp") or plan.ref_spp),
+                           "direct_spp": sum(int(f.metadata.get("spp") or 0) for f in sources[-2].frames),
+                           "unresolved": sum(not s.resolved for s in steps),
+                           "elapsed_s": round(time.perf_counter() - t_budget, 2)})
+            if _settled(chain, steps):
+                rounds[-1]["stopped_by"] = "resolved"
+                break
+            # the next round doubles the samples so far: about twice the last round's time
+            left = plan.time_budget - (time.perf_counter() - t_budget)
+            if 2.0 * t_round > left:
+                rounds[-1]["stopped_by"] = "time_budget"
+                break
+            r += 1
+            say(f"reference round {r}")
+            t0 = time.perf_counter()
+            with clock("reference"):
+                spp_half = sum(int(f.metadata.get("spp") or half) for f in halves[0])
+                for k in (0, 1):
+                    halves[k].append(R.reference(scene, spp=spp_half, seed=seed + 2 * r + k))
+                ref = mean_frame(merge_frames(halves[0]), merge_frames(halves[1]))
+                for src in sources:
+                    if src.render is not None:
+                        n = sum(int(f.metadata.get("spp") or direct_spp) for f in src.frames)
+                        src.frames.append(src.render(n, seed + DIRECT_SEEDS + r))
+            t_round = time.perf_counter() - t0
+        unresolved = [s.cause for s in steps if not s.resolved]
+        if unresolved and rounds[-1].get("stopped_by") == "time_budget":
+            notes.append(f"{len(unresolved)} step(s) not resolved within the time budget of "
+                         f"{plan.time_budget:g} s ({', '.join(unresolved)}): shown grey with their noise")
+
+    ha, hb = merge_frames(halves[0]), merge_frames(halves[1])
+    ref_rgb = ref.rgb.astype(np.float64)
+    exposures = M.flip_exposures(ref_rgb)
+    full = M.evaluate(_masked(local.rgb), _masked(ref_rgb), full=True, flip_exposure_from=ref_rgb)
+    # The noise floor: each metric between one half and the full reference. Their
+    # difference (a − b)/2 has exactly the full reference's variance, so the floor
+    # is what an image equal to the truth would score against this reference (for
+    # the MSE family exactly; for SSIM, FLIP and ΔE₀₀ a bound on the strict side).
+    # Two halves against each other carry 4× that variance: a floor far too lenient.
+    floor = M.noise_floor(_masked(ha.rgb), _masked(ref_rgb), flip_exposure_from=ref_rgb)
+    metrics_ = {k: v.value for k, v in full.items()}
+    maps = {k: v.map for k, v in full.items()}
+    if chain:
+        best = _best_fit(scene, local, ref_rgb)
 
     a = Analysis(scene=scene, plan=plan, local=local, reference=ref, metrics=metrics_, floor=floor,
                  chain=chain, steps=steps, best_fit=best, factors=factors, notes=notes,
-                 timings=clock.times, maps=maps)
+                 timings=clock.times, maps=maps, rounds=rounds, halves=(ha, hb))
+    a.problems = reference_problems(ref, scene)
+    a.status = "warn" if a.problems else "ok"
+    a.warnings = lint(scene)
+    a.mapping = reference_mapping(scene)
+    energy = _energy_factor(scene, ref)
+    if energy:
+        factors.append(("energy", energy))
+    if R.opengl is not None:
+        say("OpenGL")
+        with clock("opengl"):
+            try:
+                a.opengl = R.opengl(scene)
+                missing = a.opengl.metadata.get("unsupported") or []
+                a.opengl_note = "; ".join(map(str, missing))
+            except Exception as e:  # no GL on this machine: said on the page
+                a.opengl_note = f"real OpenGL is unavailable here ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})"
 
     if "speed" in sections:
         say("speed–accuracy")
@@ -389,38 +642,75 @@ def analyze(scene: Scene, plan: Plan | None = None, *, renderers: Renderers | No
     return a
 
 
-def _chain(scene, plan, R, ref, ref_rgb, exposures, local_scene_cfg, notes):
-    interp = scene.render.shading if scene.render.shading in ("flat", "smooth") else "smooth"
+def _energy_factor(scene: Scene, ref: Frame) -> str:
+    """The named factor of materials that reflect more than they receive (d_m + s_m > 1
+    in some channel), in words; "" when there are none."""
+    gain = {}
+    for o in scene.objects:
+        for m in (scene.material_of(o), scene.back_material_of(o)):
+            total = max(d + s for d, s in zip(m.diffuse, m.specular))
+            if total > 1.0 + 1e-9:
+                gain[m.name] = total
+    scaled = ref.metadata.get("energy_scaled")
+    if not gain and not scaled:
+        return ""
+    what = "; ".join(f"{name} reflects {t:.0%} of what it receives" for name, t in gain.items()) or str(scaled)
+    if scaled:
+        return f"{what}; the reference scales it to 100% (part of the BRDF step)"
+    return f"{what}; this reference does not scale it, so its physical BSDF creates energy at every bounce"
+
+
+def _best_fit(scene: Scene, local: Frame, ref_rgb: np.ndarray) -> dict:
+    own = _unclamped(local)
+    best = best_fit_ambient(_masked(own - _ambient(local)), _masked(_ambient(local)), _masked(ref_rgb))
+    best["scene_ambient"] = list(scene.light_model.ambient)
+    best["implied_ambient"] = [best["k"] * c for c in scene.light_model.ambient]
+    return best
+
+
+def _two_sided(scene: Scene) -> Scene:
+    """The scene lit on both sides, each with the front material: what the physical
+    BSDF does when OpenGL's two-sided lighting is off (it uses −n on back faces)."""
+    mats = {k: replace(m, back=None) for k, m in scene.materials.items()}
+    return scene.replace(light_model=replace(scene.light_model, two_side=True), materials=mats)
+
+
+def _stand_ins_as_points(scene: Scene) -> Scene:
+    """The local model's `local_only` stand-ins as the reference's lights, and the
+    emissive objects they replace dark (their emission added back as the camera sees it)."""
+    mats = {k: replace(m, emission=(0.0, 0.0, 0.0)) if m.emissive else m for k, m in scene.materials.items()}
+    lights = tuple(replace(l, local_only=False) for l in scene.lights)
+    return scene.replace(lights=lights, materials=mats)
+
+
+def _chain(scene, plan, R, local_scene_cfg, notes):
+    """The chain's images in order (`_Source`s: the Monte Carlo ones not yet rendered)
+    and the named factors."""
     original = scene
-    images: list[ChainImage] = []
-    steps: list[Step] = []
+    sources: list[_Source] = []
     factors: list[tuple[str, str]] = []
 
-    def add(key, label, rgb, cause=None, detail=""):
-        img = ChainImage(key, label, np.asarray(rgb, np.float64))
-        img.side = _measure(img.rgb, ref_rgb, exposures, CHAIN_METRICS)
-        img.error = img.side[ERROR]
-        if images:
-            prev = images[-1]
-            steps.append(Step(key, cause, detail, prev.key, key, (img.rgb - prev.rgb).astype(np.float32),
-                              _measure(img.rgb, prev.rgb, exposures), img.error - prev.error))
-        images.append(img)
+    def add(key, label, rgb=None, cause=None, detail="", render=None, plus=0.0):
+        sources.append(_Source(key, label, cause, detail, None if rgb is None else np.asarray(rgb, np.float64),
+                               render, plus))
 
-    # Start from the scene's own interpolation (objects may choose theirs); per-pixel
-    # shading then applies to every object.
+    # 0: the scene's own local configuration, the very image the metrics measure.
     per_object = any(o.shading for o in scene.objects)
-    f0 = R.local(scene, shading=None if scene.render.shading != "phong" or per_object else interp, shadows="none")
-    if scene.render.shading == "phong" and not per_object:
-        f0 = R.local(scene, shading=interp, shadows="none")
-    first = ("local, as the scene shades it" if per_object else
-             f"local, {'flat' if interp == 'flat' else 'Gouraud'}")
-    add("local_interpolated", first, f0.rgb)
+    shading = scene.render.shading
+    shadow_map = scene.render.shadows == "map"
+    own = (f"local, {'each object its own shading' if per_object else {'flat': 'flat', 'smooth': 'Gouraud', 'phong': 'per-pixel'}[shading]}"
+           f"{', shadow map' if shadow_map else ''}")
+    add("local_own", own, local_scene_cfg.rgb)
     scene = scene.replace(objects=tuple(replace(o, shading=None) for o in scene.objects)) if per_object else scene
-    f1 = R.local(scene, shading="phong", shadows="none")
-    add("local_pixel", "local, per-pixel", f1.rgb, "interpolation",
-        ("each object's own shading (flat / Gouraud) → lighting per pixel everywhere" if per_object else
-         f"{'flat (one colour per triangle, its last vertex)' if interp == 'flat' else 'Gouraud (lighting per vertex)'}"
-         " → lighting per pixel") + ": highlights between vertices, Mach bands")
+    if per_object or shading != "phong":
+        f1 = R.local(scene, shading="phong")
+        add("local_pixel", f"local, per-pixel{', shadow map' if shadow_map else ''}", f1.rgb, "interpolation",
+            ("each object's own shading (flat / Gouraud) → lighting per pixel everywhere" if per_object else
+             f"{'flat (one colour per triangle, its last vertex)' if shading == 'flat' else 'Gouraud (lighting per vertex)'}"
+             " → lighting per pixel") + ": highlights between vertices, Mach bands")
+    else:
+        f1 = local_scene_cfg
+        factors.append(("interpolation", "the scene is lit per pixel already: no interpolation error"))
 
     # The terms before clamping, where the term layers add up to the colour (they do
     # not where transparent objects are blended over others).
@@ -439,13 +729,12 @@ def _chain(scene, plan, R, ref, ref_rgb, exposures, local_scene_cfg, notes):
     else:
         factors.append(("clamping", "no pixel of the local image reaches 1: clamping plays no part"))
 
-    positional = [i for i, l in enumerate(scene.lights) if not l.directional]
+    positional = [i for i, l in enumerate(scene.lights) if not l.directional and not l.local_only]
     off = [i for i in positional if scene.lights[i].attenuation != (0.0, 0.0, 1.0)]
-    cur_scene = scene
     if off:
-        cur_scene = _with_invsq(scene)
-        last = R.local(cur_scene, shading="phong", shadows="none")
-        names = ", ".join(f"lights[{i}] {scene.lights[i].attenuation}" for i in off)
+        scene = _with_invsq(scene)
+        last = R.local(scene, shading="phong")
+        names = ", ".join(f"lights[{i}] {original.lights[i].attenuation}" for i in off)
         add("local_invsq", "local, inverse-square fall-off", colour(last), "light fall-off",
             f"OpenGL attenuation 1/(kc + kl·d + kq·d²) of {names} → the physical 1/d²")
         factors.append(("light fall-off", f"{names}: not inverse-square, while the reference's point "
@@ -453,57 +742,84 @@ def _chain(scene, plan, R, ref, ref_rgb, exposures, local_scene_cfg, notes):
     elif positional:
         factors.append(("light fall-off", "every positional light has attenuation (0, 0, 1): the physical 1/d²"))
     else:
-        factors.append(("light fall-off", "directional lights only: no fall-off in either model"))
+        factors.append(("light fall-off", "no positional light the reference renders: no fall-off to compare"))
 
-    shadow_map = scene.render.shadows == "map"
-    if shadow_map:
-        last = R.local(cur_scene, shading="phong", shadows="map")
-        add("local_shadowmap", "local, per-pixel, shadow map", colour(last), "visibility by shadow map",
-            f"shadow map {scene.render.shadow_map_size}², bias {scene.render.shadow_bias:g}, slope "
-            f"{scene.render.shadow_slope_bias:g}, PCF {scene.render.shadow_pcf}")
+    # Two-sided lighting: OpenGL's one-sided rule lights a back face with the front
+    # face's normal (the inside of a tube as if it faced out); the physical BSDF
+    # reflects on both sides. The reference's gl BSDF follows the same switch.
+    ref_scene = original
+    if not scene.light_model.two_side:
+        both = _two_sided(scene)
+        f2 = R.local(both, shading="phong")
+        if float(np.abs(colour(f2) - colour(last)).max()) > 1e-6:
+            last, scene, ref_scene = f2, both, _two_sided(original)
+            add("local_two_sided", "local, lit on both sides", colour(last), "two-sided lighting",
+                "OpenGL's one-sided lighting (back faces lit with the front face's normal) → reflection on "
+                "both sides, as the physical BSDF does")
+            factors.append(("two-sided lighting", "two_side is off: OpenGL lights the back faces seen here with "
+                            "the front's normal; the step above lights them as the reference does"))
+        else:
+            factors.append(("two-sided lighting", "two_side is off, but no back face is seen lit: no difference"))
+    else:
+        factors.append(("two-sided lighting", "two_side is on: both models light back faces with −n and the "
+                        "back material"))
     A = _ambient(last)
 
-    direct = dict(max_depth=2, spp=plan.direct_spp, seed=scene.reference.seed + 7)
+    def direct(s, bsdf, plus=A):
+        return dict(render=lambda spp, seed: R.reference(s, bsdf=bsdf, max_depth=2, spp=spp, seed=seed), plus=plus)
+
     area = [i for i, l in enumerate(scene.lights) if l.radius > 0]
+    stand_ins = [i for i, l in enumerate(scene.lights) if l.local_only]
+    emitters = [o for o in original.objects if original.material_of(o).emissive]
     vis_cause = "shadow map errors" if shadow_map else "visibility"
     vis_detail = ("ray-traced visibility against the shadow map's: acne, peter-panning, resolution"
                   if shadow_map else "shadows: the local model lights every surface facing a light")
+    gl_scene = ref_scene
     if area:
-        g_point = R.reference(_with_lights(original, radius=0.0), bsdf="gl", **direct)
-        add("ref_direct_gl_point", "reference direct, gl BSDF, point lights", g_point.rgb.astype(np.float64) + A,
-            vis_cause, vis_detail)
-        g = R.reference(original, bsdf="gl", **direct)
-        add("ref_direct_gl", "reference direct, gl BSDF", g.rgb.astype(np.float64) + A, "point vs area light",
+        gl_scene = _with_lights(gl_scene, radius=0.0)
+    if stand_ins and emitters:
+        # the stand-ins as points in the reference; the lamps' own emission, as the
+        # camera sees it, from the local image (the reference's lamp is dark here)
+        E = last.layers.get("emission", np.zeros(A.shape)).astype(np.float64)
+        add("ref_direct_gl_stand_in", "reference direct, gl BSDF, point stand-ins", None, vis_cause, vis_detail,
+            **direct(_stand_ins_as_points(gl_scene), "gl", A + E))
+        names = ", ".join(f"lights[{i}]" for i in stand_ins)
+        lamps = ", ".join(o.name for o in emitters)
+        add("ref_direct_gl_emitters", "reference direct, gl BSDF, emitters", None,
+            "point stand-in vs the emitter it replaces",
+            f"{names} (a point light in the local model only) → the emissive object it stands in for ({lamps})",
+            **direct(gl_scene, "gl"))
+        factors.append(("point stand-in", f"{names}: the local model's point stand-in for {lamps}, the "
+                        "reference's light; the step above separates that change"))
+    else:
+        add("ref_direct_gl" + ("_point" if area else ""),
+            "reference direct, gl BSDF" + (", point lights" if area else ""), None, vis_cause, vis_detail,
+            **direct(gl_scene, "gl"))
+        if stand_ins:
+            factors.append(("point stand-in", "local_only lights but nothing emissive: the reference has no "
+                            "light in their place (see the warnings)"))
+    if area:
+        add("ref_direct_gl", "reference direct, gl BSDF", None, "point vs area light",
             ", ".join(f"lights[{i}] radius {scene.lights[i].radius:g}" for i in area) +
-            ": soft shadows and a sphere's extent instead of a point")
+            ": soft shadows and a sphere's extent instead of a point", **direct(ref_scene, "gl"))
         factors.append(("point vs area", f"{len(area)} light(s) are spheres in the reference (radius > 0)"))
     else:
-        g = R.reference(original, bsdf="gl", **direct)
-        add("ref_direct_gl", "reference direct, gl BSDF", g.rgb.astype(np.float64) + A, vis_cause, vis_detail)
-        stand_ins = [i for i, l in enumerate(scene.lights) if l.local_only]
-        if stand_ins:
-            factors.append(("point vs area", ", ".join(f"lights[{i}]" for i in stand_ins) +
-                            ": a point light in the local model only, standing in for the emissive "
-                            "object that is the reference's (area) light; this step includes that change"))
-        else:
-            factors.append(("point vs area", "every light is a point or directional light in both models"))
+        factors.append(("point vs area", "no light has a radius: points (or directions) in both models"))
     if any(l.specular != l.diffuse and not l.local_only for l in scene.lights):
         factors.append(("light specular", "a light's specular colour differs from its diffuse: no physical "
                         "meaning, the reference uses the diffuse colour"))
     if any(l.ambient != (0.0, 0.0, 0.0) for l in scene.lights):
         factors.append(("light ambient", "lights with an ambient colour: no counterpart in the reference"))
 
-    p = R.reference(original, bsdf="physical", **direct)
-    add("ref_direct_physical", "reference direct, physical BSDF", p.rgb.astype(np.float64) + A,
-        "BRDF normalization", "the gl BSDF (not energy conserving) → the normalized physical BSDF")
-    add("ref_full", "reference, full global illumination", ref_rgb, "indirect vs ambient",
-        "the constant ambient term A → interreflection and colour bleeding")
-
-    own = _unclamped(local_scene_cfg)
-    best = best_fit_ambient(_masked(own - _ambient(local_scene_cfg)), _masked(_ambient(local_scene_cfg)), _masked(ref_rgb))
-    best["scene_ambient"] = list(scene.light_model.ambient)
-    best["implied_ambient"] = [best["k"] * c for c in scene.light_model.ambient]
-    return images, steps, factors, best
+    energy = _energy_factor(original, Frame(np.zeros((1, 1, 4))))
+    add("ref_direct_physical", "reference direct, physical BSDF", None,
+        "BRDF normalization and energy" if energy else "BRDF normalization",
+        "the gl BSDF (not energy conserving) → the normalized physical BSDF" +
+        ("; materials reflecting more than they receive are scaled to conserve energy" if energy else ""),
+        **direct(original, "physical"))
+    sources.append(_Source("ref_full", "reference, full global illumination", "indirect vs ambient",
+                           "the constant ambient term A → interreflection and colour bleeding", reference=True))
+    return sources, factors
 
 
 def _sweeps(scene, plan, R, ref_rgb, exposures, notes=None):

@@ -130,10 +130,31 @@ def slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", text).lstrip(".") or "scene"
 
 
+def with_seed(scene, seed: int | None):
+    """The scene with its reference seed replaced (`--seed N`), or as it is."""
+    from scenes.model import replace
+
+    return scene if seed is None else scene.replace(reference=replace(scene.reference, seed=int(seed)))
+
+
+def warn_lint(verb: str, scene) -> list[str]:
+    """Print `scenes.lint` warnings for `scene` on stderr, one line each; return them."""
+    from scenes.lint import lint
+
+    found = lint(scene)
+    for w in found:
+        print(f"lightgap {verb}: warning: {scene.name}: {w}", file=sys.stderr)
+    return found
+
+
 def format_tables(a) -> str:
     """The terminal tables: metrics with floor and verdict, then the chain."""
     lines = [f"{a.scene.name}: local ({a.local.metadata.get('shading', a.scene.render.shading)}) against the "
-             f"reference ({a.reference.metadata.get('spp', a.plan.ref_spp)} spp)", ""]
+             f"reference ({a.reference.metadata.get('spp', a.plan.ref_spp)} spp)"]
+    if a.status != "ok":
+        lines.append(f"  WARNING: the reference did not converge: {'; '.join(a.problems)}. "
+                     "Nothing below is measured against a converged reference.")
+    lines.append("")
     w = max(len(m.label) for m in M.METRICS.values())
     lines.append(f"  {'metric':<{w}}  {'value':>10}  {'noise floor':>11}  verdict")
     for name, m in M.METRICS.items():
@@ -146,10 +167,16 @@ def format_tables(a) -> str:
         label = M.METRICS[ERROR].label
         lines += ["", f"  one cause at a time ({label} against the full reference):"]
         cw = max([len(s.cause) for s in a.steps] + [len(a.chain[0].label), 5])
-        lines.append(f"  {'#':>2}  {'cause':<{cw}}  {'step ' + label:>9}  {'Δ error':>9}  {'error':>8}")
-        lines.append(f"  {0:>2}  {a.chain[0].label:<{cw}}  {'':>9}  {'':>9}  {a.chain[0].error:>8.4f}")
+        lines.append(f"  {'#':>2}  {'cause':<{cw}}  {'step ' + label:>9}  {'Δ error':>9}  {'± noise':>8}  "
+                     f"{'error':>8}")
+        lines.append(f"  {0:>2}  {a.chain[0].label:<{cw}}  {'':>9}  {'':>9}  {'':>8}  {a.chain[0].error:>8.4f}")
         for i, (s, img) in enumerate(zip(a.steps, a.chain[1:]), start=1):
-            lines.append(f"  {i:>2}  {s.cause:<{cw}}  {s.change[ERROR]:>9.4f}  {s.delta:>+9.4f}  {img.error:>8.4f}")
+            lines.append(f"  {i:>2}  {s.cause:<{cw}}  {s.change[ERROR]:>9.4f}  {s.delta:>+9.4f}  {s.noise:>8.4f}  "
+                         f"{img.error:>8.4f}{'  ' + s.verdict if not s.resolved else ''}")
+        if a.rounds:
+            r = a.rounds[-1]
+            lines.append(f"  reference budget: {len(a.rounds)} round(s), {r['reference_spp']} spp, stopped by "
+                         f"{r.get('stopped_by', '?').replace('_', ' ')} after {r['elapsed_s']:.1f} s")
         b = a.best_fit
         if b and math.isfinite(b.get("k", math.nan)):
             lines.append("")
@@ -167,6 +194,8 @@ def format_tables(a) -> str:
         lines += ["", f"  speed–accuracy: {a.speed_summary}"]
     for n in a.notes:
         lines.append(f"  note: {n.splitlines()[0]}")
+    for n in a.mapping:
+        lines.append(f"  the reference: {n}")
     return "\n".join(lines)
 
 
@@ -181,7 +210,9 @@ def run_compare(args) -> int:
     except OutputRefused as e:
         print(f"lightgap compare: {e}", file=sys.stderr)
         return 2
-    plan = Plan.make(scene, quick=args.quick, spp=args.spp)
+    scene = with_seed(scene, getattr(args, "seed", None))
+    warn_lint("compare", scene)
+    plan = Plan.make(scene, quick=args.quick, spp=args.spp, time_budget=getattr(args, "time_budget", None))
     t0 = time.perf_counter()
     a = analyze(scene, plan, progress=lambda s: print(f"  {scene.name}: {s} …", file=sys.stderr))
     tmp = temp_dir_for(out)

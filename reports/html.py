@@ -26,6 +26,7 @@ import numpy as np
 from scenes.frame import srgb_encode
 
 from . import metrics as M
+from . import results as results_
 
 TEMPLATES = Path(__file__).parent / "templates"
 ASSETS = ("style.css", "viewer.js", "sort.js")
@@ -178,12 +179,17 @@ def write_scene(a, folder: Path, *, assets: str = "assets", index_href: str | No
     chain = []
     for i, c in enumerate(a.chain):
         chain.append({"key": c.key, "label": c.label, "error": c.error, "flip": c.side.get("flip"),
-                      "src": _png_linear(folder / f"chain_{i}_{c.key}.png", c.rgb)})
+                      "src": _png_linear(folder / f"chain_{i}_{c.key}.png", c.rgb), "spp": c.spp})
     steps = []
     for i, s in enumerate(a.steps):
         src, scale = _png_signed(folder / f"step_{i + 1}_{s.key}.png", s.diff)
         steps.append({"n": i + 1, "cause": s.cause, "detail": s.detail, "before": s.before, "after": s.after,
-                      "change": s.change, "delta": s.delta, "src": src, "scale": scale})
+                      "change": s.change, "delta": s.delta, "src": src, "scale": scale, "noise": s.noise,
+                      "resolved": s.resolved, "verdict": s.verdict})
+    opengl_png = None
+    if a.opengl is not None:
+        a.opengl.write(folder / "opengl")
+        opengl_png = "opengl.png"
 
     figs = {}
     if a.chain:
@@ -210,7 +216,11 @@ def write_scene(a, folder: Path, *, assets: str = "assets", index_href: str | No
 
     (folder / "scene.toml").write_text(scene.source, encoding="utf-8")
     _copy_mesh_files(scene, folder, notes)
-    data = {"width": a.local.width, "height": a.local.height,
+    viewer_images = [{"key": f"chain_{i}", "label": f"chain {i} · {c.label}", "b64": _half_b64(c.rgb)}
+                     for i, c in enumerate(a.chain)]
+    if a.opengl is not None:
+        viewer_images.insert(0, {"key": "opengl", "label": "real OpenGL", "b64": _half_b64(a.opengl.rgb)})
+    data = {"width": a.local.width, "height": a.local.height, "images": viewer_images,
             "local": _half_b64(loc_rgb), "reference": _half_b64(ref_rgb),
             "flip": base64.b64encode(np.round(np.clip(a.maps["flip"], 0, 1) * 255).astype(np.uint8).tobytes()).decode()
             if "flip" in a.maps else None}
@@ -221,8 +231,11 @@ def write_scene(a, folder: Path, *, assets: str = "assets", index_href: str | No
         v, f = a.metrics.get(name), a.floor.get(name)
         rows.append({"name": name, "label": m.label, "domain": m.domain, "value": m.format(v), "floor": m.format(f),
                      "better": "higher" if m.higher_is_better else "lower", "noise": M.within_noise(name, v, f)})
-    top = max(a.steps, key=lambda s: abs(s.delta), default=None)
-    summary = {"name": scene.name, "status": "ok", "message": "", "href": None, "thumb": "local.png",
+    top = max((s for s in a.steps if s.resolved), key=lambda s: abs(s.delta), default=None)
+    summary = {"name": scene.name, "status": a.status, "message": "; ".join(a.problems), "href": None,
+               "problems": list(a.problems), "warnings": list(a.warnings),
+               "reference_spp": a.reference.metadata.get("spp"),
+               "relative_error": a.reference.metadata.get("relative_error"), "thumb": "local.png",
                "thumb_ref": "reference.png", "metrics": {k: a.metrics.get(k) for k in M.METRICS},
                "floor": {k: a.floor.get(k) for k in M.METRICS},
                "noise": {k: M.within_noise(k, a.metrics.get(k), a.floor.get(k)) for k in M.METRICS},
@@ -231,11 +244,13 @@ def write_scene(a, folder: Path, *, assets: str = "assets", index_href: str | No
                "description": scene.description.strip().split("\n\n")[0][:300]}
     html = _env().get_template("scene.html").render(
         a=a, scene=scene, rows=rows, layers=layers, maps=maps, flip_png=flip_png, chain=chain, steps=steps,
+        opengl_png=opengl_png,
         figs=figs, sweeps=sweeps, view=view, notes=notes, assets=assets, index_href=index_href, quick=quick,
         took_s=took_s, machine=machine_ or machine(), summary=summary, metrics=M.METRICS, error_name=ERROR,
         local_meta=json.dumps(a.local.metadata, default=str, indent=1),
         ref_meta=json.dumps(a.reference.metadata, default=str, indent=1), failed=False)
     (folder / "index.html").write_text(html, encoding="utf-8")
+    results_.write(folder / "results.json", results_.scene_results(a))
     return summary
 
 
@@ -249,6 +264,7 @@ def write_failed(folder: Path, *, name: str, message: str, detail: str = "", sou
         name=name, message=message, detail=detail, source=source, description=description, assets=assets,
         index_href=index_href, quick=quick, took_s=took_s, machine=machine_ or machine())
     (folder / "index.html").write_text(html, encoding="utf-8")
+    results_.write(folder / "results.json", results_.failed_results(name, message))
     return {"name": name, "status": "failed", "message": message, "href": None, "thumb": None, "thumb_ref": None,
             "metrics": {}, "floor": {}, "noise": {}, "top_cause": "", "top_delta": None, "best_k": None,
             "time_s": took_s, "quick": quick, "description": description.strip()[:300]}
@@ -260,9 +276,12 @@ def write_index(root: Path, summaries: list[dict], *, total_s: float | None = No
     html = _env().get_template("index.html").render(
         rows=summaries, metrics=M.METRICS, key_metrics=KEY_METRICS, total_s=total_s, quick=quick,
         assets="assets", index_href=None,
-        machine=machine_ or machine(), jobs=jobs, failed=sum(s["status"] != "ok" for s in summaries))
+        machine=machine_ or machine(), jobs=jobs, failed=sum(s["status"] == "failed" for s in summaries),
+        warned=sum(s["status"] == "warn" for s in summaries))
     path = root / "index.html"
     path.write_text(html, encoding="utf-8")
+    results_.write_report(root, [results_.report_row(s, str(Path(s.get("href") or s["name"]).parent))
+                                 for s in summaries])
     return path
 
 

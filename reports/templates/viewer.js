@@ -26,6 +26,23 @@
     return out;
   }
   var A = linear(D.local), B = linear(D.reference);
+  // every image the page offers (the chain's, real OpenGL's): any two can be A and B
+  var IMAGES = { local: { label: "local", b64: D.local }, reference: { label: "reference", b64: D.reference } };
+  (D.images || []).forEach(function (m) { IMAGES[m.key] = m; });
+  var CACHE = {};
+  function image(key) { return CACHE[key] || (CACHE[key] = linear(IMAGES[key].b64)); }
+  var names = { A: "local", B: "reference" };
+  function pick(which, key) {
+    if (!IMAGES[key]) return;
+    names[which] = key;
+    if (which === "A") A = image(key); else B = image(key);
+    var sel = document.getElementById("pick" + which);
+    if (sel) sel.value = key;
+  }
+  window.lightgapPick = function (a, b) {  // the chain's "open in the viewer" links
+    pick("A", a); pick("B", b); show("local");
+    canvas.scrollIntoView({ behavior: "smooth", block: "center" });
+  };
   var FLIP = D.flip ? bytes(D.flip) : null;
 
   var SRGB = new Uint8Array(4097);  // the sRGB curve on [0, 1], 4096 steps
@@ -79,9 +96,9 @@
       }
     }
     ctx.putImageData(img, 0, 0);
-    var names = { local: "A · local", reference: "B · reference",
+    var shown = { local: "A · " + IMAGES[names.A].label, reference: "B · " + IMAGES[names.B].label,
                   diff: "difference · " + mode.options[mode.selectedIndex].text };
-    label.textContent = names[state.show] + (state.show === "diff" && state.diff === "flip" ? "" :
+    label.textContent = shown[state.show] + (state.show === "diff" && state.diff === "flip" ? "" :
                         "  " + (state.ev >= 0 ? "+" : "") + state.ev.toFixed(2) + " EV");
     buttons.forEach(function (b) { b.classList.toggle("on", b.getAttribute("data-show") === state.show); });
     canvas.setAttribute("data-showing", state.show);
@@ -90,6 +107,16 @@
   function swap() { show(state.show === "local" ? "reference" : "local"); }
 
   buttons.forEach(function (b) { b.addEventListener("click", function () { show(b.getAttribute("data-show")); }); });
+  ["A", "B"].forEach(function (which) {
+    var sel = document.getElementById("pick" + which);
+    if (!sel) return;
+    Object.keys(IMAGES).forEach(function (key) {
+      var o = document.createElement("option");
+      o.value = key; o.textContent = IMAGES[key].label; sel.appendChild(o);
+    });
+    sel.value = names[which];
+    sel.addEventListener("change", function () { pick(which, sel.value); show(which === "A" ? "local" : "reference"); });
+  });
   canvas.addEventListener("click", swap);
   mode.addEventListener("change", function () { state.diff = mode.value; show("diff"); });
   slider.addEventListener("input", function () {
