@@ -162,6 +162,14 @@ class Material:
 
 DEFAULT_MATERIAL = Material()
 
+# A bare OBJ file has no camera and no lights (scenes.obj infers them): the camera on
+# the +z side of the bounding box, looking along −z with +y up, at the distance that
+# frames the box's front with this margin at this vertical fov; and, when no material
+# is emissive, this one light (directional, from the upper right behind the camera).
+OBJ_FOV = 40.0
+OBJ_MARGIN = 1.1
+OBJ_RESOLUTION = (160, 120)
+
 
 @dataclass(frozen=True)
 class Object:
@@ -181,6 +189,8 @@ class Object:
     vertices: tuple[Vec3, ...] | None = None  # shape = "mesh": inline
     faces: tuple[tuple[int, ...], ...] | None = None
     name: str = ""  # "objects[i]" unless given
+    materials: str | None = None  # "file": an OBJ's own materials, one object per usemtl group
+    group: str | None = None  # the usemtl group this object draws ("" = faces before any usemtl); None: all
 
     @property
     def normal_mode(self) -> str | float:
@@ -296,3 +306,6 @@ class Scene:
 def replace(record, **changes):
     """`dataclasses.replace`, re-exported for nested records."""
     return dataclasses.replace(record, **changes)
+
+
+OBJ_DEFAULT_LIGHT = Light(position=(1.0, 1.0, 1.0, 0.0))  # see OBJ_FOV
