@@ -54,14 +54,18 @@ import numpy as np
 from scenes import Frame
 from scenes.model import Light, Material, Scene
 
+from . import glsl
+from .egl import GL
 from .egl import context as _context
 from .egl import context_info
-from .egl import GL
+from .lighting import EyeLight
 
-__all__ = ["render", "context_info", "Unsupported"]
+__all__ = ["render", "context_info", "Unsupported", "ShaderError"]
 
-SUPPORTED_SHADINGS = ("flat", "smooth")
-_SHADE_MODEL = {"flat": GL.GL_FLAT, "smooth": GL.GL_SMOOTH}
+ShaderError = glsl.ShaderError
+
+SUPPORTED_SHADINGS = ("flat", "smooth", "phong")
+_SHADE_MODEL = {"flat": GL.GL_FLAT, "smooth": GL.GL_SMOOTH, "phong": GL.GL_SMOOTH}
 _CULL_FACE = {"back": GL.GL_BACK, "front": GL.GL_FRONT}
 # Object ids are written as red = (index + 1) / _ID_SCALE into the float buffer: exact.
 _ID_SCALE = 65536.0
@@ -189,9 +193,10 @@ def _opaque_and_transparent(geom, two_side: bool) -> tuple[list, list]:
             [m for m, b in zip(geom.meshes, blended) if b])
 
 
-def _lit_pass(scene: Scene, geom, ranges, shadings: list[str]) -> None:
+def _lit_pass(scene: Scene, geom, ranges, shadings: list[str], programs: list) -> None:
     """The image: opaque objects, then transparent ones in scene order, blended
-    C = α·C_src + (1−α)·C_dst with depth writes off."""
+    C = α·C_src + (1−α)·C_dst with depth writes off. Each object is drawn by its
+    program (`programs[i]`, None: fixed function)."""
     bg = scene.camera.background
     GL.glClearColor(bg[0], bg[1], bg[2], 0.0)
     GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
@@ -206,10 +211,15 @@ def _lit_pass(scene: Scene, geom, ranges, shadings: list[str]) -> None:
             GL.glBlendFunc(GL.GL_SRC_ALPHA, GL.GL_ONE_MINUS_SRC_ALPHA)
             GL.glDepthMask(GL.GL_FALSE)
         for mesh in group:
+            prog = programs[mesh.index]
+            GL.glUseProgram(prog.id if prog is not None else 0)
             GL.glShadeModel(_SHADE_MODEL[shadings[mesh.index]])
             _set_material(GL.GL_FRONT, mesh.material)
             _set_material(GL.GL_BACK, mesh.back_material)
+            if prog is not None and prog.user:
+                glsl.set_user_material(prog, mesh.material, mesh.back_material)
             _draw(*ranges[mesh.index])
+    GL.glUseProgram(0)
     GL.glDisable(GL.GL_BLEND)
     GL.glDepthMask(GL.GL_TRUE)
 
@@ -272,31 +282,39 @@ def _nearest_sample(values: np.ndarray, depth: np.ndarray, n: int) -> np.ndarray
 
 
 def render(scene: Scene, *, shading: str | None = None, supersampling: int | None = None,
-           cull: str | None = None, shadows: str | None = None, strict: bool = False) -> Frame:
-    """Render `scene` with the driver's fixed-function OpenGL.
+           cull: str | None = None, shadows: str | None = None, shader=None, strict: bool = False) -> Frame:
+    """Render `scene` with the driver's OpenGL: fixed function where it can, the
+    built-in GLSL programs (`phong.glsl`) where it cannot, or the user's program.
 
     Parameters
     ----------
     scene : the scene; its `[render]` table gives the defaults of the options below.
-    shading : "flat" | "smooth" for every object (default: each object's own). "phong"
-        has no fixed-function counterpart: smooth is drawn instead.
+    shading : "flat" | "smooth" | "phong" for every object (default: each object's
+        own). Flat and smooth are fixed function; "phong" (per-pixel) is the built-in
+        per-pixel program.
     supersampling : n, for n×n samples per pixel, box-filtered.
     cull : "none" | "back" | "front".
-    shadows : "none" | "map"; fixed function has no shadow maps: always drawn unshadowed.
-    strict : raise `Unsupported` instead of substituting for what fixed function lacks.
+    shadows : "none" | "map": shadow maps rendered by OpenGL and tested in the
+        built-in programs (flat and smooth objects then drawn by the vertex-lit one).
+    shader : (vertex path, fragment path) of a GLSL program drawing every object
+        instead (default: the scene's ``[render] shader``); `ShaderError` when it does
+        not compile or link, or writes no colour.
+    strict : raise `Unsupported` instead of substituting for what cannot be drawn.
 
     Returns
     -------
     Frame with linear RGBA in [0, 1] (A = coverage), layers ``depth`` (eye-space
     distance, 0 for the background) and ``object`` (index, −1 for the background),
     metadata ``renderer="opengl"``, ``gl_vendor``, ``gl_renderer``, ``gl_version``,
-    ``time_s``, ``unsupported`` (list of substitutions made).
+    ``programs`` (per object: what drew it), ``time_s``, ``unsupported`` (list of
+    substitutions made), and for a user program ``shader``, ``nonfinite_pixels``
+    and ``layers_not_given``.
     """
-    from scenes import geometry
+    from scenes import budget, geometry
 
     t0 = time.perf_counter()
-    if shading is not None and shading not in (*SUPPORTED_SHADINGS, "phong"):
-        raise ValueError(f"opengl: shading={shading!r}; allowed: flat, smooth (phong is not fixed function)")
+    if shading is not None and shading not in SUPPORTED_SHADINGS:
+        raise ValueError(f"opengl: shading={shading!r}; allowed: {', '.join(SUPPORTED_SHADINGS)}")
     n = scene.render.supersampling if supersampling is None else int(supersampling)
     if n < 1:
         raise ValueError(f"opengl: supersampling={n}; allowed: an integer ≥ 1")
@@ -304,31 +322,57 @@ def render(scene: Scene, *, shading: str | None = None, supersampling: int | Non
     if cull not in ("none", *_CULL_FACE):
         raise ValueError(f"opengl: cull={cull!r}; allowed: none, back, front")
     shadows = scene.render.shadows if shadows is None else shadows
+    if shadows not in ("none", "map"):
+        raise ValueError(f"opengl: shadows={shadows!r}; allowed: none, map")
+    if shader is None and getattr(scene.render, "shader", None) is not None:
+        shader = (scene.render.shader.vertex, scene.render.shader.fragment)
 
     unsupported: list[str] = []
-    wanted = [shading or scene.shading_of(obj) for obj in scene.objects]
-    per_pixel = [f"objects[{i}]" for i, s in enumerate(wanted) if s == "phong"]
-    if per_pixel:
-        unsupported.append(f"{', '.join(per_pixel)}: per-pixel (phong) shading is not fixed function; drawn smooth")
-    shadings = ["smooth" if s == "phong" else s for s in wanted]
-    if scene.light_model.specular == "phong":
-        unsupported.append('light_model.specular = "phong" (r·v) is not fixed function; drawn with n·h (blinn)')
-    if shadows == "map":
-        unsupported.append("shadows: fixed function has no shadow maps; drawn without shadows")
+    shadings = [shading or scene.shading_of(obj) for obj in scene.objects]
+    if shader is not None and shadows == "map":
+        unsupported.append("shadows: a user program does its own lighting and is given no shadow maps; "
+                           "drawn without shadows")
+        shadows = "none"
     if unsupported:
         if strict:
             raise Unsupported("opengl: " + "; ".join(unsupported))
         warnings.warn("opengl: " + "; ".join(unsupported), RuntimeWarning, stacklevel=2)
 
     ctx = _context()
+    budget.check(scene, "opengl", supersampling=n, max_size=ctx.max_size)  # before any allocation
     geom = geometry.build(scene)
     width, height = scene.camera.width * n, scene.camera.height * n
+    ranges = _upload(geom)
+    use_maps = shadows == "map" and bool(scene.lights)
+    programs, drawn_by = _programs(scene, shadings, use_maps, shader)
+    maps = None
+    if use_maps:
+        casters = [m for m in geom.meshes if scene.objects[m.index].cast_shadows]
+        maps = glsl.shadow_maps(scene, geom, lambda mesh: _draw(*ranges[mesh.index]), casters)
     ctx.framebuffer(width, height)
     _set_common_state(scene, cull)
-    ranges = _upload(geom)
+    for prog in {id(p): p for p in programs if p is not None}.values():
+        if prog.user:
+            glsl.set_user_scene(prog, scene, [EyeLight.of(li, scene.camera.eye_from_world()) for li in scene.lights])
+        else:
+            glsl.set_builtin_uniforms(prog, scene, maps)
+    enabled = glsl.attributes_on(programs[0], 6 * 4) if shader is not None else []
+    if maps is not None:
+        glsl.bind_maps(maps)
 
-    _lit_pass(scene, geom, ranges, shadings)
+    nonfinite = None
+    if shader is not None:  # what the program writes, before clamping: NaN or ±inf anywhere?
+        GL.glClampColor(GL.GL_CLAMP_FRAGMENT_COLOR, GL.GL_FALSE)
+        _lit_pass(scene, geom, ranges, shadings, programs)
+        raw = _read(width, height, GL.GL_RGBA, 4)
+        nonfinite = int((~np.isfinite(raw[..., :3]).all(axis=2)).sum())
+        GL.glClampColor(GL.GL_CLAMP_FRAGMENT_COLOR, GL.GL_TRUE)
+    _lit_pass(scene, geom, ranges, shadings, programs)
     rgba = _read(width, height, GL.GL_RGBA, 4)
+    for loc in enabled:
+        GL.glDisableVertexAttribArray(loc)
+    if maps is not None:
+        glsl.delete_maps(maps)
     # The layers name what the depth buffer holds after the lit pass: the nearest
     # opaque surface; where there is none, the nearest transparent one.
     opaque, transparent = _opaque_and_transparent(geom, scene.light_model.two_side)
@@ -344,26 +388,62 @@ def render(scene: Scene, *, shading: str | None = None, supersampling: int | Non
     covered = ids >= 0
     cam = scene.camera
     depth = np.where(covered, _eye_distance(depth01, cam.near, cam.far), 0.0)
+    metadata = {
+        "renderer": "opengl",
+        "gl_vendor": ctx.info["vendor"],
+        "gl_renderer": ctx.info["renderer"],
+        "gl_version": ctx.info["version"],
+        "shading": shadings,
+        "programs": drawn_by,
+        "supersampling": n,
+        "cull": cull,
+        "shadows": "map" if use_maps else "none",
+        "unsupported": unsupported,
+        "triangles": int(geom.triangle_count),
+        "resolution": [cam.width, cam.height],
+    }
+    if shader is not None:
+        metadata.update(shader=[str(shader[0]), str(shader[1])], nonfinite_pixels=nonfinite,
+                        layers_not_given=list(USER_LAYERS_NOT_GIVEN))
+        bad = ~np.isfinite(rgba[..., :3]).all(axis=2)
+        if nonfinite:
+            warnings.warn(f"opengl: the program {programs[0].name} writes NaN or infinity on {nonfinite} "
+                          f"of {width * height} pixels (drawn black there)", RuntimeWarning, stacklevel=2)
+        rgba[..., :3] = np.where(bad[..., None], 0.0, rgba[..., :3])
     rgba[..., 3] = covered
-    frame = Frame(
+    metadata["time_s"] = time.perf_counter() - t0
+    return Frame(
         rgba=_box(rgba, n),
         layers={
             "depth": _box(depth, n) / np.maximum(_box(covered.astype(np.float64), n), 1e-12),
             "object": _nearest_sample(ids, np.where(covered, depth, np.inf), n).astype(np.float32),
         },
-        metadata={
-            "renderer": "opengl",
-            "gl_vendor": ctx.info["vendor"],
-            "gl_renderer": ctx.info["renderer"],
-            "gl_version": ctx.info["version"],
-            "shading": shadings,
-            "supersampling": n,
-            "cull": cull,
-            "shadows": "none",
-            "unsupported": unsupported,
-            "triangles": int(geom.triangle_count),
-            "resolution": [cam.width, cam.height],
-            "time_s": time.perf_counter() - t0,
-        },
+        metadata=metadata,
     )
-    return frame
+
+
+# What a frame drawn by a user program lacks against phong's: its terms and normal
+# are the program's own business; said in the metadata, never made up.
+USER_LAYERS_NOT_GIVEN = ("emission", "ambient", "diffuse", "specular", "normal")
+
+
+def _programs(scene: Scene, shadings: list[str], shadows: bool, shader) -> tuple[list, list[str]]:
+    """Per object the program that draws it (None: fixed function) and its name."""
+    if shader is not None:
+        prog = glsl.user_program(*shader)
+        return [prog] * len(scene.objects), [f"user {prog.name}"] * len(scene.objects)
+    lm = scene.light_model
+    programs, names = [], []
+    for s in shadings:
+        vertex_lit = s != "phong" and (shadows or lm.specular == "phong")
+        if s != "phong" and not vertex_lit:
+            programs.append(None)
+            names.append(f"fixed function ({s})")
+            continue
+        cfg = glsl.Config(kind="perpixel" if s == "phong" else "vertexlit", lights=len(scene.lights),
+                          local_viewer=lm.local_viewer, two_side=lm.two_side,
+                          separate_specular=lm.separate_specular, specular_phong=lm.specular == "phong",
+                          shadows=shadows, interp="flat" if s == "flat" else "smooth")
+        programs.append(glsl.builtin(cfg))
+        names.append(f"built-in {cfg.kind}" + ("" if s == "phong" else f" ({s})") + (" + shadow maps" if shadows else ""))
+    return programs, names

@@ -16,6 +16,20 @@ What must agree (issue 3):
   channel, compared as the 8-bit values OpenGL would store, round(255·clamp(c));
 - the coverage masks overlap with IoU ≥ 0.99.
 
+The built-in GLSL programs (`phong.glsl`) give the modes fixed function lacks an
+oracle too, held to more:
+
+- per-pixel (``shading = "phong"``): every scene again per-pixel, ≥ 99.9 % of the
+  interior pixels within 2/255;
+- shadow maps: the scenes of ``tests/conformance/shadows/`` (orthographic,
+  perspective and cube maps, PCF 1–3, a camera-space light, a non-caster) and the
+  suite's shadow scenes, flat, smooth and per-pixel, ≥ 99 % of the interior pixels.
+  The few that differ (≤ 0.1 % here) sit where a receiver's depth is within
+  float rounding of the stored depth (acne-prone texels) or where GLSL's float32
+  projection lands in the neighbouring texel of NumPy's float64 one — at shadow
+  edges and in acne, never in open light;
+- Phong's r·v specular (the lecture's), which fixed function cannot draw at all.
+
 These tests run wherever the suite runs (here and in CI); they are never skipped.
 """
 
@@ -35,6 +49,12 @@ from scenes.frame import srgb_encode
 
 SCENE_DIR = Path(__file__).parent / "conformance"
 SCENE_NAMES = sorted(p.stem for p in SCENE_DIR.glob("*.toml"))
+SUITE_DIR = Path(__file__).parent.parent / "scenes" / "suite"
+SHADOW_SCENES = sorted(str(p) for p in (SCENE_DIR / "shadows").glob("*.toml")) + [
+    str(SUITE_DIR / f"{n}.toml") for n in ("teapot-shadow", "stress-shadow-acne", "stress-peter-panning",
+                                           "stress-shadow-jagged")]
+MIN_AGREEMENT_PER_PIXEL = 0.999  # the built-in per-pixel program
+MIN_AGREEMENT_SHADOWS = 0.99  # shadow-mapped scenes (edge texels may differ: see the module doc)
 
 MIN_AGREEMENT = 0.99  # fraction of the covered pixels away from silhouettes
 TOLERANCE_8BIT = 2  # per channel, in 1/255
@@ -193,6 +213,59 @@ def test_phong_matches_opengl(name, shading, tmp_path):
 
 
 @pytest.mark.parametrize("name", SCENE_NAMES)
+def test_per_pixel_matches_the_builtin_program(name, tmp_path):
+    """phong per-pixel = OpenGL's built-in per-pixel program (every feature above)."""
+    import phong
+
+    scene = load(name)
+    ours, gl = phong.render(scene, shading="phong"), opengl.render(scene, shading="phong", strict=True)
+    assert all(p.startswith("built-in perpixel") for p in gl.metadata["programs"])
+    result = agreement(ours, gl)
+    print(f"{name}-perpixel: {result}")
+    if result.agreement < MIN_AGREEMENT_PER_PIXEL:
+        _write_evidence(tmp_path, ours, gl)
+    assert result.iou >= MIN_IOU, f"coverage: {result}"
+    assert result.agreement >= MIN_AGREEMENT_PER_PIXEL, f"{result}; worst: {result.worst}; images in {tmp_path}"
+
+
+@pytest.mark.parametrize("path", SHADOW_SCENES, ids=[Path(p).stem for p in SHADOW_SCENES])
+@pytest.mark.parametrize("shading", [None, "flat", "phong"])
+def test_shadow_maps_match_opengl(path, shading, tmp_path):
+    """Shadow maps rendered and tested in OpenGL (depth textures, GLSL) = phong's."""
+    import phong
+
+    scene = scenes.load(path)
+    assert scene.render.shadows == "map"
+    ours, gl = phong.render(scene, shading=shading), opengl.render(scene, shading=shading, strict=True)
+    assert gl.metadata["shadows"] == "map" and all("shadow maps" in p for p in gl.metadata["programs"])
+    unshadowed = phong.render(scene, shading=shading, shadows="none")
+    shadowed = (to_8bit(unshadowed.rgb) - to_8bit(ours.rgb)).max(axis=2) > 8
+    assert shadowed.mean() > 0.02, "the scene must have shadows to test"
+    result = agreement(ours, gl)
+    print(f"{Path(path).stem}-{shading or 'own'}: {result}")
+    if result.agreement < MIN_AGREEMENT_SHADOWS:
+        _write_evidence(tmp_path, ours, gl)
+    assert result.iou >= MIN_IOU, f"coverage: {result}"
+    assert result.agreement >= MIN_AGREEMENT_SHADOWS, f"{result}; worst: {result.worst}; images in {tmp_path}"
+
+
+@pytest.mark.parametrize("name, shading", [("local_viewer", "phong"), ("local_viewer", "smooth"),
+                                           ("eight_lights", "phong"), ("two_sided", "flat")])
+def test_phong_specular_matches_opengl(name, shading):
+    """The lecture's r·v specular, which fixed function cannot draw, by the built-in programs."""
+    import phong
+
+    scene = load(name)
+    lecture = scene.replace(light_model=scenes.model.replace(scene.light_model, specular="phong"))
+    ours, gl = phong.render(lecture, shading=shading), opengl.render(lecture, shading=shading, strict=True)
+    assert all(p.startswith("built-in") for p in gl.metadata["programs"])
+    result = agreement(ours, gl)
+    assert result.agreement >= MIN_AGREEMENT_PER_PIXEL, f"{result}; worst: {result.worst}"
+    blinn = opengl.render(scene, shading=shading, strict=True)
+    assert np.abs(to_8bit(blinn.rgb) - to_8bit(gl.rgb)).max() > 2, "r·v must differ from n·h somewhere"
+
+
+@pytest.mark.parametrize("name", SCENE_NAMES)
 def test_layers_match_opengl(name):
     """What the depth buffer holds: the same surface (object layer) at the same
     eye-space depth, away from silhouettes; 0 and −1 where nothing is seen."""
@@ -304,19 +377,23 @@ def test_opengl_clamps_like_fixed_function():
     assert frame.rgb[covered][:, :2].max() == 1.0 and frame.rgb.max() <= 1.0
 
 
-def test_opengl_names_what_fixed_function_cannot_do():
+def test_opengl_names_what_draws_each_object():
+    """Fixed function where it can; the built-in programs for per-pixel shading,
+    shadow maps and r·v; what cannot be drawn is said (or raised with strict)."""
     scene = load("directional")
-    with pytest.warns(RuntimeWarning, match="per-pixel"):
-        frame = opengl.render(scene, shading="phong")
-    assert frame.metadata["shading"] == ["smooth", "smooth"]
-    assert any("per-pixel" in u for u in frame.metadata["unsupported"])
-    with pytest.raises(opengl.Unsupported, match="shadow maps"):
-        opengl.render(scene, shadows="map", strict=True)
-    lecture = scene.replace(light_model=scenes.model.replace(scene.light_model, specular="phong"))
-    with pytest.raises(opengl.Unsupported, match="r·v"):
-        opengl.render(lecture, strict=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        frame = opengl.render(scene, shading="phong", strict=True)
+        assert frame.metadata["programs"] == ["built-in perpixel"] * 2
+        assert frame.metadata["unsupported"] == []
+        assert opengl.render(scene).metadata["programs"] == ["fixed function (smooth)"] * 2
+        shadowed = opengl.render(scene, shading="flat", shadows="map", strict=True)
+        assert shadowed.metadata["programs"] == ["built-in vertexlit (flat) + shadow maps"] * 2
+        assert shadowed.metadata["shadows"] == "map"
     with pytest.raises(ValueError, match="allowed"):
         opengl.render(scene, cull="sideways")
+    with pytest.raises(ValueError, match="allowed"):
+        opengl.render(scene, shading="gouraud")
 
 
 def test_opengl_supersampling_is_a_box_over_the_grid():
