@@ -11,10 +11,8 @@ replaced; any other folder or file at DIR is refused (exit status 2), never dele
 from __future__ import annotations
 
 import math
-import os
 import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -27,67 +25,8 @@ def _load(name: str):
     return load(name)
 
 
-MARKER = ".lightgap-report"  # in every folder `compare` and `report` write; only such folders are replaced
-
-
-class OutputRefused(Exception):
-    """-o names something that is not ours to replace."""
-
-
-def _refusal(out: Path) -> str | None:
-    """Why `out` may not be replaced by a report folder, or None when it may: it does
-    not exist, or it is an empty folder, or a folder lightgap wrote (it has MARKER)."""
-    allowed = (f"allowed: a new path, an empty folder, or a folder lightgap wrote before "
-               f"(it holds {MARKER})")
-    if out.is_symlink():
-        return f"-o {out}: is a symbolic link, not replaced; {allowed}"
-    if not out.exists():
-        return None
-    if not out.is_dir():
-        return f"-o {out}: is a file, not replaced; {allowed}"
-    if (out / MARKER).is_file():
-        return None
-    try:
-        empty = next(out.iterdir(), None) is None
-    except OSError as e:
-        return f"-o {out}: cannot be read ({e.strerror}); {allowed}"
-    return None if empty else f"-o {out}: exists and is not a lightgap report, not replaced; {allowed}"
-
-
-def check_output(out: Path) -> None:
-    """Raise OutputRefused (a one-line message) unless `out` may take a report."""
-    if (why := _refusal(Path(out))) is not None:
-        raise OutputRefused(why)
-
-
-def replace_dir(tmp: Path, out: Path) -> None:
-    """Move the finished folder `tmp` to `out`, replacing a previous report (or an
-    empty folder) there, with no moment where `out` is half-written (the old one is
-    renamed aside first). Anything else at `out` is refused (OutputRefused), never
-    deleted."""
-    out = Path(out)
-    check_output(out)
-    (tmp / MARKER).write_text("written by lightgap; a folder holding this file is replaced by the next "
-                              "report written to it\n", encoding="utf-8")
-    old = None
-    if out.exists():
-        old = out.with_name(f".{out.name}.old-{os.getpid()}")
-        if old.exists():
-            shutil.rmtree(old)
-        os.replace(out, old)
-    os.replace(tmp, out)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-
-
-def temp_dir_for(out: Path) -> Path:
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp-"))
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(tmp, 0o777 & ~mask)  # mkdtemp's 0700 would outlive the swap
-    return tmp
+# The output-folder safety lives in reports.outdir; its names stay importable from here.
+from .outdir import MARKER, OutputRefused, check_output, replace_dir, temp_dir_for  # noqa: E402,F401
 
 
 class UsageError(Exception):
