@@ -19,7 +19,7 @@ import numpy as np
 from .errors import SceneError, did_you_mean
 from .model import (
     BSDFS, CULLS, LIGHT_SPACES, MAX_LIGHTS, SHADINGS, SHADOWS, SHAPES, SPECULAR_FORMS,
-    Camera, Light, LightModel, Material, Object, Reference, Render, Scene, Sweep,
+    Camera, Light, LightModel, Material, Object, Reference, Render, Scene, Shader, Sweep,
 )
 
 MAX_RESOLUTION = 16384  # per side; more is surely a typo
@@ -243,6 +243,27 @@ def max_depth(ctx, key, v):
     return d
 
 
+def shader(ctx, key, v):
+    """`{ vertex = "x.vert", fragment = "x.frag" }`, files relative to the scene's folder."""
+    allowed = '{ vertex = "FILE.vert", fragment = "FILE.frag" }, paths relative to the scene file'
+    if not isinstance(v, dict):
+        raise ctx.error(key, f"expected a table, got {_type_name(v)} {v!r}", allowed)
+    for k in v:
+        if k not in ("vertex", "fragment"):
+            raise ctx.error(f"{key}.{k}", f"unknown key{did_you_mean(k, ('vertex', 'fragment'))}", "vertex, fragment")
+    base = ctx.file.parent if ctx.file is not None else Path.cwd()
+    paths = {}
+    for stage in ("vertex", "fragment"):
+        if stage not in v:
+            raise ctx.error(f"{key}.{stage}", "is required", allowed)
+        path = base / text(ctx, f"{key}.{stage}", v[stage])
+        if not path.is_file():
+            raise ctx.error(f"{key}.{stage}", f'"{v[stage]}" is not a file (looked for {path})',
+                            "a GLSL file, relative to the scene file")
+        paths[stage] = path
+    return Shader(**paths)
+
+
 def normals(ctx, key, v):
     allowed = '"smooth", "faceted", or a crease angle in degrees in [0, 180]'
     if isinstance(v, str):
@@ -295,6 +316,7 @@ SCHEMAS: dict[str, dict[str, Checker]] = {
         "shadow_pcf": integer(1, 64),
         "supersampling": integer(1, MAX_SUPERSAMPLING),
         "cull": choice(CULLS),
+        "shader": shader,
     },
     "reference": {
         "spp": integer(1, MAX_SPP),

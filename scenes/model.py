@@ -225,6 +225,15 @@ def rotation(angle_deg: float, axis) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class Shader:
+    """A GLSL program for the opengl renderer (`[render] shader`): the vertex and
+    fragment shader files, resolved against the scene file's folder."""
+
+    vertex: Path
+    fragment: Path
+
+
+@dataclass(frozen=True)
 class Render:
     """The local model's settings; command-line options override them."""
 
@@ -236,6 +245,7 @@ class Render:
     shadow_pcf: int = 1  # filter width in texels; 1 = none
     supersampling: int = 1  # n × n samples per pixel
     cull: Literal["none", "back", "front"] = "none"
+    shader: Shader | None = None  # the opengl renderer draws with this program instead
 
 
 @dataclass(frozen=True)
