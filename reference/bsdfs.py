@@ -29,6 +29,22 @@ energy when d_m + s_m ≤ 1. Reflects on both sides (the back material on the ba
 side). Sampling: the diffuse lobe with probability ∝ mean(d_m), cosine-weighted;
 the specular with ∝ mean(s_m): Phong around the mirror direction,
 cos α = ξ^(1/(s+1)), pdf (s+1)/(2π)·cos^s α; Blinn draws h the same way around n.
+Where d_m + s_m > 1 `reference.translate` scales the pair down before it gets here
+(`energy_conserving`).
+
+Shading normals (low-polygon meshes with smooth normals). The side (front or back
+material) is the geometric one: the face's own normal n_g. The lobes use the
+shading normal n_s, or n_g where the viewer is behind n_s (a smooth silhouette; Mitsuba's
+projective integrators bend n_s towards the viewer there instead,
+`direct_projective.py`: its loss is not bounded the way this one is). Light is
+reflected only between directions on the viewer's side of the face (ω_i·n_g > 0,
+ω_o·n_g > 0: nothing leaks through the surface) and of the lobes' normal. So the
+albedo of a point is its albedo about that normal over a part of the hemisphere:
+shading normals never create energy. They lose at most the part of the cosine lobe
+about n_s below the face's plane, (1 − cos δ)/2 for an angle δ between n_s and n_g
+(the lobe projects to a uniform disc; the plane cuts it along an ellipse of axes
+1 and cos δ): 3.0% at δ = 20°, 6.7% at δ = 30°. Radiance is traced from the camera
+only, so Veach's adjoint correction (1997, §5.3) is not needed.
 
 Parameters (both plugins):
 
@@ -157,15 +173,27 @@ class PhysicalBSDF(_PhongFamily):
     __doc__ = __doc__
     plugin = "lightgap_physical"
 
-    def _side(self, si, wo):
-        """Mirror both directions to the viewer's side: a two-sided material."""
-        back = mi.Frame3f.cos_theta(si.wi) < 0.0
-        flip = mi.Vector3f(1.0, 1.0, dr.select(back, -1.0, 1.0))
-        wi = si.wi * flip
-        return back, wi, (None if wo is None else wo * flip), flip
+    def _side(self, si):
+        """The viewer's side and the normal the lobes use, in the shading frame.
+
+        The side is the geometric one (si.n, the face's own normal: counter-clockwise
+        is the front), so the back material is never chosen by an interpolated
+        normal. The lobes use the shading normal n_s turned to that side, except
+        where the viewer is behind it (a smooth low-poly silhouette): there the face
+        normal n_g. Returns (back, n_g, n), n_g and n unit vectors on the viewer's side.
+        A hand-made interaction without a geometric normal (si.n = 0) uses n_s."""
+        n_s = mi.Vector3f(0.0, 0.0, 1.0)
+        n_g = si.to_local(si.n)
+        n_g = dr.select(dr.squared_norm(si.n) > 0.0, dr.normalize(n_g), n_s)
+        back = dr.dot(si.wi, n_g) < 0.0
+        sign = dr.select(back, -1.0, 1.0)
+        n_g, n_s = n_g * sign, n_s * sign
+        n = dr.select(dr.dot(si.wi, n_s) > 0.0, n_s, n_g)
+        return back, n_g, n
 
     def _lobes(self, side: _Side, wi, wo):
-        """f·cosθ_o and the sampling pdf of one side's material, scalars folded in."""
+        """f·cosθ_o and the sampling pdf of one side's material, scalars folded in
+        (wi, wo in the frame of the lobes' normal)."""
         cos_o = mi.Frame3f.cos_theta(wo)
         n = side.shininess
         if self.form == "phong":
@@ -183,45 +211,51 @@ class PhysicalBSDF(_PhongFamily):
         return value, pdf
 
     def _eval_pdf(self, ctx, si, wo, active):
-        back, wi, wo, _ = self._side(si, wo)
-        active = active & (mi.Frame3f.cos_theta(wi) > 0.0) & (mi.Frame3f.cos_theta(wo) > 0.0)
-        value, pdf = self._lobes(self.front, wi, wo)
+        back, n_g, n = self._side(si)
+        frame = mi.Frame3f(n)
+        wi_n, wo_n = frame.to_local(si.wi), frame.to_local(wo)
+        # reflection only, both directions on the viewer's side of the face itself
+        # (no light through the surface) and of the lobes' normal
+        active = (active & (mi.Frame3f.cos_theta(wi_n) > 0.0) & (mi.Frame3f.cos_theta(wo_n) > 0.0)
+                  & (dr.dot(wo, n_g) > 0.0))
+        value, pdf = self._lobes(self.front, wi_n, wo_n)
         if not _same(self.front, self.back):
-            value_b, pdf_b = self._lobes(self.back, wi, wo)
+            value_b, pdf_b = self._lobes(self.back, wi_n, wo_n)
             value, pdf = dr.select(back, value_b, value), dr.select(back, pdf_b, pdf)
         return dr.select(active, value, 0.0), dr.select(active, pdf, 0.0)
 
     def sample(self, ctx, si, sample1, sample2, active=True):
-        back, wi, _, flip = self._side(si, None)
-        active = active & (mi.Frame3f.cos_theta(wi) > 0.0)
+        back, n_g, n = self._side(si)
+        frame = mi.Frame3f(n)
+        wi_n = frame.to_local(si.wi)
+        active = active & (mi.Frame3f.cos_theta(wi_n) > 0.0)
         p_diffuse = self.front.p_diffuse if _same(self.front, self.back) else \
             dr.select(back, self.back.p_diffuse, self.front.p_diffuse)
-        n = self.front.shininess if _same(self.front, self.back) else \
+        shininess = self.front.shininess if _same(self.front, self.back) else \
             dr.select(back, self.back.shininess, self.front.shininess)
         pick_diffuse = sample1 < p_diffuse
 
         # diffuse: cosine-weighted hemisphere
         wo_d = mi.warp.square_to_cosine_hemisphere(sample2)
         # specular: cos α = ξ^(1/(s+1)) around the lobe axis (r for Phong, n for Blinn's h)
-        cos_a = dr.power(sample2.x, 1.0 / (n + 1.0))
+        cos_a = dr.power(sample2.x, 1.0 / (shininess + 1.0))
         sin_a = dr.safe_sqrt(1.0 - cos_a * cos_a)
         sp, cp = dr.sincos(2.0 * math.pi * sample2.y)
         local = mi.Vector3f(sin_a * cp, sin_a * sp, cos_a)
         if self.form == "phong":
-            wo_s = mi.Frame3f(mi.reflect(wi)).to_world(local)
+            wo_s = mi.Frame3f(mi.reflect(wi_n)).to_world(local)
         else:
-            wo_s = mi.reflect(wi, local)
-        wo = dr.select(pick_diffuse, wo_d, wo_s)
+            wo_s = mi.reflect(wi_n, local)
+        wo = frame.to_world(dr.select(pick_diffuse, wo_d, wo_s))
 
         bs = dr.zeros(mi.BSDFSample3f)
-        value, pdf = self._eval_pdf(ctx, si, wo * flip, active)
-        bs.wo = wo * flip
-        bs.pdf = pdf
+        value, pdf = self._eval_pdf(ctx, si, wo, active)
+        bs.wo = wo
         bs.eta = 1.0
         bs.sampled_type = dr.select(pick_diffuse, mi.UInt32(int(mi.BSDFFlags.DiffuseReflection)),
                                     mi.UInt32(int(mi.BSDFFlags.GlossyReflection)))
         bs.sampled_component = dr.select(pick_diffuse, mi.UInt32(0), mi.UInt32(1))
-        active &= (pdf > 0.0) & (mi.Frame3f.cos_theta(wo) > 0.0)
+        active &= pdf > 0.0
         weight = dr.select(active, value / dr.select(pdf > 0.0, pdf, 1.0), 0.0)
         bs.pdf = dr.select(active, pdf, 0.0)
         return bs, weight

@@ -19,6 +19,18 @@ pass is sized by ε ∝ 1/√N for what is still missing (80% of it while far of
 most 8× the samples so far). With `time_budget` no pass starts that the last pass's speed says would
 overrun it.
 
+Convergence. metadata["converged"] is False, and metadata["convergence_notes"]
+says why in plain sentences, when a pixel is not finite, when there is no error
+estimate (one sample a pixel), when the target error was not reached, or when
+fireflies hold more than 1% of the image's light (`fireflies`: pixels made by at
+most 4 of their samples — the effective count (Σx)²/Σx² from the second moments —
+and 4× brighter than their second-brightest neighbour; tested from 16 samples a
+pixel). metadata["energy_scaled"] lists the materials the physical BSDF scales to
+conserve energy: {material, reflects, scale} (`translate.energy_conserving`).
+
+Loading. The loaded Mitsuba scene is kept while the scene's content does not
+change (`loaded`; one at a time): repeated renders pay translation and loading once.
+
 Integrator. ``lightgap_path`` is Mitsuba's path tracer (next-event estimation, MIS
 with the power heuristic, Russian roulette from depth 5) that also returns the
 direct part as an AOV: light seen along the primary ray, and light scattered once
@@ -36,6 +48,7 @@ import time
 import numpy as np
 
 import scenes.runtime
+from scenes import budget
 from scenes.frame import Frame
 from scenes.model import Scene
 
@@ -223,6 +236,75 @@ def relative_error(mean: np.ndarray, var: np.ndarray, mask: np.ndarray | None = 
     return math.sqrt(max(float(np.mean(v)), 0.0)) / level
 
 
+FIREFLY_MIN_SPP = 16  # fewer samples a pixel cannot tell a firefly from plain noise
+FIREFLY_SAMPLES = 4.0  # a pixel carried by at most this many samples (effective count)
+FIREFLY_CONTRAST = 4.0  # … and this many times brighter than its second-brightest neighbour
+FIREFLY_SHARE = 0.01  # fireflies holding more of the image's light than this: not converged
+
+
+def fireflies(mean: np.ndarray, var: np.ndarray, n: int, mask: np.ndarray) -> dict:
+    """Pixels whose value a few samples make: the module docstring's firefly test.
+
+    Per pixel and channel, E[L²] = (N − 1)·Var + L̂² gives the effective sample count
+    N_eff = N·L̂²/E[L²] = (Σ x)²/Σ x² (N when all samples agree, 1 when one carries
+    the pixel). A firefly has N_eff ≤ FIREFLY_SAMPLES and is FIREFLY_CONTRAST times
+    brighter than its second-brightest of 8 neighbours (one bright neighbour — another
+    firefly, a thin highlight — does not hide it; a coverage edge, darker than the
+    object beside it, is not one). Returns the count of such pixels, their excess
+    over that neighbour as a share of the image's light, and their share of its
+    variance."""
+    m2 = var * max(n - 1, 1) + mean * mean
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ess = np.where(m2 > 0.0, n * mean * mean / m2, float(n))
+    ys, xs, cs = np.nonzero((ess <= FIREFLY_SAMPLES) & (mean > 0.0) & mask[..., None])
+    out = {"pixels": 0, "light_share": 0.0, "variance_share": 0.0}
+    total = float(mean[mask].sum())
+    if len(ys) == 0 or not total > 0.0:
+        return out
+    padded = np.pad(mean, ((1, 1), (1, 1), (0, 0)), constant_values=-np.inf)
+    around = np.stack([padded[ys + 1 + dy, xs + 1 + dx, cs]
+                       for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx])
+    second = np.maximum(np.sort(around, axis=0)[-2], 0.0)
+    value = mean[ys, xs, cs]
+    fire = value > FIREFLY_CONTRAST * second + 1e-3 * total / mask.sum() / 3.0
+    if not fire.any():
+        return out
+    out["pixels"] = len({(y, x) for y, x in zip(ys[fire], xs[fire])})
+    out["light_share"] = float((value - second)[fire].sum() / total)
+    var_total = float(var[mask].sum())
+    out["variance_share"] = float(var[ys[fire], xs[fire], cs[fire]].sum() / var_total) if var_total > 0 else 0.0
+    return out
+
+
+def convergence(mean: np.ndarray, alpha: np.ndarray, var: np.ndarray, n: int, error: float | None,
+                target_error: float | None, stopped_by: str = "") -> tuple[bool, list[str]]:
+    """(converged, why not): metadata["converged"] and ["convergence_notes"].
+
+    Not converged: a pixel is not finite; no error estimate (one sample a pixel);
+    the target error was not reached; or fireflies (`fireflies`) hold more than
+    FIREFLY_SHARE of the image's light. Each reason is one plain sentence."""
+    notes: list[str] = []
+    bad = int((~np.isfinite(mean).all(axis=-1) | ~np.isfinite(var).all(axis=-1)).sum())
+    if bad:
+        notes.append(f"{bad} pixels are not finite (NaN or infinite)")
+    if error is None:
+        notes.append("one sample a pixel has no error estimate: nothing says this image is converged")
+    elif not math.isfinite(error):
+        notes.append("the relative error is infinite: the image has no light, or no finite estimate")
+    elif target_error is not None and error > target_error:
+        why = {"spp": "the sample budget", "time_budget": "the time budget"}.get(stopped_by, "the budget")
+        notes.append(f"did not converge: relative error {error:.4g} is above the target {target_error:g} "
+                     f"({why} ran out at {n} samples a pixel)")
+    mask = alpha > 0
+    if n >= FIREFLY_MIN_SPP and not bad and mask.any():
+        f = fireflies(mean, var, n, mask)
+        if f["light_share"] > FIREFLY_SHARE:
+            notes.append(f"fireflies: {f['pixels']} pixels made by at most {FIREFLY_SAMPLES:g} of their {n} "
+                         f"samples hold {f['light_share']:.1%} of the image's light and "
+                         f"{f['variance_share']:.0%} of its variance")
+    return not notes, notes
+
+
 class _Accumulator:
     """The film's channels (R G B A, direct R G B, L² R G B), sample-weighted over
     passes. One pass is kept as it is; the background is composited at the end
@@ -288,6 +370,32 @@ def pass_seed(seed: int, k: int) -> int:
     return (int(seed) * 1024 + int(k)) % 2 ** 32
 
 
+# -- the loaded scene, kept -------------------------------------------------------
+
+_LOADED: list = []  # [(Translation.digest(sampler=False), mi.Scene)]: at most LOADED_KEPT
+LOADED_KEPT = 1  # every live scene's Python BSDFs are traced into each kernel: keep few
+
+
+def loaded(tr) -> "mi.Scene":
+    """The Mitsuba scene of translation `tr`, loaded once for as long as the scene's
+    content does not change: repeated renders (halves, the ladder, sweeps, adaptive
+    passes; any spp or seed, which `mi.render` sets per call) share it. A scene of
+    other content replaces it; the old one is dropped before the new one loads."""
+    key = tr.digest(sampler=False)
+    for k, mi_scene in _LOADED:
+        if k == key:
+            return mi_scene
+    del _LOADED[max(LOADED_KEPT - 1, 0):]
+    mi_scene = mi.load_dict(tr.scene_dict)
+    _LOADED.insert(0, (key, mi_scene))
+    return mi_scene
+
+
+def forget() -> None:
+    """Drop the kept Mitsuba scene (its kernels and memory go with it)."""
+    _LOADED.clear()
+
+
 def load(scene: Scene, *, spp: int, max_depth: int | None = None, bsdf: str | None = None,
          seed: int | None = None):
     """The Mitsuba scene a fixed-budget render of `spp` loads, and `_facts` of its
@@ -296,7 +404,7 @@ def load(scene: Scene, *, spp: int, max_depth: int | None = None, bsdf: str | No
 
     seed = scene.reference.seed if seed is None else int(seed)
     tr = translate(scene, bsdf=bsdf, max_depth=max_depth, spp=sampler_count(spp), seed=seed)
-    return mi.load_dict(tr.scene_dict), _facts(tr)
+    return loaded(tr), _facts(tr)
 
 
 def render_chunk(mi_scene, seed: int, k: int, n: int) -> np.ndarray:
@@ -309,7 +417,8 @@ def _facts(tr) -> dict:
     """What a frame's metadata takes from a translation (plain values: they travel
     between processes)."""
     return {"integrator": tr.integrator["type"], "max_depth": int(tr.max_depth), "bsdf": tr.bsdf,
-            "direct_reason": tr.direct_reason, "notes": list(tr.notes)}
+            "direct_reason": tr.direct_reason, "notes": list(tr.notes),
+            "energy_scaled": [dict(e) for e in tr.energy_scaled]}
 
 
 def _frame(scene: Scene, acc: _Accumulator, tr: dict, *, spp, seed, target_error, time_budget, stop,
@@ -320,6 +429,7 @@ def _frame(scene: Scene, acc: _Accumulator, tr: dict, *, spp, seed, target_error
     # with one sample a pixel there is no sample variance: the error is unknown
     error = relative_error(mean, var, alpha > 0) if acc.n >= 2 else None
     mode = "direct" if tr["max_depth"] in (1, 2) else "full"
+    converged, why = convergence(mean, alpha, var, acc.n, error, target_error, stop)
     return Frame(
         rgba=np.dstack([mean, alpha]),
         layers={"direct": direct, "indirect": indirect, "variance": var},
@@ -348,6 +458,9 @@ def _frame(scene: Scene, acc: _Accumulator, tr: dict, *, spp, seed, target_error
             "relative_error": None if error is None or not math.isfinite(error) else round(error, 6),
             "stopped_by": stop,
             "notes": list(tr["notes"]),
+            "energy_scaled": list(tr.get("energy_scaled", [])),
+            "converged": converged,
+            "convergence_notes": why,
         },
     )
 
@@ -371,9 +484,10 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
 
     spp, max_depth, bsdf, seed, target_error, time_budget = _settings(
         scene, spp, max_depth, bsdf, seed, target_error, time_budget)
+    pass_cap = budget.check_reference(scene, spp)  # before anything is allocated; spp a pass may take
     t0 = time.perf_counter()
     tr = translate(scene, bsdf=bsdf, max_depth=max_depth, spp=sampler_count(spp), seed=seed)
-    mi_scene = mi.load_dict(tr.scene_dict)
+    mi_scene = loaded(tr)
     t_load = time.perf_counter() - t0
 
     adaptive = target_error is not None or time_budget is not None
@@ -381,14 +495,16 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
     clock = {"per_sample_s": 0.0, "bar": None}
     t_start = time.perf_counter()
 
-    def run(n: int) -> None:
-        """One pass of n samples per pixel, added to the accumulator."""
-        tp = time.perf_counter()
-        img = mi.render(mi_scene, seed=pass_seed(seed, acc.k), spp=n)
-        acc.add(n, np.asarray(img))
-        clock["per_sample_s"] = (time.perf_counter() - tp) / n  # the first pass also compiles: an overestimate
-        if clock["bar"] is not None:
-            clock["bar"].update(n)
+    def run(n_all: int) -> None:
+        """n samples per pixel, added to the accumulator: one pass, or several where one
+        would exceed the budget's (Mitsuba's 2³² samples a pass, the memory left)."""
+        for n in budget.pass_sizes(n_all, pass_cap, valid_floor):
+            tp = time.perf_counter()
+            img = mi.render(mi_scene, seed=pass_seed(seed, acc.k), spp=n)
+            acc.add(n, np.asarray(img))
+            clock["per_sample_s"] = (time.perf_counter() - tp) / n  # the first pass also compiles: an overestimate
+            if clock["bar"] is not None:
+                clock["bar"].update(n)
 
     def maybe_progress(total: int) -> None:
         if progress and clock["bar"] is None and clock["per_sample_s"] * (total - acc.n) > PROGRESS_AFTER_S:

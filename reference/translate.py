@@ -4,7 +4,7 @@
 |-----------------------------|----------------------------------------------------------------|
 | camera                      | `perspective`, fov_axis = y, look_at(eye, target, up), near/far, hdrfilm W×H, box filter |
 | objects (scenes.geometry)   | one `mi.Mesh` per object: world positions, vertex normals, CCW faces |
-| material (d_m, s_m, s)      | `lightgap_gl` or `lightgap_physical` (reference.bsdfs)          |
+| material (d_m, s_m, s)      | `lightgap_gl` or `lightgap_physical` (reference.bsdfs); physical: d_m + s_m ≤ 1 per channel (`energy_conserving`) |
 | alpha < 1                   | `mask` of opacity alpha around it                              |
 | emission e_m                | `area` emitter of radiance e_m (one-sided: front faces)        |
 | directional light, d_l      | `directional`, irradiance π·d_l, direction −position.xyz       |
@@ -17,7 +17,9 @@
 
 `translate(scene, ...)` returns a `Translation`: the dictionary, the meshes (for the
 XML export), the notes on what has no counterpart, and whether direct light alone
-is exact for this scene (`direct_light_is_exact`).
+is exact for this scene (`direct_light_is_exact`), and the materials whose energy
+the physical BSDF scales (`energy_scaled`: the frame's metadata["energy_scaled"]).
+`Translation.digest()` is a hash of everything in it that determines the pixels.
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ class MeshData:
 
 @dataclass
 class Translation:
-    scene_dict: dict
+    _scene_dict: dict | None
     meshes: list[MeshData]
     bsdfs: dict[str, dict]  # key → BSDF dictionary (plugin form)
     materials: dict[str, tuple[Material, Material]]  # key → (front, back)
@@ -67,6 +69,57 @@ class Translation:
     direct_reason: str = ""
     max_depth: int = -1
     bsdf: str = "physical"
+    energy_scaled: list[dict] = field(default_factory=list)  # `energy_conserving`, per material scaled
+    background: tuple = (0.0, 0.0, 0.0)  # composited by reference.render
+    _digests: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def scene_dict(self) -> dict:
+        """The `mi.load_dict` dictionary (built on first use: it loads the BSDFs and meshes)."""
+        if self._scene_dict is None:
+            self._scene_dict = build_dict(self)
+        return self._scene_dict
+
+    def digest(self, *, sampler: bool = True) -> str:
+        if sampler not in self._digests:
+            self._digests[sampler] = self._digest(sampler)
+        return self._digests[sampler]
+
+    def _digest(self, sampler: bool) -> str:
+        """SHA-256 of what determines the pixels: sensor (film, camera; the sampler's
+        count and seed unless `sampler` is False), integrator, BSDFs, emitters, every
+        mesh's arrays, the background. Names of files and descriptions are not in a
+        translation, so they cannot change it."""
+        import hashlib
+
+        h = hashlib.sha256()
+        sensor = dict(self.sensor)
+        if not sampler:
+            sensor.pop("sampler", None)
+        for md in self.meshes:
+            for a in (md.positions, md.normals, md.faces):
+                h.update(str((a.dtype.str, a.shape)).encode())
+                h.update(np.ascontiguousarray(a).tobytes())
+        plain = {"sensor": sensor, "integrator": self.integrator, "bsdfs": self.bsdfs, "emitters": self.emitters,
+                 "meshes": [(md.id, md.bsdf_key, md.emission) for md in self.meshes],
+                 "background": self.background, "bsdf": self.bsdf}
+        h.update(repr(_canonical(plain)).encode())
+        return h.hexdigest()
+
+
+def _canonical(v):
+    """Plain, ordered values for hashing (Mitsuba's scalar types as tuples of floats)."""
+    if isinstance(v, dict):
+        return tuple(sorted((str(k), _canonical(x)) for k, x in v.items()))
+    if isinstance(v, (list, tuple)):
+        return tuple(_canonical(x) for x in v)
+    if isinstance(v, (bool, int, str)) or v is None:
+        return v
+    if isinstance(v, float):
+        return float(v)
+    if isinstance(v, mi.ScalarTransform4f):
+        return tuple(float(c) for c in np.asarray(v.matrix).ravel())
+    return tuple(float(c) for c in np.asarray(v).ravel())
 
 
 # -- camera -------------------------------------------------------------------
@@ -95,14 +148,32 @@ def _rgb(c) -> dict:
     return {"type": "rgb", "value": [float(x) for x in c]}
 
 
+def energy_conserving(m: Material) -> tuple[tuple, tuple, float]:
+    """(d_m, s_m, reflects) with d_m + s_m ≤ 1 per channel: the physical BSDF's
+    albedo is at most d_m + s_m (reference.bsdfs), so a channel where d_m + s_m > 1
+    reflects more than it receives, and it is scaled: d_m ← d_m/(d_m + s_m),
+    s_m ← s_m/(d_m + s_m) (the lobes' shares kept, the sum 1). Other channels are
+    kept. `reflects` = max over channels of d_m + s_m (1.7: 170% of what it receives)."""
+    total = [d + s for d, s in zip(m.diffuse, m.specular)]
+    k = [1.0 / t if t > 1.0 else 1.0 for t in total]
+    d = tuple(float(c * f) for c, f in zip(m.diffuse, k))
+    sp = tuple(float(c * f) for c, f in zip(m.specular, k))
+    return d, sp, float(max(total))
+
+
 def bsdf_dict(scene: Scene, front: Material, back: Material, mode: str) -> dict:
-    """A material pair as `lightgap_gl` / `lightgap_physical` (mask for alpha < 1)."""
+    """A material pair as `lightgap_gl` / `lightgap_physical` (mask for alpha < 1);
+    the physical BSDF gets `energy_conserving` colours."""
     lm = scene.light_model
-    d = {"type": _bsdfs.PLUGINS[mode][0], "diffuse": _rgb(front.diffuse),
-         "specular": _rgb(front.specular), "shininess": float(front.shininess),
+
+    def colours(m: Material):
+        return energy_conserving(m)[:2] if mode == "physical" else (m.diffuse, m.specular)
+    (fd, fs), (bd, bs) = colours(front), colours(back)
+    d = {"type": _bsdfs.PLUGINS[mode][0], "diffuse": _rgb(fd),
+         "specular": _rgb(fs), "shininess": float(front.shininess),
          "form": lm.specular}
     if lm.two_side and back is not front:
-        d.update(back_diffuse=_rgb(back.diffuse), back_specular=_rgb(back.specular),
+        d.update(back_diffuse=_rgb(bd), back_specular=_rgb(bs),
                  back_shininess=float(back.shininess))
     if mode == "gl":
         z_eye_world = np.asarray(scene.camera.eye_from_world()[2, :3])  # eye-space +z, in world
@@ -248,10 +319,30 @@ def direct_light_is_exact(scene: Scene, geom=None) -> tuple[bool, str]:
 
 # -- the whole scene ----------------------------------------------------------
 
+_RECENT: list = []  # (weakref to the scene, arguments, Translation), newest last
+RECENT_KEPT = 4
+
+
 def translate(scene: Scene, *, bsdf: str | None = None, max_depth: int | None = None,
               spp: int = 16, seed: int = 0) -> Translation:
     """The scene as Mitsuba objects. `max_depth` None takes the scene's; −1 (or any
-    depth > 2) becomes 2 when direct light is exact."""
+    depth > 2) becomes 2 when direct light is exact. The last few translations are
+    kept for the same scene object (scenes are frozen): repeated renders of one
+    scene translate it once."""
+    import weakref
+
+    args = (bsdf, max_depth, int(spp), int(seed))
+    for ref, a, t in _RECENT:
+        if ref() is scene and a == args:
+            return t
+    t = _translate(scene, bsdf=bsdf, max_depth=max_depth, spp=spp, seed=seed)
+    for _, _, old in _RECENT:  # a built dictionary holds Python BSDFs: Dr.Jit traces every live one
+        old._scene_dict = None
+    _RECENT[:] = [r for r in _RECENT if r[0]() is not None][-(RECENT_KEPT - 1):] + [(weakref.ref(scene), args, t)]
+    return t
+
+
+def _translate(scene: Scene, *, bsdf, max_depth, spp, seed) -> Translation:
     mode = bsdf or scene.reference.bsdf
     if mode not in _bsdfs.PLUGINS:
         raise ValueError(f"bsdf = {mode!r}: allowed: {', '.join(_bsdfs.PLUGINS)}")
@@ -290,11 +381,19 @@ def translate(scene: Scene, *, bsdf: str | None = None, max_depth: int | None = 
             faces=np.ascontiguousarray(m.faces, np.uint32),
             bsdf_key=key,
             emission=tuple(map(float, front.emission)) if front.emissive else None))
+    energy_scaled: list[dict] = []
+    seen: set[str] = set()
     for front, back in materials.values():
-        for m in {id(front): front, id(back): back}.values():
-            if max(d + sp for d, sp in zip(m.diffuse, m.specular)) > 1.0 and mode == "physical":
-                notes.append(f"material {m.name!r}: diffuse + specular > 1 reflects more light than it "
-                             "receives (the physical BSDF conserves energy only when d_m + s_m ≤ 1)")
+        for m in (front, back):
+            reflects = energy_conserving(m)[2]
+            if mode != "physical" or reflects <= 1.0 or m.name in seen:
+                continue
+            seen.add(m.name)
+            energy_scaled.append({"material": m.name, "reflects": round(reflects, 6),
+                                  "scale": round(1.0 / reflects, 6)})
+            notes.append(f"energy: material {m.name!r} reflects {reflects:.0%} of what it receives "
+                         f"(diffuse + specular = {reflects:.4g} > 1); the reference scales it to 100% "
+                         "(d_m and s_m divided by their sum in each channel above 1)")
     if mode == "gl" and depth not in (1, 2):
         notes.append("the gl BSDF is neither reciprocal nor energy conserving: it reproduces the local "
                      "model under direct light; its indirect light has no physical meaning")
@@ -306,11 +405,10 @@ def translate(scene: Scene, *, bsdf: str | None = None, max_depth: int | None = 
     emitters = emitter_dicts(scene, notes)
     integrator = {"type": INTEGRATOR, "max_depth": int(depth), "masks": bool(has_mask)}
     sensor = sensor_dict(scene, spp=spp, seed=seed)
-    t = Translation(scene_dict={}, meshes=meshes, bsdfs=bsdfs, materials=materials, emitters=emitters,
-                    sensor=sensor, integrator=integrator, notes=notes, direct_exact=exact,
-                    direct_reason=reason, max_depth=depth, bsdf=mode)
-    t.scene_dict = build_dict(t)
-    return t
+    return Translation(_scene_dict=None, meshes=meshes, bsdfs=bsdfs, materials=materials, emitters=emitters,
+                       sensor=sensor, integrator=integrator, notes=notes, direct_exact=exact,
+                       direct_reason=reason, max_depth=depth, bsdf=mode, energy_scaled=energy_scaled,
+                       background=tuple(map(float, scene.camera.background)))
 
 
 def build_dict(t: Translation) -> dict:

@@ -239,3 +239,59 @@ def test_bad_parameters_say_what_is_allowed():
         bsdf(n=200.0)
     with pytest.raises(Exception, match="blinn, phong"):
         bsdf(form="cook-torrance")
+
+
+# -- shading normals: a low-poly smooth sphere in a white furnace ----------------
+
+@pytest.mark.parametrize("tessellation", [6, 10])
+def test_white_furnace_low_poly_smooth_sphere(tessellation):
+    """A closed, convex, low-poly sphere with smooth normals, albedo 1, in a uniform
+    environment of radiance 1: the exact answer is 1 everywhere. With shading normals
+    no pixel may exceed 1 beyond its noise (no energy created; before the fix, up to
+    1.41), and none may fall below 1 − (1 − cos δ)/2 beyond its noise, δ the largest
+    angle between a vertex normal and its face's normal (the bound of the part of
+    the cosine lobe below the face: reference.bsdfs; before, silhouettes fell to 0.82
+    on this mesh at tessellation 6), and no pixel is noisier than its samples' bound."""
+    import scenes
+    from scenes import geometry
+    from reference.translate import translate
+
+    s = scenes.parse(f"""
+[camera]
+eye = [0.0, 0.0, 4.0]
+target = [0.0, 0.0, 0.0]
+fov = 35.0
+resolution = [64, 64]
+[materials.white]
+diffuse = [1.0, 1.0, 1.0]
+[[objects]]
+shape = "sphere"
+material = "white"
+tessellation = {tessellation}
+rotate = [[20.0, 1.0, 0.0, 0.0]]
+""")
+    m = geometry.build(s).meshes[0]
+    p, f, n = m.positions, m.faces, m.normals
+    n_face = np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]])
+    n_face /= np.linalg.norm(n_face, axis=1, keepdims=True)
+    cos_delta = np.einsum("ij,ikj->ik", n_face, n[f]).min()
+    loss = (1.0 - cos_delta) / 2.0
+    assert loss > 0.01  # the mesh is coarse enough for shading normals to matter
+
+    d = dict(translate(s).scene_dict)
+    d["integrator"] = {"type": "lightgap_path", "max_depth": -1}
+    d["furnace"] = {"type": "constant", "radiance": {"type": "rgb", "value": [1.0, 1.0, 1.0]}}
+    spp = 256
+    img = np.asarray(mi.render(mi.load_dict(d), spp=spp, seed=3))
+    rgb, alpha, m2 = img[..., :3], img[..., 3], img[..., 7:10]
+    covered = alpha > 0.999
+    sigma = np.sqrt(np.maximum(m2 - rgb * rgb, 0.0) / (spp - 1))[covered]
+    L = rgb[covered]
+    assert covered.sum() > 1000
+    assert (L <= 1.0 + 4.0 * sigma + 1e-3).all(), L.max()
+    assert (L >= 1.0 - loss - 4.0 * sigma - 1e-3).all(), (L.min(), 1.0 - loss)
+    assert L.mean() <= 1.0 + 1e-3
+    # noise: one sample is a BSDF-sampled hit of the environment (weight 1, times its
+    # MIS weight ≤ 1) plus a light sample (4·cosθ·w_light ≤ ½), so it lies in [0, 1.5]
+    # and its standard deviation is at most 0.75 (Popoviciu); before, up to 7.7
+    assert (np.sqrt(np.maximum(m2 - rgb * rgb, 0.0))[covered] <= 0.75).all()

@@ -4,6 +4,7 @@ it picks, and the physics of its lights against closed forms."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -383,3 +384,132 @@ def test_one_sample_a_pixel_has_no_error_estimate():
     f = reference.render(scene(SPHERE), spp=1, target_error=0.001)
     assert f.metadata["stopped_by"] != "target_error" and f.metadata["relative_error"] is None
     assert f.finite()
+
+
+# -- a sound reference for any scene ------------------------------------------------
+
+GOLD = """
+[[lights]]
+position = [1.5, 3.0, 2.0, 1.0]
+attenuation = [0.0, 0.0, 1.0]
+diffuse = [8.0, 8.0, 8.0]
+[materials.gold]
+diffuse = [0.8, 0.6, 0.2]
+specular = [0.9, 0.8, 0.4]
+shininess = 20.0
+[[objects]]
+shape = "plane"
+material = "gold"
+scale = 3.0
+[[objects]]
+shape = "sphere"
+material = "gold"
+tessellation = 6
+translate = [-0.8, 0.6, 0.0]
+scale = 0.6
+[[objects]]
+shape = "torus"
+material = "gold"
+tessellation = 8
+translate = [0.8, 0.3, 0.3]
+scale = 0.6
+"""
+
+
+def gold_scene(body=GOLD):
+    return scene(body, res=(64, 48), eye=(0.0, 1.6, 4.5), target=(0.0, 0.5, 0.0))
+
+
+def test_energy_gaining_material_is_scaled_named_and_converges():
+    """Gold, diffuse 0.8 + specular 0.9, on low-poly smooth meshes that light each
+    other: before, the indirect layer exploded (relative error ~100, pixels ~10⁷);
+    now d_m + s_m is scaled to 1 per channel, the factor is named, and the image is
+    finite and converged. The rule is exactly the scaled material rendered."""
+    s = gold_scene()
+    f = reference.render(s, spp=64, seed=1)
+    assert f.metadata["integrator_mode"] == "full" and f.finite()
+    assert f.metadata["converged"] is True, f.metadata["convergence_notes"]
+    assert f.metadata["relative_error"] < 0.1 and f.rgb.max() < 5.0
+    (e,) = f.metadata["energy_scaled"]
+    assert e["material"] == "gold" and e["reflects"] == pytest.approx(1.7) and e["scale"] == pytest.approx(1 / 1.7)
+    assert any("170%" in n and "100%" in n for n in f.metadata["notes"])
+    # red 1.7 → /1.7, green 1.4 → /1.4, blue 0.6 kept
+    scaled = GOLD.replace("diffuse = [0.8, 0.6, 0.2]", f"diffuse = [{0.8 / 1.7!r}, {0.6 / 1.4!r}, 0.2]").replace(
+        "specular = [0.9, 0.8, 0.4]", f"specular = [{0.9 / 1.7!r}, {0.8 / 1.4!r}, 0.4]")
+    g = reference.render(gold_scene(scaled), spp=64, seed=1)
+    assert g.metadata["energy_scaled"] == []
+    np.testing.assert_allclose(g.rgb, f.rgb, rtol=1e-4, atol=1e-5)
+
+
+def test_energy_is_not_scaled_for_the_gl_bsdf_or_a_conserving_material():
+    assert reference.render(gold_scene(), spp=4, bsdf="gl", max_depth=2).metadata["energy_scaled"] == []
+    assert reference.render(scene(SPHERE), spp=4).metadata["energy_scaled"] == []
+
+
+def test_a_firefly_prone_render_is_flagged():
+    """The suite's firefly scene (a glossy floor relaying a spot light to a wall) at
+    64 spp is dominated by a few samples: not converged, and said. The gold scene,
+    as noisy on average, is not."""
+    f = reference.render(scenes.load(Path(scenes.__file__).parent / "suite" / "stress-fireflies.toml"),
+                         spp=64, seed=1)
+    assert f.metadata["converged"] is False
+    assert any(n.startswith("fireflies:") for n in f.metadata["convergence_notes"])
+
+
+def test_a_target_error_not_reached_is_flagged():
+    s = gold_scene()
+    f = reference.render(s, spp=16, target_error=0.001, seed=1)
+    assert f.metadata["stopped_by"] == "spp" and f.metadata["converged"] is False
+    assert any("did not converge" in n and "0.001" in n for n in f.metadata["convergence_notes"])
+    g = reference.render(s, spp=256, target_error=0.2, seed=1)
+    assert g.metadata["stopped_by"] == "target_error" and g.metadata["converged"] is True
+    one = reference.render(s, spp=1)
+    assert one.metadata["converged"] is False and one.metadata["convergence_notes"]
+
+
+def test_fireflies_test_on_planted_fireflies():
+    """Planted: a smooth image with 20 isolated pixels of one huge sample each
+    (N_eff ≈ 1) is flagged; the same image without them, and a coverage edge (a few samples, darker
+    than the object beside it), are not."""
+    from reference.render import fireflies
+
+    n, h, w = 64, 48, 48
+    mean = np.full((h, w, 3), 0.5, np.float32)
+    var = np.full((h, w, 3), 1e-4, np.float32)
+    mask = np.ones((h, w), bool)
+    assert fireflies(mean, var, n, mask)["pixels"] == 0
+    edge = mean.copy()
+    edge[:, 16:] = 0.0
+    edge[:, 16] = 0.5 * 2 / n  # two of n samples hit the object
+    edge_var = var.copy()
+    edge_var[:, 16] = (0.25 * 2 / n - (0.5 * 2 / n) ** 2) / (n - 1)
+    assert fireflies(edge, edge_var, n, mask)["light_share"] == 0.0
+    ys, xs = np.divmod(np.arange(20) * 7 + 3, 10)  # apart: no two of them neighbours
+    ys, xs = 3 * ys + 2, 3 * xs + 1
+    x = 200.0  # one sample of 200 among 63 of 0.5
+    m = (x + 63 * 0.5) / n
+    fire, fire_var = mean.copy(), var.copy()
+    fire[ys, xs] = m
+    fire_var[ys, xs] = ((x * x + 63 * 0.25) / n - m * m) / (n - 1)
+    got = fireflies(fire, fire_var, n, mask)
+    assert got["pixels"] == len(set(zip(ys, xs))) and got["light_share"] > 0.05 and got["variance_share"] > 0.9
+
+
+def test_the_loaded_scene_is_kept_while_the_scene_does_not_change():
+    """Repeated renders of one scene load it once (any spp or seed); the image is the
+    one a fresh load gives; another scene replaces it (only one is kept)."""
+    import importlib
+
+    render_module = importlib.import_module("reference.render")  # the module, not the function
+
+    s = scene(SPHERE)
+    a = reference.render(s, spp=8, seed=3)
+    kept = render_module._LOADED[0][1]
+    reference.render(s, spp=16, seed=4)
+    assert render_module._LOADED[0][1] is kept and len(render_module._LOADED) == 1
+    render_module.forget()
+    b = reference.render(s, spp=8, seed=3)
+    np.testing.assert_array_equal(a.rgba, b.rgba)
+    assert render_module._LOADED[0][1] is not kept
+    other = reference.render(scene(SPHERE.replace("0.7, 0.5, 0.3", "0.1, 0.5, 0.3")), spp=8, seed=3)
+    assert len(render_module._LOADED) == 1 and abs(other.rgb.mean() - a.rgb.mean()) > 1e-3
