@@ -7,23 +7,32 @@ lighting function (`phong.lighting.light`) at faces, vertices or fragments;
 
 from __future__ import annotations
 
+from scenes import budget
+
 from .shading import render as _render
 
 BACKENDS = ("phong", "opengl")
 
 
-def render(scene, *, shading=None, shadows=None, supersampling=None, cull=None, backend="phong"):
+def render(scene, *, shading=None, shadows=None, supersampling=None, cull=None, layers=None, backend="phong"):
     """Render `scene` with the local model (see `phong.shading.render`); backend
     "opengl" draws it through real fixed-function OpenGL instead.
 
     Keyword options override the scene's [render] table; `shading` applies to every
-    object, those with a shading of their own included."""
+    object, those with a shading of their own included. `layers` names the frame's
+    layers wanted (default: all; ``()``: the RGBA image alone — the local model then
+    computes and stores nothing else)."""
     if backend == "phong":
-        return _render(scene, shading=shading, shadows=shadows, supersampling=supersampling, cull=cull)
+        budget.check(scene, "phong", supersampling=supersampling, shadows=shadows)  # before any allocation
+        return _render(scene, shading=shading, shadows=shadows, supersampling=supersampling, cull=cull,
+                       layers=layers)
     if backend == "opengl":
         from . import opengl
 
-        return opengl.render(scene, shading=shading, shadows=shadows, supersampling=supersampling, cull=cull)
+        frame = opengl.render(scene, shading=shading, shadows=shadows, supersampling=supersampling, cull=cull)
+        if layers is not None:
+            frame.layers = {k: v for k, v in frame.layers.items() if k in layers}
+        return frame
     raise ValueError(f"backend={backend!r}: allowed: {', '.join(BACKENDS)}")
 
 

@@ -154,6 +154,45 @@ def camera_rays(camera, n: int = 1):
     return o_world, d_world, d_eye
 
 
+def covered_samples(p_eye: np.ndarray, faces: np.ndarray, clip_from_eye: np.ndarray, near: float, far: float,
+                    width: int, height: int, tile: int) -> np.ndarray:
+    """Indices (row-major, row 0 at the top, uint32) of the samples of a width × height
+    grid in the tiles of `tile` × `tile` samples that the screen bounding box of some
+    triangle touches: a superset of the samples whose primary ray can hit one.
+
+    Conservative: the bounding box of a triangle in front of the eye contains its
+    projection (widened by a sample for rounding); one that crosses the eye plane may
+    cover anything and marks every tile; one wholly nearer than `near` or farther than
+    `far` is left out, since no ray reaches it."""
+    p = np.asarray(p_eye, np.float64)[faces]  # (M, 3 corners, 3)
+    depth = -p[..., 2]
+    reach = (depth.max(axis=1) >= near * (1 - 1e-5)) & (depth.min(axis=1) <= far * (1 + 1e-5))
+    ahead = reach & (depth.min(axis=1) > 0)
+    tw, th = -(-width // tile), -(-height // tile)
+    if (reach & ~ahead).any():  # through the eye plane: anywhere
+        return np.arange(width * height, dtype=np.uint32)
+    p, w = p[ahead], depth[ahead]
+    clip = p @ np.asarray(clip_from_eye, np.float64)[:2, :3].T  # x, y of clip space (no translation)
+    # sample i's centre is at NDC 2(i + ½ + nudge)/W − 1 (see `sample_grid`); row j's at 1 − 2(j + ½ + nudge)/H
+    u = (clip[..., 0] / w + 1.0) * (width / 2.0) - 0.5 - EDGE_NUDGE[0]
+    v = (1.0 - clip[..., 1] / w) * (height / 2.0) - 0.5 - EDGE_NUDGE[1]
+    i0 = np.clip(np.floor(u.min(axis=1)) - 1, 0, width - 1).astype(np.int64)
+    i1 = np.clip(np.ceil(u.max(axis=1)) + 1, -1, width - 1).astype(np.int64)
+    j0 = np.clip(np.floor(v.min(axis=1)) - 1, 0, height - 1).astype(np.int64)
+    j1 = np.clip(np.ceil(v.max(axis=1)) + 1, -1, height - 1).astype(np.int64)
+    on = (i1 >= i0) & (j1 >= j0) & (u.max(axis=1) >= -1) & (v.max(axis=1) >= -1) \
+        & (u.min(axis=1) <= width) & (v.min(axis=1) <= height)
+    x0, x1, y0, y1 = i0[on] // tile, i1[on] // tile + 1, j0[on] // tile, j1[on] // tile + 1
+    # each tile rectangle as ±1 at its corners; the 2-D prefix sum counts the rectangles over a tile
+    stride = tw + 1
+    corners = np.concatenate([y0 * stride + x0, y0 * stride + x1, y1 * stride + x0, y1 * stride + x1])
+    weights = np.repeat(np.array([1, -1, -1, 1], np.int64), len(x0))
+    count = np.bincount(corners, weights, minlength=(th + 1) * stride).reshape(th + 1, stride)
+    tiles = count.cumsum(axis=0).cumsum(axis=1)[:th, :tw] > 0.5
+    mask = np.repeat(np.repeat(tiles, tile, axis=0), tile, axis=1)[:height, :width]
+    return np.flatnonzero(mask).astype(np.uint32)
+
+
 def front_facing(positions: np.ndarray, faces: np.ndarray, eye: np.ndarray) -> np.ndarray:
     """Counter-clockwise in window coordinates under a perspective camera at `eye`:
     the eye is on the positive side of the triangle's plane."""

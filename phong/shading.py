@@ -21,7 +21,15 @@ The stages run in Dr.Jit (`phong.lighting.jit_ops`): the primary rays, the
 attribute gathers, the interpolation, the lighting and the frame's layers are one
 kernel on the LLVM backend, and the frame comes back to NumPy once. Smooth shading
 adds one kernel before it, the vertex stage (every vertex, each side it can be seen
-from). Shadow-map lookups and transparency (depth peeling) stay in NumPy.
+from); flat shading a face stage (every triangle's provoking vertex) when there are
+fewer triangles than samples. Shadow-map lookups and transparency (depth peeling)
+stay in NumPy.
+
+Per frame only what the frame needs runs: rays are made inside the kernel from the
+sample index (nothing per pixel is kept between frames), only samples in screen tiles
+that some visible triangle's bounding box touches are traced and shaded (the tiles
+are found once per scene, like the BVH), and a layer nobody asked for
+(`render(layers=…)`) is neither computed nor stored.
 """
 
 from __future__ import annotations
@@ -41,6 +49,10 @@ from . import lighting, raster, shadowmap
 from .lighting import EyeLight, MaterialTable, jit_ops, light
 
 F32 = np.float32
+LAYERS = ("emission", "ambient", "diffuse", "specular", "depth", "normal", "object")  # all, by default
+TERMS = ("emission", "ambient", "diffuse", "specular")  # the lighting terms before clamping
+TILE = 8  # side, in samples, of the screen tiles that decide which samples are traced
+COMPACT_BELOW = 0.9  # trace a subset of the samples only when it is smaller than this share
 
 
 # -- what is fixed per scene ------------------------------------------------------------
@@ -63,30 +75,47 @@ class SceneState:
     transparent: np.ndarray  # (objects,) bool
     lights: list[EyeLight]
     shadow_maps: dict = field(default_factory=dict)
-    camera_rays: dict = field(default_factory=dict)  # n → (o_world, d_world, the same as Mitsuba arrays)
+    sample_sets: dict = field(default_factory=dict)  # (n, cull) → traced sample indices (NumPy, Dr.Jit) | None
     _jit: dict = field(default_factory=dict)
 
     def primary_rays(self, n: int):
-        """The camera's rays for n × n supersampling, as numpy and as Mitsuba arrays."""
-        if n not in self.camera_rays:
-            mi = mitsuba()
-            o_w, d_w, _ = raster.camera_rays(self.scene.camera, n)
-            self.camera_rays[n] = (o_w, d_w, mi.Point3f(np.ascontiguousarray(o_w.T)),
-                                   mi.Vector3f(np.ascontiguousarray(d_w.T)))
-        return self.camera_rays[n]
+        """The camera's rays for n × n supersampling as NumPy arrays (o_world, d_world),
+        for the transparent layers (made when asked, not kept)."""
+        o_w, d_w, _ = raster.camera_rays(self.scene.camera, n)
+        return o_w, d_w
 
-    def rays(self, key: str, cull: str | None = None) -> raster.RayScene | None:
-        """The cached Mitsuba scene of 'opaque' / 'transparent' (the triangles the
+    def face_ids(self, key: str, cull: str) -> np.ndarray:
+        """Global indices of the triangles of 'opaque' / 'transparent' (those the
         camera can see after culling) or 'casters' (shadow casters, unculled)."""
-        g, fo = self.geom, self.geom.face_object
-        cull = self.scene.render.cull if cull is None else cull
+        fo = self.geom.face_object
         if key == "casters":
             casts = np.array([o.cast_shadows for o in self.scene.objects])
-            return raster.ray_scene(g, np.flatnonzero(casts[fo]), key)
+            return np.flatnonzero(casts[fo])
         kept = np.ones(len(fo), bool) if cull == "none" else (
             ~self.facing_back if cull == "back" else self.facing_back)
-        sel = kept & (self.transparent[fo] if key == "transparent" else ~self.transparent[fo])
-        return raster.ray_scene(g, np.flatnonzero(sel), (key, cull))
+        return np.flatnonzero(kept & (self.transparent[fo] if key == "transparent" else ~self.transparent[fo]))
+
+    def rays(self, key: str, cull: str | None = None) -> raster.RayScene | None:
+        """The cached Mitsuba scene of the triangles `face_ids(key, cull)`."""
+        cull = self.scene.render.cull if cull is None else cull
+        return raster.ray_scene(self.geom, self.face_ids(key, cull), key if key == "casters" else (key, cull))
+
+    def samples(self, n: int, cull: str):
+        """The samples worth tracing against the opaque triangles: (indices as NumPy
+        uint32, the same as a Dr.Jit UInt32, and per sample its place among them or
+        0xFFFFFFFF as a Dr.Jit UInt32), or None for all of them (most are). Made once."""
+        key = (n, cull)
+        if key not in self.sample_sets:
+            cam = self.scene.camera
+            idx = raster.covered_samples(self.p_eye, self.geom.faces[self.face_ids("opaque", cull)],
+                                         cam.clip_from_eye(), cam.near, cam.far, cam.width * n, cam.height * n, TILE)
+            if len(idx) >= COMPACT_BELOW * cam.width * cam.height * n * n:
+                self.sample_sets[key] = None
+            else:
+                slot = np.full(cam.width * cam.height * n * n, 0xFFFFFFFF, np.uint32)
+                slot[idx] = np.arange(len(idx), dtype=np.uint32)
+                self.sample_sets[key] = (idx, jit_ops().UInt32(idx), jit_ops().UInt32(slot))
+        return self.sample_sets[key]
 
     def shadow_map(self, i: int):
         if i not in self.shadow_maps:
@@ -174,20 +203,22 @@ class Fragments:
 
 @dataclass
 class Shaded:
-    """Per fragment: the colour (clamped), alpha and the unclamped terms (Dr.Jit)."""
+    """Per fragment: the colour (clamped), alpha and the unclamped terms (Dr.Jit; the
+    terms are None when no layer needs them)."""
 
     color: object
     alpha: object
-    emission: object
-    ambient: object
-    diffuse: object
-    specular: object
+    emission: object = None
+    ambient: object = None
+    diffuse: object = None
+    specular: object = None
 
     NAMES = ("color", "alpha", "emission", "ambient", "diffuse", "specular")
 
     def select(self, m, other: "Shaded") -> "Shaded":
         dr = jit_ops().dr
-        return Shaded(*(dr.select(m, getattr(other, k), getattr(self, k)) for k in self.NAMES))
+        return Shaded(*(None if getattr(self, k) is None else dr.select(m, getattr(other, k), getattr(self, k))
+                        for k in self.NAMES))
 
 
 def _object_rows(st: SceneState, face, active):
@@ -198,48 +229,70 @@ def _object_rows(st: SceneState, face, active):
             dr.gather(xp.Bool, j["facing_back"], face, active))
 
 
-def _finish(xp, values: list, gather, shadow: list | None) -> Shaded:
-    """Fragments from lighting done at vertices or faces (`values` there; `gather` maps
-    them to fragments): interpolate the clamped colours, or with shadows recombine
-    the per-light passes under the fragment's shadow test."""
+def _finish(xp, values: list, gather, shadow: list | None, terms: bool) -> Shaded:
+    """Fragments from lighting done at vertices or faces (`values` there, as
+    `_lit_values` lays them out; `gather` maps them to fragments): interpolate the
+    clamped colours, or with shadows recombine the per-light passes under the
+    fragment's shadow test."""
     g = [gather(x) for x in values]
+    color, alpha = g[0], g[1]
     if shadow is None:
-        color, e, a, d, s, alpha = g
-        return Shaded(xp.clamp01(color), alpha, e, a, d, s)
-    color, e, a, alpha = g[:4]
+        return Shaded(xp.clamp01(color), alpha, *(g[2:6] if terms else ()))
+    e, a = g[2:4] if terms else (None, None)
+    per = g[4:] if terms else g[2:]
+    step = 3 if terms else 1
     d = s = 0.0
     for i, sh in enumerate(shadow):
-        c_i, d_i, s_i = g[4 + 3 * i:7 + 3 * i]
-        color = color + sh * c_i
-        d = d + sh * d_i
-        s = s + sh * s_i
+        color = color + sh * per[step * i]
+        if terms:
+            d = d + sh * per[step * i + 1]
+            s = s + sh * per[step * i + 2]
+    if not terms:
+        return Shaded(xp.clamp01(color), alpha)
     if not shadow:
         d = s = xp.zeros3(xp.size(e))
     return Shaded(xp.clamp01(color), alpha, e, a, d, s)
 
 
-def _lit_values(xp, lit, shadows: bool) -> list:
-    """What the vertex (or face) stage hands to the fragments (see `_finish`)."""
+def _lit_values(xp, lit, shadows: bool, terms: bool) -> list:
+    """What the vertex (or face) stage hands to the fragments (see `_finish`): the
+    colour and alpha, then — when a layer needs them — the terms; with shadows the
+    unshadowed part and per light its clamped pass (and its two terms)."""
     if not shadows:
-        return [lit.primary + lit.secondary, lit.emission, lit.ambient, lit.diffuse, lit.specular, lit.alpha]
-    out = [xp.clamp01(lit.emission + lit.ambient), lit.emission, lit.ambient, lit.alpha]
+        return [lit.primary + lit.secondary, lit.alpha] + (
+            [lit.emission, lit.ambient, lit.diffuse, lit.specular] if terms else [])
+    out = [xp.clamp01(lit.emission + lit.ambient), lit.alpha] + ([lit.emission, lit.ambient] if terms else [])
     for d_i, s_i in lit.per_light:
-        out += [xp.clamp01(d_i + s_i), d_i, s_i]
+        out += [xp.clamp01(d_i + s_i), d_i, s_i] if terms else [xp.clamp01(d_i + s_i)]
     return out
 
 
-def stage_flat(st, fr: Fragments, shadow, model) -> Shaded:
-    """GL_FLAT: the triangle's colour is the light at its provoking (last) vertex.
-    Lit at each fragment from that vertex's attributes, which is the same value."""
+def _light_faces(st, face, active, model, shadows: bool, terms: bool) -> list:
+    """The light at the provoking (last) vertex of triangles `face`, as `_lit_values`."""
     xp, dr, j = jit_ops(), jit_ops().dr, st.jit()
-    v = dr.gather(xp.UInt32, j["faces"], 3 * fr.face + 2, fr.active)
-    _, front, back, facing = _object_rows(st, fr.face, fr.active)
-    lit = light(dr.gather(xp.Vector3f, j["p_eye"], v, fr.active), dr.gather(xp.Vector3f, j["n_eye"], v, fr.active),
-                st.table, front, back, facing, st.lights, model, per_light=shadow is not None, xp=xp)
-    return _finish(xp, _lit_values(xp, lit, shadow is not None), lambda x: x, shadow)
+    v = dr.gather(xp.UInt32, j["faces"], 3 * face + 2, active)
+    _, front, back, facing = _object_rows(st, face, active)
+    lit = light(dr.gather(xp.Vector3f, j["p_eye"], v, active), dr.gather(xp.Vector3f, j["n_eye"], v, active),
+                st.table, front, back, facing, st.lights, model, per_light=shadows, xp=xp)
+    return _lit_values(xp, lit, shadows, terms)
 
 
-def vertex_stage(st, model, shadows: bool) -> list:
+def stage_flat(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded:
+    """GL_FLAT: the triangle's colour is the light at its provoking (last) vertex.
+    With fewer triangles than fragments that is a face stage (every triangle lit once,
+    evaluated, then gathered); otherwise each fragment is lit from that vertex's
+    attributes, which gives the same value."""
+    xp, dr = jit_ops(), jit_ops().dr
+    shadows = shadow is not None
+    m = int(st.geom.triangle_count)
+    if m < dr.width(fr.face):
+        values = _light_faces(st, dr.arange(xp.UInt32, m), True, model, shadows, terms)
+        dr.eval(*values)
+        return _finish(xp, values, lambda x: dr.gather(type(x), x, fr.face, fr.active), shadow, terms)
+    return _finish(xp, _light_faces(st, fr.face, fr.active, model, shadows, terms), lambda x: x, shadow, terms)
+
+
+def vertex_stage(st, model, shadows: bool, terms: bool = True) -> list:
     """GL_SMOOTH's vertex stage: light every vertex on its front side and, with
     two-sided lighting, on its back side too (entries V … 2V−1); evaluated."""
     xp, dr, j = jit_ops(), jit_ops().dr, st.jit()
@@ -252,31 +305,33 @@ def vertex_stage(st, model, shadows: bool) -> list:
     lit = light(dr.gather(xp.Vector3f, j["p_eye"], v), dr.gather(xp.Vector3f, j["n_eye"], v), st.table,
                 dr.gather(xp.UInt32, j["front_row"], obj), dr.gather(xp.UInt32, j["back_row"], obj), back,
                 st.lights, model, per_light=shadows, xp=xp)
-    values = _lit_values(xp, lit, shadows)
+    values = _lit_values(xp, lit, shadows, terms)
     dr.eval(*values)
     return values
 
 
-def stage_smooth(st, fr: Fragments, shadow, model) -> Shaded:
+def stage_smooth(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded:
     """GL_SMOOTH (Gouraud): light every vertex (each side it is seen from), clamp
     there, interpolate the colours."""
     xp, dr = jit_ops(), jit_ops().dr
-    values = vertex_stage(st, model, shadow is not None)
+    values = vertex_stage(st, model, shadow is not None, terms)
     idx = fr.corners(st)
     if model.two_side:
         facing = _object_rows(st, fr.face, fr.active)[3]
         off = dr.select(facing, xp.UInt32(len(st.p_eye)), xp.UInt32(0))
         idx = tuple(i + off for i in idx)
-    return _finish(xp, values, lambda x: fr.interp(x, idx), shadow)
+    return _finish(xp, values, lambda x: fr.interp(x, idx), shadow, terms)
 
 
-def stage_phong(st, fr: Fragments, shadow, model) -> Shaded:
+def stage_phong(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded:
     """Per-pixel: interpolate eye-space position and normal, light every fragment."""
     xp, j = jit_ops(), st.jit()
     idx = fr.corners(st)
     _, front, back, facing = _object_rows(st, fr.face, fr.active)
     lit = light(fr.interp(j["p_eye"], idx), fr.interp(j["n_eye"], idx), st.table, front, back, facing,
                 st.lights, model, shadow=shadow, xp=xp)
+    if not terms:
+        return Shaded(lit.color, lit.alpha)
     return Shaded(lit.color, lit.alpha, lit.emission, lit.ambient, lit.diffuse, lit.specular)
 
 
@@ -294,8 +349,10 @@ def shadow_factors(st: SceneState, face: np.ndarray, bary: np.ndarray) -> list[n
     return out
 
 
-def shade(st: SceneState, fr: Fragments, mode_of_object: np.ndarray, shadow: list | None) -> Shaded:
-    """Colour every fragment, each object in its own shading mode (Dr.Jit, lazily)."""
+def shade(st: SceneState, fr: Fragments, mode_of_object: np.ndarray, shadow: list | None,
+          terms: bool = True) -> Shaded:
+    """Colour every fragment, each object in its own shading mode (Dr.Jit, lazily);
+    the unclamped terms only when `terms`."""
     xp, dr = jit_ops(), jit_ops().dr
     model = st.scene.light_model
     present = sorted(set(mode_of_object.tolist()))
@@ -304,7 +361,7 @@ def shade(st: SceneState, fr: Fragments, mode_of_object: np.ndarray, shadow: lis
         obj = _object_rows(st, fr.face, fr.active)[0]
         mode = dr.gather(xp.UInt32, xp.UInt32(mode_of_object.astype(np.uint32)), obj, fr.active)
     for code in present:
-        sh = STAGES[SHADINGS[code]](st, fr, shadow, model)
+        sh = STAGES[SHADINGS[code]](st, fr, shadow, model, terms)
         out = sh if out is None else out.select(mode == code, sh)
     return out
 
@@ -335,7 +392,7 @@ def _numpy_vectors(x) -> np.ndarray:
 
 
 def render(scene: Scene, *, shading: str | None = None, shadows: str | None = None,
-           supersampling: int | None = None, cull: str | None = None) -> Frame:
+           supersampling: int | None = None, cull: str | None = None, layers=None) -> Frame:
     """Render `scene` with the OpenGL fixed-function local model.
 
     Keyword options override the scene's [render] table; an explicit `shading`
@@ -344,6 +401,10 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
     and the layers emission, ambient, diffuse, specular (RGB terms before clamping),
     depth (eye-space −z, 0 where nothing), normal (eye space) and object (index,
     −1 = background).
+
+    `layers` names the layers to make (any of `LAYERS`; default: all of them);
+    ``layers=()`` gives the RGBA image alone, which is cheaper in time and in memory
+    (16 bytes a pixel instead of 84): a layer not asked for is not computed.
     """
     t_start = time.perf_counter()
     if shading is not None and shading not in SHADINGS:
@@ -355,6 +416,7 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
     if supersampling is not None and (isinstance(supersampling, bool) or not isinstance(supersampling, int)
                                       or supersampling < 1):
         raise ValueError(f"supersampling={supersampling!r}: allowed: an integer ≥ 1")
+    wanted = _wanted_layers(layers)
     r = scene.render
     r = replace(r, **{k: v for k, v in dict(shading=shading, shadows=shadows, supersampling=supersampling,
                                               cull=cull).items() if v is not None})
@@ -367,14 +429,17 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
     use_shadows = r.shadows == "map" and bool(st.lights)
 
     # -- visibility: opaque surfaces, nearest first ----------------------------------
-    o_w, d_w, o_mi, d_mi = st.primary_rays(n)
-    S = len(o_w)
+    S = cam.width * cam.height * n * n
     t_far = np.float32(cam.far - cam.near)
     opaque = st.rays("opaque", r.cull)
     transparent = st.rays("transparent", r.cull)
-    bg = np.asarray(cam.background, F32)
+    # Without transparency only the samples some opaque triangle may cover are traced.
+    subset = st.samples(n, r.cull) if opaque is not None and transparent is None else None
+    if subset is not None and not len(subset[0]):
+        opaque = None
     if opaque is not None:
-        face_j, b1_j, b2_j, hit_j, t = opaque.trace_jit(o_mi, d_mi, t_far)
+        o, d = _camera_rays(cam, n, None if subset is None else subset[1])
+        face_j, b1_j, b2_j, hit_j, t = opaque.trace_jit(o, d, t_far)
         fr = Fragments(face_j, b1_j, b2_j, hit_j)
         shadow = None
         if use_shadows:  # the shadow-map lookups run in NumPy, on the covered samples only
@@ -385,38 +450,26 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
             bary_h = np.stack([1.0 - b1 - b2, b1, b2], axis=1).astype(F32)
             shadow = []
             for f_i in shadow_factors(st, face_h, bary_h):
-                full = np.ones(S, F32)
+                full = np.ones(dr.width(fr.active), F32)
                 full[hit] = f_i
                 shadow.append(xp.Float(full))
-        frag = shade(st, fr, mode_of_object, shadow)
+        terms = transparent is not None or any(k in TERMS for k in wanted)
+        frag = shade(st, fr, mode_of_object, shadow, terms)
     if transparent is None:
         # -- the whole frame in Dr.Jit, one kernel, to NumPy once ------------------------------
         if opaque is None:
             return _assemble_numpy(st, r, S, np.full(S, -1, np.int32), np.zeros((S, 3), F32),
-                                   np.full(S, np.inf, F32), None, mode_of_object, use_shadows, t_start)
-        covered = fr.active
-        fin = lambda x: dr.select(dr.isfinite(x), x, 0.0)  # noqa: E731  (nothing non-finite leaves)
-        zero3 = dr.zeros(xp.Vector3f, 1)
-        color = dr.select(covered, fin(frag.color), xp.vec(bg))
-        out = {"rgba": xp.Vector4f(color.x, color.y, color.z, dr.select(covered, 1.0, 0.0))}
-        for k in ("emission", "ambient", "diffuse", "specular"):
-            out[k] = dr.select(covered, fin(getattr(frag, k)), zero3)
-        nrm = fr.interp(st.jit()["n_eye"], fr.corners(st))
-        out["normal"] = dr.select(covered, fin(nrm * xp.safe_rcp(dr.sqrt(dr.dot(nrm, nrm)))), zero3)
-        out["depth"] = dr.select(covered, fin(xp.scalar(cam.near) + t), 0.0)
-        out["object"] = dr.select(covered, xp.Float(_object_rows(st, fr.face, covered)[0]), -1.0)
-        flat = {k: (v if k in ("depth", "object") else dr.ravel(v, order="F")) for k, v in out.items()}
-        dr.eval(*flat.values())
-        a = {k: v.numpy() for k, v in flat.items()}
+                                   np.full(S, np.inf, F32), None, mode_of_object, use_shadows, wanted, t_start)
+        a = _frame_arrays(st, fr, frag, t, wanted, n, S, None if subset is None else subset[2])
         if n == 1:  # the samples are the pixels
             H, W = cam.height, cam.width
             layers = {k: a[k].reshape(H, W, -1) if k in ("emission", "ambient", "diffuse", "specular", "normal")
-                      else a[k].reshape(H, W) for k in a if k != "rgba"}
+                      else a[k].reshape(H, W) for k in wanted}
             return Frame(a["rgba"].reshape(H, W, 4), layers, _metadata(st, r, t_start))
-        vec = lambda k: a[k].reshape(S, 3)  # noqa: E731
-        rgba = a["rgba"].reshape(S, 4)
-        layers = {k: vec(k) for k in ("emission", "ambient", "diffuse", "specular")}
-        return _resolve(st, r, rgba[:, :3], rgba[:, 3], layers, a["depth"], vec("normal"), a["object"], t_start)
+        rgba = a.pop("rgba").reshape(S, 4)
+        samples = {k: (v.reshape(S, 3) if k in ("emission", "ambient", "diffuse", "specular", "normal") else v)
+                   for k, v in a.items()}
+        return _resolve(st, r, rgba[:, :3], rgba[:, 3], samples, wanted, t_start)
 
     # -- with transparency: the opaque image in NumPy, then the transparent layers --------------
     if opaque is not None:
@@ -428,7 +481,82 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
         t_np = np.where(hit, t.numpy(), np.inf).astype(F32)
     else:
         face, bary, t_np, frag = np.full(S, -1, np.int32), np.zeros((S, 3), F32), np.full(S, np.inf, F32), None
-    return _assemble_numpy(st, r, S, face, bary, t_np, frag, mode_of_object, use_shadows, t_start)
+    return _assemble_numpy(st, r, S, face, bary, t_np, frag, mode_of_object, use_shadows, wanted, t_start)
+
+
+def _wanted_layers(layers) -> tuple[str, ...]:
+    """`render(layers=…)` checked: the names, in `LAYERS` order."""
+    if layers is None:
+        return LAYERS
+    if isinstance(layers, str) or not all(isinstance(k, str) for k in layers):
+        raise ValueError(f"layers={layers!r}: allowed: a tuple of layer names out of {', '.join(LAYERS)}")
+    unknown = [k for k in layers if k not in LAYERS]
+    if unknown:
+        raise ValueError(f"layers: {', '.join(map(repr, unknown))} unknown; allowed: {', '.join(LAYERS)}")
+    return tuple(k for k in LAYERS if k in layers)
+
+
+def _camera_rays(cam, n: int, idx):
+    """The primary rays of samples `idx` (UInt32; None: all), made inside the kernel
+    as `raster.camera_rays` makes them: origin on the near plane, eye-space z = −1.
+    The camera's numbers are opaque, so one compiled kernel serves every camera."""
+    xp = jit_ops()
+    dr, F64, mi = xp.dr, xp.Float64, mitsuba()
+    W, H = cam.width * n, cam.height * n
+    i = dr.arange(xp.UInt32, W * H) if idx is None else idx
+    width = dr.opaque(xp.UInt32, W)
+    row = i // width
+    col = i - row * width
+    op64 = lambda v: dr.opaque(F64, float(v))  # noqa: E731
+    x = xp.Float((F64(col) + op64(0.5 + raster.EDGE_NUDGE[0])) * op64(2.0 / W) - 1.0)
+    y = xp.Float(1.0 - (F64(row) + op64(0.5 + raster.EDGE_NUDGE[1])) * op64(2.0 / H))
+    tan_half = np.tan(np.radians(cam.fov) / 2.0)
+    R = np.linalg.inv(cam.eye_from_world())[:3, :3].astype(F32)
+    dx, dy = x * xp.scalar(np.float32(tan_half * cam.aspect)), y * xp.scalar(np.float32(tan_half))
+    d = xp.vec(R[:, 0]) * dx + xp.vec(R[:, 1]) * dy - xp.vec(R[:, 2])
+    o = xp.vec(np.asarray(cam.eye, F32)) + xp.scalar(cam.near) * d
+    return mi.Point3f(o), mi.Vector3f(d)
+
+
+def _frame_arrays(st, fr: Fragments, frag: Shaded, t, wanted, n: int, S: int, slot) -> dict:
+    """The RGBA and the `wanted` layers of the S samples as flat NumPy arrays, from
+    one kernel. `fr` covers all samples in order (`slot` None) or a subset of them;
+    then `slot` (UInt32, per sample) is each one's place in it, 0xFFFFFFFF for those
+    left out, which are background."""
+    xp, dr = jit_ops(), jit_ops().dr
+    cam = st.scene.camera
+    covered = fr.active
+    fin = lambda x: dr.select(dr.isfinite(x), x, 0.0)  # noqa: E731  (nothing non-finite leaves)
+    bg = np.asarray(cam.background, F32)
+    color = fin(frag.color)
+    out = {"rgba": (xp.Vector4f(color.x, color.y, color.z, 1.0), [*bg, 0.0])}
+    for k in TERMS:
+        if k in wanted:
+            out[k] = (fin(getattr(frag, k)), [0.0] * 3)
+    if "normal" in wanted:
+        nrm = fr.interp(st.jit()["n_eye"], fr.corners(st))
+        out["normal"] = (fin(nrm * xp.safe_rcp(dr.sqrt(dr.dot(nrm, nrm)))), [0.0] * 3)
+    if "depth" in wanted or ("object" in wanted and n > 1):  # the nearest sample names a pixel's object
+        out["depth"] = (fin(xp.scalar(cam.near) + t), [0.0])
+    if "object" in wanted:
+        out["object"] = (xp.Float(_object_rows(st, fr.face, covered)[0]), [-1.0])
+    channels = {k: [v] if len(fill) == 1 else [v[c] for c in range(len(fill))] for k, (v, fill) in out.items()}
+    flat = {}
+    for k, (v, fill) in out.items():  # the traced samples: what they see, or the background
+        sel = [dr.select(covered, ch, f) for ch, f in zip(channels[k], fill)]
+        flat[k] = sel[0] if len(sel) == 1 else type(v)(*sel)
+    if slot is not None:  # a subset was traced (one kernel); then every sample takes its value (a second)
+        dr.eval(*flat.values())
+        traced = slot != 0xFFFFFFFF
+        for k, (v, fill) in out.items():
+            if len(fill) == 1:
+                flat[k] = dr.select(traced, dr.gather(xp.Float, flat[k], slot, traced), fill[0])
+            else:
+                g = dr.gather(type(flat[k]), flat[k], slot, traced)
+                flat[k] = type(flat[k])(*(dr.select(traced, g[c], f) for c, f in enumerate(fill)))
+    flat = {k: (v if len(out[k][1]) == 1 else dr.ravel(v, order="F")) for k, v in flat.items()}
+    dr.eval(*flat.values())
+    return {k: v.numpy() for k, v in flat.items()}
 
 
 def _shade_numpy(st, face: np.ndarray, bary: np.ndarray, mode_of_object, use_shadows) -> dict:
@@ -444,13 +572,13 @@ def _shade_numpy(st, face: np.ndarray, bary: np.ndarray, mode_of_object, use_sha
     return {k: (v.numpy() if k == "alpha" else v.numpy().reshape(-1, 3)) for k, v in flat.items()}
 
 
-def _assemble_numpy(st, r, S, face, bary, t_surface, frag, mode_of_object, use_shadows, t_start) -> Frame:
+def _assemble_numpy(st, r, S, face, bary, t_surface, frag, mode_of_object, use_shadows, wanted,
+                    t_start) -> Frame:
     """The frame with transparent objects: opaque image, then the transparent ones in
     scene order over it, depth writes off (NumPy)."""
     cam = st.scene.camera
     dr = jit_ops().dr
     t_far = np.float32(cam.far - cam.near)
-    o_w, d_w, _, _ = st.primary_rays(r.supersampling)
     bg = np.asarray(cam.background, F32)
     hit = face >= 0
     color = np.broadcast_to(bg, (S, 3)).copy()
@@ -467,7 +595,7 @@ def _assemble_numpy(st, r, S, face, bary, t_surface, frag, mode_of_object, use_s
     transparent = st.rays("transparent", r.cull)
     if transparent is not None:
         t_max = np.minimum(t_surface, t_far)
-        ray, tf, tb, tt = raster.all_hits(transparent, o_w, d_w, t_max)
+        ray, tf, tb, tt = raster.all_hits(transparent, *st.primary_rays(r.supersampling), t_max)
         if len(ray):
             order = np.lexsort((tf, ray))  # by ray, then by (object, triangle) = global face
             ray, tf, tb, tt = ray[order], tf[order], tb[order], tt[order]
@@ -499,11 +627,13 @@ def _assemble_numpy(st, r, S, face, bary, t_surface, frag, mode_of_object, use_s
     c = np.flatnonzero(covered)
     normal[c] = lighting.normalize(_interp(st.n_eye, st.geom.faces[face[c]], bary[c]))
     obj_index = np.where(covered, st.geom.face_object[np.maximum(face, 0)], -1).astype(F32)
-    return _resolve(st, r, color, covered.astype(F32), layers, depth, normal, obj_index, t_start)
+    layers.update(depth=depth, normal=normal, object=obj_index)
+    return _resolve(st, r, color, covered.astype(F32), layers, wanted, t_start)
 
 
-def _resolve(st, r, color, coverage, layers, depth, normal, obj_index, t_start) -> Frame:
-    """Resolve the n × n samples of each pixel (box filter) and make the frame."""
+def _resolve(st, r, color, coverage, layers: dict, wanted, t_start) -> Frame:
+    """Resolve the n × n samples of each pixel (box filter) and make the frame of the
+    `wanted` layers (`layers`: per sample; depth is there too when the object is wanted)."""
     cam = st.scene.camera
     n = r.supersampling
     W, H = cam.width, cam.height
@@ -512,8 +642,7 @@ def _resolve(st, r, color, coverage, layers, depth, normal, obj_index, t_start) 
         rgba = np.empty((H, W, 4), F32)
         rgba[..., :3] = rs(color)
         rgba[..., 3] = rs(coverage)
-        out_layers = {k: rs(v) for k, v in layers.items()}
-        out_layers.update(depth=rs(depth), normal=rs(normal), object=rs(obj_index))
+        out_layers = {k: rs(layers[k]) for k in wanted}
     else:
         covered = coverage > 0
         blocks = lambda x: x.reshape(H, n, W, n, -1).transpose(0, 2, 1, 3, 4).reshape(H, W, n * n, -1)  # noqa: E731
@@ -522,14 +651,17 @@ def _resolve(st, r, color, coverage, layers, depth, normal, obj_index, t_start) 
         ncov = cov.sum(axis=2)
         safe = np.maximum(ncov, 1.0)
         rgba = np.dstack([box(color), cov.mean(axis=2)[..., 0]])
-        out_layers = {k: box(v) for k, v in layers.items()}
-        out_layers["depth"] = ((blocks(depth) * cov).sum(axis=2) / safe)[..., 0]
-        nrm = (blocks(normal) * cov).sum(axis=2) / safe
-        out_layers["normal"] = lighting.normalize(nrm.reshape(-1, 3)).reshape(H, W, 3)
-        d_blocks = np.where(blocks(covered)[..., 0], blocks(depth)[..., 0], np.inf)
-        nearest = np.argmin(d_blocks, axis=2)
-        out_layers["object"] = np.take_along_axis(blocks(obj_index)[..., 0], nearest[..., None], 2)[..., 0]
-        out_layers["object"] = np.where(ncov[..., 0] > 0, out_layers["object"], -1.0)
+        out_layers = {k: box(layers[k]) for k in TERMS if k in wanted}
+        if "depth" in wanted:
+            out_layers["depth"] = ((blocks(layers["depth"]) * cov).sum(axis=2) / safe)[..., 0]
+        if "normal" in wanted:
+            nrm = (blocks(layers["normal"]) * cov).sum(axis=2) / safe
+            out_layers["normal"] = lighting.normalize(nrm.reshape(-1, 3)).reshape(H, W, 3)
+        if "object" in wanted:
+            d_blocks = np.where(blocks(covered)[..., 0], blocks(layers["depth"])[..., 0], np.inf)
+            nearest = np.argmin(d_blocks, axis=2)
+            out_layers["object"] = np.take_along_axis(blocks(layers["object"])[..., 0], nearest[..., None], 2)[..., 0]
+            out_layers["object"] = np.where(ncov[..., 0] > 0, out_layers["object"], -1.0)
 
     # Last line of defence (the lighting guards its inputs): nothing non-finite leaves.
     rgba = _finite(rgba)
