@@ -114,6 +114,7 @@ def cmd_render(args) -> int:
     if out.suffix.lower() != ".exr":
         raise UsageError(f"-o {args.output}: the output must be an .exr file (the .png preview is written beside it)")
     _refuse_foreign_options(args)
+    _shader_only_for_opengl(args, scene)
     t0 = time.perf_counter()
     if args.renderer == "phong":
         import phong
@@ -122,9 +123,8 @@ def cmd_render(args) -> int:
     elif args.renderer == "opengl":
         from phong import opengl
 
-        if args.shadows == "map":
-            raise UsageError("--shadows map: the opengl backend draws fixed-function OpenGL, which has no shadow maps")
-        frame = opengl.render(scene, shading=args.shading, supersampling=args.supersampling)
+        frame = opengl.render(scene, shading=args.shading, shadows=args.shadows, supersampling=args.supersampling,
+                              shader=args.shader)
     else:
         import reference
 
@@ -139,6 +139,20 @@ def cmd_render(args) -> int:
 
 LOCAL_OPTIONS = ("shading", "shadows", "supersampling")
 REFERENCE_OPTIONS = ("spp", "max_depth", "bsdf", "target_error", "time_budget", "seed")
+
+
+def _shader_only_for_opengl(args, scene) -> None:
+    """A GLSL program is drawn by --renderer opengl only: refused (--shader) or said
+    (the scene's [render] shader) elsewhere."""
+    import warnings
+
+    if args.renderer == "opengl":
+        return
+    if args.shader is not None:
+        raise UsageError(f"--shader is an option of --renderer opengl, not of --renderer {args.renderer}")
+    if scene.render.shader is not None:
+        warnings.warn(f"{scene.name}: [render] shader is drawn by --renderer opengl only; "
+                      f"--renderer {args.renderer} ignores it", RuntimeWarning, stacklevel=2)
 
 
 def _refuse_foreign_options(args) -> None:
@@ -211,6 +225,8 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--shading", choices=("flat", "smooth", "phong"))
     s.add_argument("--shadows", choices=("none", "map"))
     s.add_argument("--supersampling", type=_bounded_int(1, MAX_SUPERSAMPLING), metavar="N")
+    s.add_argument("--shader", nargs=2, metavar=("VERT", "FRAG"),
+                   help="--renderer opengl: draw with this GLSL program (docs/shaders.md)")
     s.add_argument("--spp", type=_bounded_int(1, MAX_SPP), metavar="N")
     s.add_argument("--max-depth", type=_depth, metavar="D")
     s.add_argument("--bsdf", choices=("gl", "physical"))
