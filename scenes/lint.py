@@ -61,9 +61,6 @@ def lint(scene: Scene) -> list[str]:
             if m.back is not None:
                 out.append(f"materials.{key}: back = {m.back!r} is unused: OpenGL uses a back material only with "
                            "light_model.two_side = true (both models light back faces with the front material)")
-    if scene.lights and all(l.local_only for l in scene.lights) and not any(
-            scene.material_of(o).emissive for o in scene.objects):
-        out.append("every light is local_only and nothing is emissive: the reference is black")
     return out
 
 
