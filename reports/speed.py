@@ -9,7 +9,9 @@ Pareto front, and the headline that says what the chart shows.
 
 Every configuration is warmed before it is timed, each variant scene on its own
 (it is a new scene object); a point is the median of the warm runs with their
-spread. A ladder point's error is the mean over its timed runs' seeds (band:
+spread. The local configurations are timed in turns (one run of each, round and
+round), so a burst of other work lands on all of them; the ladder's sample counts
+one after the other, since where it stops depends on each count's error. A ladder point's error is the mean over its timed runs' seeds (band:
 min–max); its FLIP is that of the first timed run's image. The best local
 configuration gets a FLIP too, so the headline judges "reaches" on the error and
 on FLIP: a noisy image of the right RMSE is not called a match.
@@ -120,8 +122,10 @@ def sweep(scene: Scene, plan, R, measure: Callable, *, flip: Callable | None = N
     points: list[Point] = []
     own = None if any(o.shading for o in scene.objects) else scene.render.shading
     best_rgb = None  # the best local configuration's image, for its FLIP
-    for label, variant, shading, params in local_configurations(scene, plan):
-        t, frames = timing.time_config(lambda k, s=variant, sh=shading: R.local(s, shading=sh).rgb)
+    configs = local_configurations(scene, plan)
+    timed = timing.time_configs([lambda k, s=variant, sh=shading: R.local(s, shading=sh).rgb
+                                 for _, variant, shading, _ in configs], keep="last")
+    for (label, variant, shading, params), (t, frames) in zip(configs, timed):
         p = Point.timed("local", label, t, measure(frames[-1]), params=params)
         if variant is scene and shading == own:
             p.cold_s = first_frame_s
@@ -132,7 +136,7 @@ def sweep(scene: Scene, plan, R, measure: Callable, *, flip: Callable | None = N
         best_rgb[0].flip = flip(best_rgb[1])
     spp = 1
     while spp <= plan.ladder_max:
-        t, frames = timing.time_config(lambda k, n=spp: R.reference(scene, spp=n, seed=1000 + 16 * n + k).rgb)
+        t, frames = timing.time_config(lambda k, n=spp: R.reference(scene, spp=n, seed=1000 + 32 * n + k).rgb)
         errs = [measure(rgb) for rgb in frames]
         p = Point.timed("reference", f"path tracer {spp} spp", t, float(np.mean(errs)), error_lo=float(min(errs)),
                         error_hi=float(max(errs)), params={"spp": spp})

@@ -13,6 +13,10 @@ per-scene state by object. The first frame of the scene as it asks (the cold
 time, set-up and compilation included) is measured by whoever renders it first
 and carried beside the warm median, labelled cold.
 
+Several configurations are timed in turns (`time_configs`: all warmed, then one
+run of each, round and round), so a burst of other work on the machine lands on
+all of them rather than on one; the garbage collector is off while timing.
+
 A point whose runs spread more than `SPREAD_FLAG` × (slowest / fastest) was timed
 on a busy machine: it is flagged, and the page says the load average of the time.
 `clock` is the module's clock; tests put a counting one here.
@@ -20,6 +24,7 @@ on a busy machine: it is flagged, and the page says the load average of the time
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import statistics
@@ -32,8 +37,8 @@ MAX_WARMUPS = 5  # … and more while each is much faster than the one before (s
 SETTLED = 1.5  # a warm-up call no more than this × faster than the previous one: warm
 WARM_RUNS = 3  # timed calls; the point is their median
 SPREAD_FLAG = 2.0  # slowest / fastest run above this: flagged
-MIN_TOTAL_S = 0.05  # more timed runs (up to MAX_RUNS) while they add up to less than this
-MAX_RUNS = 15
+MIN_TOTAL_S = 0.1  # more timed runs (up to MAX_RUNS) while they add up to less than this
+MAX_RUNS = 21
 
 clock: Callable[[], float] = time.perf_counter
 
@@ -68,37 +73,67 @@ class Timing:
         return self.ratio > SPREAD_FLAG
 
 
-def time_config(call: Callable[[int], object], *, runs: int = WARM_RUNS, warmups: int = WARMUPS,
-                cold: bool = False, min_total_s: float = MIN_TOTAL_S, max_runs: int = MAX_RUNS) -> tuple:
-    """Time one configuration: `call(k)` for k = 0, 1 … (k lets the caller vary what
-    does not make a new configuration, e.g. the path tracer's seed); the first
-    `warmups` calls are not timed, nor those after while each is more than `SETTLED` ×
-    faster than the one before (some state is built on the second call: up to
-    `MAX_WARMUPS` in all); then `runs` are timed, and more (up to `max_runs`) while
-    the timed runs add up to less than `min_total_s`, so a millisecond frame is not
-    judged on three samples of the scheduler's jitter. Returns (`Timing`, the outputs
-    of the timed calls). With `cold`, the first warm-up call's time is kept as the
-    configuration's cold time (say so only when it really is its first frame)."""
-    if runs < 3:
-        raise ValueError(f"runs={runs}: a point is the median of at least 3 warm runs")
-    if warmups < 2:
-        raise ValueError(f"warmups={warmups}: every configuration is warmed before it is timed, by at least "
-                         "2 calls (to see whether its times still fall)")
+def _warm(call: Callable[[int], object], warmups: int) -> list:
+    """The untimed calls: `warmups`, then more while each is more than `SETTLED` ×
+    faster than the one before (up to `MAX_WARMUPS`). Returns their times."""
     warm: list[float] = []
     while len(warm) < warmups or (len(warm) < MAX_WARMUPS and warm[-1] * SETTLED < warm[-2]):
         t0 = clock()
         call(len(warm))
         warm.append(clock() - t0)
-    cold_s = warm[0] if cold else None
-    times, outs = [], []
-    k = len(warm)
-    while len(times) < runs or (sum(times) < min_total_s and len(times) < max_runs):
-        t0 = clock()
-        out = call(k)
-        times.append(clock() - t0)
-        outs.append(out)
-        k += 1
-    return Timing(tuple(times), cold_s, len(warm)), outs
+    return warm
+
+
+def time_configs(calls: list, *, runs: int = WARM_RUNS, warmups: int = WARMUPS, cold: bool = False,
+                 min_total_s: float = MIN_TOTAL_S, max_runs: int = MAX_RUNS, keep: str = "all") -> list:
+    """Time several configurations: each `call(k)` for k = 0, 1 … (k lets the caller
+    vary what does not make a new configuration, e.g. the path tracer's seed).
+
+    Each is warmed first, on its own (`warmups` untimed calls, more while its times
+    still fall, some state being built on the second call); then the timed runs go
+    round the configurations in turn, so that a burst of other work on the machine
+    lands on all of them rather than on one: `runs` each, and more (up to
+    `max_runs`) for one whose runs add up to less than `min_total_s`, so a
+    millisecond frame is not judged on three samples of the scheduler's jitter.
+    Python's garbage collector is off during the timed calls (as `timeit` does).
+    Returns one (`Timing`, outputs of its timed calls — or only its last one, with
+    `keep="last"`, so many large frames are not held at once) per configuration. With
+    `cold`, each first warm-up call's time is its cold time (say so only when it
+    really is that configuration's first frame)."""
+    if runs < 3:
+        raise ValueError(f"runs={runs}: a point is the median of at least 3 warm runs")
+    if keep not in ("all", "last"):
+        raise ValueError(f"keep={keep!r}: allowed: all, last")
+    if warmups < 2:
+        raise ValueError(f"warmups={warmups}: every configuration is warmed before it is timed, by at least "
+                         "2 calls (to see whether its times still fall)")
+    warm = [_warm(call, warmups) for call in calls]
+    times: list[list] = [[] for _ in calls]
+    outs: list[list] = [[] for _ in calls]
+
+    def due(i):
+        return len(times[i]) < runs or (sum(times[i]) < min_total_s and len(times[i]) < max_runs)
+
+    gc.collect()
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        while any(due(i) for i in range(len(calls))):
+            for i, call in enumerate(calls):
+                if due(i):
+                    t0 = clock()
+                    out = call(len(warm[i]) + len(times[i]))
+                    times[i].append(clock() - t0)
+                    outs[i] = [*outs[i], out] if keep == "all" else [out]
+    finally:
+        if was:
+            gc.enable()
+    return [(Timing(tuple(t), w[0] if cold else None, len(w)), o) for t, w, o in zip(times, warm, outs)]
+
+
+def time_config(call: Callable[[int], object], **kw) -> tuple:
+    """One configuration by the protocol of `time_configs`: (`Timing`, outputs)."""
+    return time_configs([call], **kw)[0]
 
 
 def load_average() -> tuple | None:
@@ -124,6 +159,7 @@ def describe_protocol() -> str:
     return (f"every configuration is warmed by {WARMUPS}–{MAX_WARMUPS} untimed calls, until a call is no more than "
             f"{SETTLED:g}× faster than the one before (set-up, geometry, shadow maps and kernel "
             f"compilation paid there, each variant scene on its own), then timed {WARM_RUNS} times or more (up to "
-            f"{MAX_RUNS} while the runs add up to less than {MIN_TOTAL_S * 1e3:g} ms); a time is the median of "
+            f"{MAX_RUNS} while the runs add up to less than {MIN_TOTAL_S * 1e3:g} ms; the local configurations in "
+            "turns, one run of each round and round, with Python's garbage collector off); a time is the median of "
             f"those warm runs, its spread their min–max, flagged where the slowest is more than {SPREAD_FLAG:g}× "
             "the fastest")

@@ -117,7 +117,7 @@ def clock(monkeypatch):
 
 
 def test_a_configuration_is_warmed_until_its_times_stop_falling(clock):
-    costs = iter([1.0, 0.3, 0.02, 0.02, 0.03, 0.02, 0.02])  # set-up, a second-call build, then warm
+    costs = iter([1.0, 0.3, 0.04, 0.04, 0.05, 0.04, 0.04])  # set-up, a second-call build, then warm
     calls = []
 
     def call(k):
@@ -126,10 +126,10 @@ def test_a_configuration_is_warmed_until_its_times_stop_falling(clock):
         return k
 
     t, outs = timing.time_config(call, cold=True)
-    # 1.0 → 0.3 → 0.02 still falls; the fourth (0.02) is no faster: warm, and timed from the fifth
+    # 1.0 → 0.3 → 0.04 still falls; the fourth (0.04) is no faster: warm, and timed from the fifth
     assert t.warmups == 4 and t.cold_s == 1.0
-    assert t.runs_s == pytest.approx((0.03, 0.02, 0.02)) and outs == [4, 5, 6] and calls == list(range(7))
-    assert t.median_s == pytest.approx(0.02) and t.spread == pytest.approx((0.02, 0.03)) and not t.flagged
+    assert t.runs_s == pytest.approx((0.05, 0.04, 0.04)) and outs == [4, 5, 6] and calls == list(range(7))
+    assert t.median_s == pytest.approx(0.04) and t.spread == pytest.approx((0.04, 0.05)) and not t.flagged
 
 
 def test_fast_configurations_get_more_runs_and_a_wide_spread_is_flagged(clock):
@@ -145,6 +145,28 @@ def test_fast_configurations_get_more_runs_and_a_wide_spread_is_flagged(clock):
         timing.time_config(call, runs=2)
     with pytest.raises(ValueError, match="warmed before it is timed"):
         timing.time_config(call, warmups=0)
+
+
+def test_several_configurations_are_each_warmed_then_timed_in_turns(clock):
+    """All warmed first, each on its own; then the timed runs alternate, so a burst of
+    other work lands on every configuration; the garbage collector is off while timing."""
+    import gc
+
+    log = []
+
+    def make(name, first):
+        def call(k):
+            log.append((name, k, gc.isenabled()))
+            clock.now += first if k == 0 else 0.04
+            return name
+        return call
+
+    (ta, oa), (tb, ob) = timing.time_configs([make("a", 1.0), make("b", 0.02)], keep="last")
+    assert [(n, k) for n, k, _ in log] == [("a", 0), ("a", 1), ("a", 2), ("b", 0), ("b", 1),
+                                           ("a", 3), ("b", 2), ("a", 4), ("b", 3), ("a", 5), ("b", 4)]
+    assert all(on for _, k, on in log[:5]) and not any(on for _, _, on in log[5:]) and gc.isenabled()
+    assert ta.warmups == 3 and tb.warmups == 2 and oa == ["a"] and ob == ["b"]
+    assert ta.runs_s == pytest.approx((0.04,) * 3) and tb.runs_s == pytest.approx((0.04,) * 3)
 
 
 def test_the_load_average_is_said():
@@ -185,7 +207,7 @@ shadow_map_size = 256
 spp = 16
 """
 
-SETUP_S, WARM_S = 1.0, 0.02  # what the wrappers charge a configuration's first call, and every later one
+SETUP_S, WARM_S = 1.0, 0.04  # what the wrappers charge a configuration's first call, and every later one
 
 
 @pytest.fixture(scope="module")
