@@ -102,6 +102,17 @@ def info_lines(log: str, name: str) -> list[str]:
     return out
 
 
+def _link_lines(log: str) -> list[str]:
+    """A link log's messages, each once (Mesa repeats them, each after a "."),
+    without the "error: " that "link error" already says."""
+    out: list[str] = []
+    for raw in log.splitlines():
+        text = re.sub(r"^(error|ERROR):\s*", "", raw.strip().lstrip(".").strip())
+        if text and text not in out:
+            out.append(text)
+    return out
+
+
 def _text(log) -> str:
     return log.decode(errors="replace") if isinstance(log, bytes) else str(log or "")
 
@@ -179,9 +190,9 @@ def link(stages: list[tuple[object, str, str]], *, attributes: dict[str, int] | 
     log = _text(GL.glGetProgramInfoLog(prog))
     if GL.glGetProgramiv(prog, GL.GL_LINK_STATUS) != GL.GL_TRUE:
         GL.glDeleteProgram(prog)
-        lines = [ln.strip() for ln in log.splitlines() if ln.strip()] or ["(the driver gave no message)"]
-        raise ShaderError([f"{names}: link error: {ln}" for ln in lines])
-    notes += [f"{names}: link: {ln.strip()}" for ln in log.splitlines() if ln.strip()]
+        raise ShaderError([f"{names}: link error: {ln}" for ln in _link_lines(log)]
+                          or [f"{names}: link error: (the driver gave no message)"])
+    notes += [f"{names}: link: {ln}" for ln in _link_lines(log)]
     if notes:
         warnings.warn("GLSL: " + "; ".join(notes), RuntimeWarning, stacklevel=3)
     return Program(prog, names)

@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import functools
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +44,7 @@ import pytest
 
 import scenes
 from phong import opengl
+from phong.grade import agreement, coverage, silhouettes, to_8bit
 from scenes.frame import srgb_encode
 
 SCENE_DIR = Path(__file__).parent / "conformance"
@@ -56,8 +56,7 @@ SHADOW_SCENES = sorted(str(p) for p in (SCENE_DIR / "shadows").glob("*.toml")) +
 MIN_AGREEMENT_PER_PIXEL = 0.999  # the built-in per-pixel program
 MIN_AGREEMENT_SHADOWS = 0.99  # shadow-mapped scenes (edge texels may differ: see the module doc)
 
-MIN_AGREEMENT = 0.99  # fraction of the covered pixels away from silhouettes
-TOLERANCE_8BIT = 2  # per channel, in 1/255
+MIN_AGREEMENT = 0.99  # fraction of the covered pixels away from silhouettes (phong.grade)
 MIN_IOU = 0.99  # coverage masks
 
 # Each scene with its own [render].shading, and the smooth ones again flat (and
@@ -105,82 +104,6 @@ def both(name: str, shading: str | None) -> tuple[scenes.Frame, scenes.Frame]:
 
     scene = load(name)
     return phong.render(scene, shading=shading), opengl.render(scene, shading=shading, strict=True)
-
-
-# -- the comparison -----------------------------------------------------------------
-
-
-def to_8bit(rgb: np.ndarray) -> np.ndarray:
-    """What an 8-bit colour buffer would store: round(255·clamp(c, 0, 1))."""
-    return np.rint(np.clip(np.nan_to_num(rgb, nan=-1.0), 0.0, 1.0) * 255.0).astype(np.int32)
-
-
-def coverage(frame: scenes.Frame) -> np.ndarray:
-    return frame.alpha > 0.5
-
-
-def _changes(a: np.ndarray) -> np.ndarray:
-    """Pixels whose value differs from a 4-neighbour's."""
-    edge = np.zeros(a.shape, bool)
-    dy = a[1:] != a[:-1]
-    dx = a[:, 1:] != a[:, :-1]
-    edge[1:] |= dy
-    edge[:-1] |= dy
-    edge[:, 1:] |= dx
-    edge[:, :-1] |= dx
-    return edge
-
-
-def _dilate(mask: np.ndarray, r: int = 1) -> np.ndarray:
-    out = mask.copy()
-    h, w = mask.shape
-    for dy in range(-r, r + 1):
-        for dx in range(-r, r + 1):
-            out[max(dy, 0):h + min(dy, 0), max(dx, 0):w + min(dx, 0)] |= \
-                mask[max(-dy, 0):h + min(-dy, 0), max(-dx, 0):w + min(-dx, 0)]
-    return out
-
-
-def silhouettes(*frames: scenes.Frame) -> np.ndarray:
-    """Pixels within 1 px of a change of the object layer or of coverage (or partly
-    covered, under supersampling) in any of the frames."""
-    edge = np.zeros(frames[0].alpha.shape, bool)
-    for f in frames:
-        edge |= _changes(f.layers["object"]) | _changes(coverage(f))
-        edge |= (f.alpha > 1e-6) & (f.alpha < 1 - 1e-6)
-    return _dilate(edge, 1)
-
-
-@dataclass
-class Agreement:
-    agreement: float  # fraction of compared pixels within tolerance
-    iou: float
-    compared: int  # covered pixels away from silhouettes
-    mismatched: int
-    max_diff: int  # 8-bit
-    worst: list  # [(row, col, ours, opengl)] of the largest differences
-
-    def __str__(self) -> str:
-        return (f"{100 * self.agreement:.2f}% of {self.compared} interior pixels within "
-                f"{TOLERANCE_8BIT}/255 ({self.mismatched} off, max {self.max_diff}/255), IoU {self.iou:.4f}")
-
-
-def agreement(ours: scenes.Frame, gl: scenes.Frame) -> Agreement:
-    assert ours.rgba.shape == gl.rgba.shape, f"frame shapes differ: {ours.rgba.shape} vs {gl.rgba.shape}"
-    cov_ours, cov_gl = coverage(ours), coverage(gl)
-    union = cov_ours | cov_gl
-    iou = float((cov_ours & cov_gl).sum() / max(union.sum(), 1))
-    region = ~silhouettes(ours, gl) & union
-    a8, b8 = to_8bit(ours.rgb), to_8bit(gl.rgb)
-    diff = np.abs(a8 - b8).max(axis=2)
-    bad = region & (diff > TOLERANCE_8BIT)
-    compared = int(region.sum())
-    order = np.argsort(np.where(bad, diff, -1), axis=None)[::-1][:5]
-    worst = [(int(r), int(c), a8[r, c].tolist(), b8[r, c].tolist())
-             for r, c in zip(*np.unravel_index(order, diff.shape)) if bad[r, c]]
-    return Agreement(
-        agreement=1.0 - bad.sum() / max(compared, 1), iou=iou, compared=compared,
-        mismatched=int(bad.sum()), max_diff=int(diff[region].max()) if compared else 0, worst=worst)
 
 
 def _write_evidence(out: Path, ours: scenes.Frame, gl: scenes.Frame) -> None:

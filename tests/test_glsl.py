@@ -1,0 +1,268 @@
+"""User GLSL programs against the exact local model, and their errors.
+
+A student's program is drawn by `phong.opengl.render(shader=…)` with every
+fixed-function state it can read set as the fixed-function path sets it, and
+graded with `phong.grade.agreement` against `phong.render` — so a right program
+must match, a program that leaves terms out must differ exactly where those terms
+are, and a wrong one must fail. Programs that do not compile or link are the
+user's bugs: exit 2, one FILE:LINE: text line per driver message.
+"""
+
+from __future__ import annotations
+
+import shutil
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import phong
+import scenes
+from phong import glsl, opengl
+from phong.grade import agreement, to_8bit
+from phong.lighting import EyeLight
+from reports import cli
+
+SHADERS = Path(__file__).parent / "shaders"
+SUITE = Path(__file__).parent.parent / "scenes" / "suite"
+LECTURE = (SUITE / "shaders" / "lecture-diffuse.vert", SUITE / "shaders" / "lecture-diffuse.frag")
+BLINN = (SHADERS / "blinn_phong.vert", SHADERS / "blinn_phong.frag")
+
+# One light, a sphere with a highlight and a floor; per-pixel shading.
+SCENE = """
+[camera]
+eye = [0.0, 1.0, 4.0]
+target = [0.0, -0.2, 0.0]
+resolution = [128, 96]
+
+[light_model]
+ambient = [0.1, 0.1, 0.12]
+
+[[lights]]
+position = [-1.0, 1.5, 1.2, 0.0]
+ambient = [0.05, 0.05, 0.05]
+diffuse = [0.9, 0.85, 0.8]
+specular = [0.8, 0.8, 0.8]
+
+[materials.plastic]
+ambient = [0.3, 0.2, 0.2]
+diffuse = [0.6, 0.35, 0.3]
+specular = [0.5, 0.5, 0.5]
+shininess = 30.0
+emission = [0.02, 0.0, 0.03]
+
+[[objects]]
+shape = "sphere"
+material = "plastic"
+tessellation = 32
+scale = 0.8
+
+[[objects]]
+shape = "plane"
+material = "plastic"
+translate = [0.0, -0.8, 0.0]
+scale = 3.0
+
+[render]
+shading = "phong"
+"""
+
+
+def scene(text: str = SCENE, **render) -> scenes.Scene:
+    s = scenes.parse(text)
+    return s.replace(render=scenes.model.replace(s.render, **render)) if render else s
+
+
+def grade(s: scenes.Scene, program) -> tuple:
+    """(agreement of the program's frame with phong's, phong's frame, the program's)."""
+    exact = phong.render(s)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a right program draws without a warning
+        drawn = opengl.render(s, shader=program)
+    return agreement(exact, drawn), exact, drawn
+
+
+# -- programs that should match, or fail, against phong ---------------------------------
+
+
+def test_per_pixel_blinn_phong_program_matches_phong():
+    result, _, frame = grade(scene(), BLINN)
+    assert result.iou >= 0.99
+    assert result.agreement >= 0.999, f"{result}; worst {result.worst}"
+    assert frame.metadata["programs"] == [f"user {BLINN[0]} + {BLINN[1]}"] * 2
+    assert frame.metadata["layers_not_given"] == list(opengl.USER_LAYERS_NOT_GIVEN)
+    assert frame.metadata["nonfinite_pixels"] == 0
+
+
+def test_core_profile_program_reads_the_lightgap_uniforms():
+    """The same Blinn-Phong as #version 330 core, from lightgap_* attributes and
+    uniforms only: the same image."""
+    result, _, _ = grade(scene(), (SHADERS / "core.vert", SHADERS / "core.frag"))
+    assert result.agreement >= 0.999, f"{result}; worst {result.worst}"
+
+
+def test_lecture_diffuse_pair_matches_only_where_its_terms_are_the_model():
+    """The lecture's diffuse-only pair: on a diffuse-only Gouraud scene (no
+    ambient, emission or specular) it is the model; on the full scene it differs,
+    and exactly where the left-out terms are."""
+    diffuse_only = SCENE.replace("ambient = [0.1, 0.1, 0.12]", "ambient = [0.0, 0.0, 0.0]") \
+        .replace("ambient = [0.05, 0.05, 0.05]", "ambient = [0.0, 0.0, 0.0]") \
+        .replace("ambient = [0.3, 0.2, 0.2]", "ambient = [0.0, 0.0, 0.0]") \
+        .replace("emission = [0.02, 0.0, 0.03]", "emission = [0.0, 0.0, 0.0]") \
+        .replace("specular = [0.5, 0.5, 0.5]", "specular = [0.0, 0.0, 0.0]")
+    matched, _, _ = grade(scene(diffuse_only, shading="smooth"), LECTURE)
+    assert matched.agreement >= 0.999, f"{matched}; worst {matched.worst}"
+
+    full, exact, _ = grade(scene(shading="smooth"), LECTURE)
+    assert full.agreement < 0.5, f"the pair leaves out ambient and emission everywhere: {full}"
+    # per pixel, the program's error is what it leaves out: emission + ambient + specular
+    left_out = to_8bit(exact.layers["emission"] + exact.layers["ambient"] + exact.layers["specular"]).max(axis=2)
+    compared = full.diff >= 0
+    assert np.corrcoef(full.diff[compared], left_out[compared])[0, 1] > 0.9
+
+
+def test_wrong_program_fails():
+    """The viewer vector's sign flipped: the highlight is wrong, the grade fails."""
+    result, exact, _ = grade(scene(), (SHADERS / "blinn_phong.vert", SHADERS / "wrong_half.frag"))
+    assert result.agreement < 0.99 and result.max_diff > 40, str(result)
+    highlight = to_8bit(exact.layers["specular"]).max(axis=2) > 10
+    assert (result.off & highlight).sum() > 0.5 * result.off.sum(), "it differs on the highlight"
+
+
+PROBE_VERT = """#version 120
+void main() { gl_Position = ftransform(); }
+"""
+
+CAMERA_LIGHTS = SCENE + """
+[[lights]]
+space = "camera"
+position = [0.2, 0.3, 0.1, 1.0]
+spot_direction = [0.1, -0.2, -1.0]
+spot_cutoff = 40.0
+spot_exponent = 3.0
+attenuation = [0.9, 0.2, 0.05]
+"""
+
+
+@pytest.mark.parametrize("expression, expected", [
+    ("gl_LightSource[0].position.xyz * 0.25 + 0.5", lambda s, e: e[0].position[:3] * 0.25 + 0.5),
+    ("gl_LightSource[1].position.xyz * 0.5 + 0.5", lambda s, e: e[1].position[:3] * 0.5 + 0.5),
+    ("normalize(gl_LightSource[1].spotDirection) * 0.5 + 0.5", lambda s, e: e[1].spot_direction * 0.5 + 0.5),
+    ("vec3(gl_LightSource[1].spotCutoff / 90.0, gl_LightSource[1].spotExponent / 4.0, "
+     "gl_LightSource[1].quadraticAttenuation * 10.0)", lambda s, e: np.array([40 / 90, 3 / 4, 0.5])),
+    ("gl_LightModel.ambient.rgb * 4.0", lambda s, e: np.array(s.light_model.ambient) * 4),
+    ("gl_FrontMaterial.diffuse.rgb", lambda s, e: np.array(s.materials["plastic"].diffuse)),
+    ("vec3(gl_FrontMaterial.shininess / 100.0, gl_BackMaterial.specular.rg)",
+     lambda s, e: np.array([0.3, 0.5, 0.5])),
+])
+def test_program_reads_the_fixed_function_state(tmp_path, expression, expected):
+    """What a program reads is what glLight / glLightModel / glMaterial set, in eye
+    coordinates for positions and spot directions (camera-space lights too)."""
+    s = scene(CAMERA_LIGHTS)
+    (tmp_path / "probe.vert").write_text(PROBE_VERT)
+    (tmp_path / "probe.frag").write_text(f"#version 120\nvoid main() {{ gl_FragColor = vec4({expression}, 1.0); }}\n")
+    frame = opengl.render(s, shader=(tmp_path / "probe.vert", tmp_path / "probe.frag"))
+    eye = [EyeLight.of(li, s.camera.eye_from_world()) for li in s.lights]
+    want = np.clip(np.asarray(expected(s, eye), float), 0, 1)
+    covered = frame.alpha > 0.5
+    np.testing.assert_allclose(frame.rgb[covered], np.broadcast_to(want, (covered.sum(), 3)), atol=2e-6)
+
+
+def test_program_sees_the_matrices_and_facing(tmp_path):
+    """gl_ModelViewMatrix·gl_Vertex is eye space (its −z is the depth layer),
+    ftransform() covers what fixed function covers, gl_FrontFacing is the
+    window-space winding."""
+    s = scene(shading="smooth")
+    (tmp_path / "m.vert").write_text("#version 120\nvarying float depth;\nvoid main() {\n"
+                                     "  depth = -(gl_ModelViewMatrix * gl_Vertex).z;\n"
+                                     "  gl_Position = gl_ProjectionMatrix * gl_ModelViewMatrix * gl_Vertex;\n}\n")
+    (tmp_path / "m.frag").write_text("#version 120\nvarying float depth;\nvoid main() {\n"
+                                     "  gl_FragColor = vec4(depth / 10.0, gl_FrontFacing ? 1.0 : 0.0, 0.0, 1.0);\n}\n")
+    frame = opengl.render(s, shader=(tmp_path / "m.vert", tmp_path / "m.frag"))
+    fixed = opengl.render(s)
+    assert (frame.alpha == fixed.alpha).all()
+    covered = frame.alpha > 0.5
+    np.testing.assert_allclose(frame.rgb[covered, 0] * 10, frame.layers["depth"][covered], rtol=2e-3)
+    assert (frame.rgb[covered, 1] == 1.0).mean() > 0.99  # closed sphere and the floor's top: front faces
+
+
+def test_nan_is_said_not_drawn():
+    with pytest.warns(RuntimeWarning, match="NaN or infinity on"):
+        frame = opengl.render(scene(), shader=(BLINN[0], SHADERS / "nan.frag"))
+    assert frame.metadata["nonfinite_pixels"] > 1000
+    assert frame.finite()
+
+
+def test_scene_shader_table(tmp_path):
+    """[render] shader, paths relative to the scene file; a missing file is a SceneError."""
+    shutil.copy(BLINN[0], tmp_path / "s.vert")
+    shutil.copy(BLINN[1], tmp_path / "s.frag")
+    path = tmp_path / "scene.toml"
+    path.write_text(SCENE + 'shader = { vertex = "s.vert", fragment = "s.frag" }\n')
+    s = scenes.load(path)
+    assert s.render.shader == scenes.model.Shader(tmp_path / "s.vert", tmp_path / "s.frag")
+    frame = opengl.render(s)
+    assert frame.metadata["shader"] == [str(tmp_path / "s.vert"), str(tmp_path / "s.frag")]
+    assert agreement(phong.render(s), frame).agreement >= 0.999
+    path.write_text(SCENE + 'shader = { vertex = "s.vert", fragment = "gone.frag" }\n')
+    with pytest.raises(scenes.SceneError, match=r"render\.shader\.fragment.*gone\.frag"):
+        scenes.load(path)
+
+
+# -- errors: exit 2, FILE:LINE ---------------------------------------------------------------
+
+
+def run_cli(capsys, *argv) -> tuple[int, str]:
+    code = cli.main(list(argv))
+    return code, capsys.readouterr().err
+
+
+@pytest.mark.parametrize("vert, frag, expected", [
+    ("broken_vertex.vert", "blinn_phong.frag", r"broken_vertex\.vert:5: error: .*normal"),
+    ("blinn_phong.vert", "broken_fragment.frag", r"broken_fragment\.frag:7: error: .*shade"),
+    ("blinn_phong.vert", "unlinked.frag", r"blinn_phong\.vert \+ .*unlinked\.frag: link error: .*colour_from_vertex"),
+    ("blinn_phong.vert", "silent.frag", r"silent\.frag: the fragment shader writes no colour"),
+])
+def test_broken_programs_exit_2_with_file_and_line(tmp_path, capsys, vert, frag, expected):
+    import re
+
+    path = tmp_path / "scene.toml"
+    path.write_text(SCENE)
+    out = tmp_path / "out.exr"
+    code, err = run_cli(capsys, "render", str(path), "--renderer", "opengl",
+                        "--shader", str(SHADERS / vert), str(SHADERS / frag), "-o", str(out))
+    assert code == 2
+    assert re.search(expected, err), err
+    assert "Traceback" not in err and not out.exists()
+
+
+def test_both_stages_logs_are_given():
+    with pytest.raises(glsl.ShaderError) as e:
+        glsl.user_program(SHADERS / "broken_vertex.vert", SHADERS / "broken_fragment.frag")
+    text = e.value.message()
+    assert "broken_vertex.vert:5:" in text and "broken_fragment.frag:7:" in text
+
+
+def test_info_log_forms():
+    """Mesa's, Intel/AMD's and NVIDIA's log lines all become FILE:LINE: text."""
+    assert glsl.info_lines("0:5(31): error: `x' undeclared\n", "a.frag") == ["a.frag:5: error: `x' undeclared"]
+    assert glsl.info_lines("ERROR: 0:12: 'y' : undeclared identifier\n", "a.frag") == \
+        ["a.frag:12: error: 'y' : undeclared identifier"]
+    assert glsl.info_lines("0(7) : error C1008: undefined variable \"z\"\n", "b.vert") == \
+        ['b.vert:7: error C1008: undefined variable "z"']
+    assert glsl.info_lines("something odd\n", "c.frag") == ["c.frag: something odd"]
+
+
+def test_shader_option_belongs_to_opengl(tmp_path, capsys):
+    code, err = run_cli(capsys, "render", "shading-modes", "--shader", str(BLINN[0]), str(BLINN[1]),
+                        "-o", str(tmp_path / "x.exr"))
+    assert code == 2 and "--renderer opengl" in err
+
+
+def test_render_cli_draws_the_program(tmp_path, capsys):
+    path = tmp_path / "scene.toml"
+    path.write_text(SCENE)
+    code, _ = run_cli(capsys, "render", str(path), "--renderer", "opengl", "--shader", str(BLINN[0]),
+                      str(BLINN[1]), "-o", str(tmp_path / "x.exr"))
+    assert code == 0 and (tmp_path / "x.exr").exists() and (tmp_path / "x.png").exists()
