@@ -55,7 +55,7 @@ def _load(path: str):
         if path in names:
             return scenes.load(names[path])
         raise SceneError(f"no such scene file or built-in scene{did_you_mean(path, names)}",
-                         file=path, allowed="a .toml scene file, or a built-in scene's name "
+                         file=path, allowed="a .toml scene file, an .obj file, or a built-in scene's name "
                          "(lightgap scenes lists them)")
     return scenes.load(p)
 
@@ -181,6 +181,22 @@ def cmd_export(args) -> int:
     return 0
 
 
+def cmd_scene_from(args) -> int:
+    """The scene a bare OBJ makes, written as TOML to edit (scenes.obj.write_scene_toml)."""
+    from scenes.obj import write_scene_toml
+
+    out = Path(args.output)
+    if out.suffix.lower() != ".toml" or out.is_dir():
+        raise UsageError(f"-o {args.output}: the output must be a .toml file")
+    if out.exists() and not args.force:
+        raise UsageError(f"-o {args.output}: the file exists (pass --force to replace it)")
+    if Path(args.obj).suffix.lower() != ".obj":
+        raise UsageError(f"{args.obj}: scene-from reads an .obj file")
+    write_scene_toml(Path(args.obj), out)
+    print(f"wrote {out} (from {args.obj}; `lightgap render {out}` renders what `lightgap render {args.obj}` does)")
+    return 0
+
+
 def cmd_doctor(args) -> int:
     from reports import doctor
 
@@ -269,6 +285,12 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--portable", action="store_true",
                    help="map the BSDFs to Mitsuba's built-in plugins (diffuse, roughplastic)")
     s.set_defaults(run=cmd_export)
+
+    s = sub.add_parser("scene-from", help="write the scene a bare .obj makes (camera, lights, MTL materials) as TOML")
+    s.add_argument("obj", metavar="MODEL.obj")
+    s.add_argument("-o", "--output", required=True, metavar="scene.toml")
+    s.add_argument("--force", action="store_true", help="replace an existing output file")
+    s.set_defaults(run=cmd_scene_from)
 
     s = sub.add_parser("doctor", help="what was found: Mitsuba variant, libLLVM, OpenGL/EGL, GPU")
     s.set_defaults(run=cmd_doctor)

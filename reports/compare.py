@@ -34,9 +34,9 @@ class UsageError(Exception):
 
 
 def scene_paths(items: list[str]) -> list[Path]:
-    """The scene files named on a command line: files, folders of *.toml, built-in
-    names; none means the built-in suite. A name that is none of these, or a folder
-    with no .toml, is a UsageError. A file that exists is kept even if it is not a
+    """The scene files named on a command line: files, folders of scenes (*.toml, and
+    *.obj that no TOML there names: `scenes.scene_files`), built-in names; none means the
+    built-in suite. A name that is none of these, or a folder with no scene, is a UsageError. A file that exists is kept even if it is not a
     valid scene (loading it says what is wrong)."""
     import scenes
 
@@ -47,9 +47,9 @@ def scene_paths(items: list[str]) -> list[Path]:
     for item in items:
         p = Path(item)
         if p.is_dir():
-            found = sorted(p.glob("*.toml"))
+            found = scenes.scene_files(p)
             if not found:
-                raise UsageError(f"{item}: a folder with no .toml scene files")
+                raise UsageError(f"{item}: a folder with no .toml or .obj scene files")
             out.extend(found)
         elif p.exists():
             out.append(p)

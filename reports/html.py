@@ -126,18 +126,21 @@ def _copy_mesh_files(scene, folder: Path, notes: list) -> None:
     paths, so the page's scene file renders again from the report folder."""
     if scene.path is None:
         return
+    from scenes.obj import companion_files
+
     base = Path(scene.path).resolve().parent
     for obj in scene.objects:
         if obj.file is None:
             continue
-        try:
-            rel = Path(obj.file).resolve().relative_to(base)
-        except ValueError:
-            notes.append(f"{obj.name}: mesh file {obj.file} lies outside the scene's folder; not copied")
-            continue
-        target = folder / rel
-        target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(obj.file, target)
+        for file in (obj.file, *companion_files(obj.file)):  # an OBJ's MTL libraries too
+            try:
+                rel = Path(file).resolve().relative_to(base)
+            except ValueError:
+                notes.append(f"{obj.name}: mesh file {file} lies outside the scene's folder; not copied")
+                continue
+            target = folder / rel
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(file, target)
 
 
 def write_scene(a, folder: Path, *, assets: str = "assets", index_href: str | None = None,

@@ -10,7 +10,8 @@ from .model import (DEFAULT_MATERIAL, Camera, Light, LightModel, Material, Objec
                     Render, Scene)
 
 __all__ = ["SceneError", "Frame", "load", "parse", "Scene", "Camera", "Light", "LightModel",
-           "Material", "Object", "Render", "Reference", "DEFAULT_MATERIAL", "builtin_scenes"]
+           "Material", "Object", "Render", "Reference", "DEFAULT_MATERIAL", "builtin_scenes",
+           "scene_files"]
 
 
 def load(path):
@@ -27,9 +28,20 @@ def load(path):
     return load_toml(path)
 
 
+def scene_files(folder) -> list:
+    """The scenes in a folder, in name order: its .toml files, and its .obj files that
+    none of those names (an OBJ a TOML scene uses as a mesh is not a scene of its own)."""
+    from pathlib import Path
+
+    files = sorted((p for p in Path(folder).iterdir() if p.is_file()), key=lambda p: p.name)
+    tomls = [p for p in files if p.suffix.lower() == ".toml"]
+    said = "".join(p.read_text(encoding="utf-8", errors="replace") for p in tomls)
+    objs = [p for p in files if p.suffix.lower() == ".obj" and p.name not in said]
+    return sorted(tomls + objs, key=lambda p: p.name)
+
+
 def builtin_scenes():
     """Paths of the built-in suite (TOML scenes and bare OBJ files), in name order."""
     from pathlib import Path
 
-    suite = Path(__file__).parent / "suite"
-    return sorted([*suite.glob("*.toml"), *suite.glob("*.obj")], key=lambda p: p.name)
+    return scene_files(Path(__file__).parent / "suite")

@@ -308,6 +308,7 @@ SCHEMAS: dict[str, dict[str, Checker]] = {
         "tessellation": integer(1, MAX_TESSELLATION),
         "normals": normals, "shading": choice(SHADINGS), "cast_shadows": boolean,
         "file": text, "vertices": None, "faces": None,  # checked with the object
+        "materials": choice(("file",)),  # an OBJ's own materials per usemtl group (scenes.obj)
     },
     "render": {
         "shading": choice(SHADINGS), "shadows": choice(SHADOWS),
@@ -422,6 +423,9 @@ def _object(ctx: _Ctx, key: str, raw: dict, base: Path, index: int) -> Object:
         for k in ("file", "vertices", "faces"):
             if k in raw:
                 raise ctx.error(f"{key}.{k}", f'only a "mesh" object has {k}', 'shape = "mesh"')
+    if "materials" in d and (d.get("file") is None or d["file"].suffix.lower() != ".obj"):
+        raise ctx.error(f"{key}.materials", "takes the materials of an OBJ file's MTL libraries",
+                        'materials = "file" only on shape = "mesh" with an .obj file')
     return Object(**d)
 
 
@@ -663,6 +667,10 @@ def _from_dict(raw: dict, *, file: Path | None, text_: str, name: str | None = N
         if o.material is not None and o.material not in materials:
             allowed = ", ".join(f'"{k}"' for k in materials) or "none are defined: add [materials.NAME]"
             raise ctx.error(f"objects[{i}].material", f'unknown material "{o.material}"{did_you_mean(o.material, materials)}', allowed)
+    if any(o.materials == "file" for o in objects):  # one object per usemtl group (scenes.obj)
+        from .obj import with_file_materials
+
+        objects, materials = with_file_materials(objects, materials)
 
     render = Render(**_table(ctx, "render", raw.get("render", {}), SCHEMAS["render"]))
     reference = Reference(**_table(ctx, "reference", raw.get("reference", {}), SCHEMAS["reference"]))

@@ -51,7 +51,7 @@ MTL_TABLE = (
     ("Ke r g b", "emission", "> 0: an area light in the reference, a local_only stand-in for the local model"),
     ("d a", "alpha", "in [0, 1]"),
     ("Tr t", "alpha = 1 − t", "when `d` is not given"),
-    ("illum 0", "colour only: emission = Kd; ambient, diffuse, specular = 0", ""),
+    ("illum 0", "colour only: emission = Kd; ambient, diffuse, specular = 0", "the reference takes that emission as a light"),
     ("illum 1", "no specular: specular = 0", ""),
     ("illum 2", "the full model", ""),
     ("illum 3–10", "as illum 2, with a note", "reflection, refraction and glass are not part of the model"),
@@ -110,7 +110,8 @@ class MtlMaterial:
     values: dict  # Material field → value
     file: Path
     line: int
-    said: tuple[str, ...] = ()  # what was inferred or left out, for comments and notes
+    said: tuple[str, ...] = ()  # how the statements were mapped: the scene's comments
+    notes: tuple[str, ...] = ()  # what the model cannot follow (clamped, approximated, not read): warned
 
 
 # -- small helpers ---------------------------------------------------------------
@@ -375,7 +376,8 @@ class _Reader:
                     cvn.append(c_)
             self.corner_v.append(np.asarray(cv, np.int32))
             self._texture_max(np.asarray(cvt, np.int64), np.repeat(line_no[rows], k))
-            self.corner_vn.append(np.asarray(cvn, np.int32))
+            cvn = np.asarray(cvn, np.int32)
+            self.corner_vn.append(cvn if (cvn >= 0).any() else len(cvn))
             self.face_k.append(np.asarray(k, np.int32))
         else:
             idx, k, form = parsed
@@ -485,7 +487,10 @@ class _Reader:
                 j = int(np.argmax(col >= n))
                 line = int(lines[np.searchsorted(offsets, j, "right") - 1])
                 col = int(col[j])
-            raise _error(path, line, f"face {what} index {int(col) + 1} is past the {n} {what}s of the file",
+            if not isinstance(col, int):
+                col = int(col[0])
+            plural = {"vertex": "vertices", "texture": "texture coordinates", "normal": "normals"}[what]
+            raise _error(path, line, f"face {what} index {col + 1} is past the {n} {plural} of the file",
                          f"{what} indices 1 .. {n}, or -1 .. -N relative to the face" if n
                          else f"no {what} index: the file defines no {what}s")
 
@@ -765,18 +770,19 @@ def _to_material(m: dict, path: Path) -> MtlMaterial:
     s = m["set"]
     values: dict = {}
     said: list[str] = []
+    notes: list[str] = []
     for mtl, key in (("Ka", "ambient"), ("Kd", "diffuse"), ("Ks", "specular"), ("Ke", "emission")):
         if mtl in s:
             values[key] = s[mtl][0]
     if "Ns" in s:
         ns = s["Ns"][0]
         if ns > 128.0:
-            said.append(f"Ns {ns:g} clamped to OpenGL's 128")
+            notes.append(f"Ns {ns:g} clamped to OpenGL's 128")
         values["shininess"] = min(ns, 128.0)
     if "d" in s:
         values["alpha"] = s["d"][0]
         if "Tr" in s:
-            said.append("Tr is ignored: d is given")
+            notes.append("Tr is ignored: d is given")
     elif "Tr" in s:
         values["alpha"] = 1.0 - s["Tr"][0]
         said.append(f"alpha = 1 − Tr = {values['alpha']:g}")
@@ -792,11 +798,12 @@ def _to_material(m: dict, path: Path) -> MtlMaterial:
         values["specular"] = (0.0, 0.0, 0.0)
         said.append("illum 1: no specular")
     elif illum is not None and illum > 2:
-        said.append(f"illum {illum} approximated as illum 2 (reflection, refraction and glass are not part of the model)")
+        notes.append(f"illum {illum} approximated as illum 2 (reflection, refraction and glass are not part of the model)")
     for word in ("Ni", "Tf", "sharpness"):
         if word in s:
-            said.append(f"{word} is not part of the model")
-    return MtlMaterial(name=m["name"], values=values, file=path, line=m["line"], said=tuple(said))
+            notes.append(f"{word} is not part of the model")
+    return MtlMaterial(name=m["name"], values=values, file=path, line=m["line"], said=tuple(said + notes),
+                       notes=tuple(notes))
 
 
 def file_materials(mesh: ObjMesh) -> tuple[dict[str, MtlMaterial], list[str]]:
@@ -816,8 +823,8 @@ def file_materials(mesh: ObjMesh) -> tuple[dict[str, MtlMaterial], list[str]]:
             raise _error(mesh.path, line, f'usemtl "{name}": no such material in {libs}{did_you_mean(name, materials)}',
                          ", ".join(f'"{k}"' for k in materials) or "a material defined by a mtllib file")
     for m in materials.values():
-        if m.said and m.name in mesh.usemtl_lines:
-            notes.append(f"{m.file.name}:{m.line}: material {m.name!r}: " + "; ".join(m.said))
+        if m.notes and m.name in mesh.usemtl_lines:
+            notes.append(f"{m.file.name}:{m.line}: material {m.name!r}: " + "; ".join(m.notes))
     return materials, notes
 
 
@@ -849,6 +856,13 @@ def with_file_materials(objects: tuple, materials: dict) -> tuple[tuple, dict]:
             out.append(replace(obj, group=name, material=name or obj.material,
                                name=f"{obj.name}/{name or 'no usemtl'}"))
     return tuple(out), mats
+
+
+def companion_files(path: Path) -> tuple[Path, ...]:
+    """The files a mesh file needs beside it: an OBJ's MTL libraries (none for others)."""
+    if Path(path).suffix.lower() != ".obj":
+        return ()
+    return tuple(lib for lib, _ in read_obj(path).mtllibs)
 
 
 def group_faces(mesh: ObjMesh, group: str | None) -> np.ndarray:
@@ -915,6 +929,8 @@ def scene_toml(obj_path: Path, toml_path: Path | None = None) -> str:
     eye = c + np.array([0.0, 0.0, dist])
     near, far = (dist - half[2]) / 2.0, 2.0 * (dist + half[2])
     rel = os.path.relpath(obj_path, toml_path.parent)
+    if rel.split(os.sep)[:3] == [os.pardir] * 3:  # far apart: the absolute path reads better
+        rel = str(obj_path)
     L = []
     add = L.append
     add(f"# The scene lightgap makes of {obj_path.name} (lightgap scene-from): every value below is")
@@ -1000,6 +1016,32 @@ def _toml_string(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
+def write_scene_toml(obj_path: Path, toml_path: Path) -> None:
+    """`lightgap scene-from`: the scene of a bare OBJ as TOML at `toml_path` (its paths
+    relative to it), validated before it is written, written whole or not at all."""
+    import tempfile
+
+    from .loader import parse
+
+    obj_path, toml_path = Path(obj_path), Path(toml_path)
+    if not obj_path.is_file():
+        raise _error(obj_path, None, "not found" if not obj_path.exists() else "is a folder", "an .obj file")
+    text = scene_toml(obj_path, toml_path)
+    parse(text, file=toml_path.resolve())  # what is written loads
+    toml_path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=toml_path.parent, prefix=f".{toml_path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)
+        os.replace(tmp, toml_path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def load_obj_scene(path: Path):
     """A bare OBJ file as a scene (`scene_toml` parsed, the OBJ as its path)."""
     from .loader import parse
@@ -1011,5 +1053,5 @@ def load_obj_scene(path: Path):
     return parse(scene_toml(path), file=path)
 
 
-__all__ = ["read_obj", "read_mtl", "file_materials", "with_file_materials", "group_faces", "scene_toml",
-           "load_obj_scene", "ObjMesh", "MtlMaterial", "MTL_TABLE"]
+__all__ = ["read_obj", "read_mtl", "companion_files", "file_materials", "with_file_materials", "group_faces", "scene_toml",
+           "load_obj_scene", "write_scene_toml", "ObjMesh", "MtlMaterial", "MTL_TABLE"]
