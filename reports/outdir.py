@@ -94,7 +94,7 @@ def _alive(pid: int) -> bool:
 
 def _leftovers(out: Path) -> list[tuple[str, Path, int | None]]:
     """(kind, path, pid) of the hidden siblings a run into `out` makes: "tmp", "old", "aside"."""
-    pattern = re.compile(rf"\.{re.escape(out.name)}\.(tmp|old|aside)-(\d+)?(?:-.*)?")
+    pattern = re.compile(rf"\.{re.escape(out.name)}\.(tmp|old|aside)-(?:(\d+)(?:-.*)?|.*)", re.S)
     found = []
     try:
         entries = list(os.scandir(out.parent))

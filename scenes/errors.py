@@ -9,15 +9,18 @@ from pathlib import Path
 _ESCAPES = {"\n": "\\n", "\r": "\\r", "\t": "\\t"}
 
 
-def printable(text: str) -> str:
+def printable(text: str, keep: str = "") -> str:
     """`text` safe for a terminal, on one line: control and format characters (escape
     sequences, newlines, bidirectional overrides) written as Python escapes, so a
-    string from a scene can neither move the cursor nor print a line of its own."""
+    string from a scene can neither move the cursor nor print a line of its own.
+    Characters in `keep` (e.g. "\\n" for a stream of whole lines) stay as they are."""
     if text.isprintable():
         return text
     out = []
     for c in text:
-        if c in _ESCAPES:
+        if c in keep:
+            out.append(c)
+        elif c in _ESCAPES:
             out.append(_ESCAPES[c])
         elif unicodedata.category(c) in ("Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp"):
             out.append(f"\\x{ord(c):02x}" if ord(c) < 0x100 else f"\\u{ord(c):04x}" if ord(c) < 0x10000

@@ -120,6 +120,16 @@ def text(ctx, key, v):
     return v
 
 
+def one_line(ctx, key, v):
+    """A name: a string with no control characters (no newline, no escape sequence),
+    since names are printed on the terminal and on pages."""
+    v = text(ctx, key, v)
+    if not v.isprintable():
+        raise ctx.error(key, f"{show(v)} contains control characters (a newline, tab or escape)",
+                        "a name on one line, without control characters")
+    return v
+
+
 def choice(options) -> Checker:
     allowed = ", ".join(f'"{o}"' for o in options)
 
@@ -300,10 +310,10 @@ SCHEMAS: dict[str, dict[str, Checker]] = {
         "ambient": color, "diffuse": color, "specular": color, "emission": color,
         "shininess": number(0.0, 128.0),
         "alpha": number(0.0, 1.0),
-        "back": text,
+        "back": one_line,
     },
     "objects": {
-        "shape": choice(SHAPES), "material": text, "name": text,
+        "shape": choice(SHAPES), "material": one_line, "name": one_line,
         "translate": point, "rotate": rotations, "scale": scale,
         "tessellation": integer(1, MAX_TESSELLATION),
         "normals": normals, "shading": choice(SHADINGS), "cast_shadows": boolean,
@@ -395,7 +405,7 @@ def _mesh_file(ctx: _Ctx, key: str, name: str, base: Path) -> Path:
     if "\0" in name:
         raise ctx.error(key, f"the file name {show(name)} contains a NUL character", "a file name without NUL")
     path = (base / name).resolve() if not Path(name).is_absolute() else Path(name)
-    if path.suffix.lower() not in (".obj", ".ply", ".stl"):
+    if Path(name).suffix.lower() not in (".obj", ".ply", ".stl"):  # as named, not where a link points
         raise ctx.error(key, f'"{name}" is not a mesh file', "a .obj, .ply or .stl file")
     if not os.path.lexists(path):
         raise ctx.error(key, f'mesh file "{name}" not found (looked for {path})', "an existing .obj, .ply or .stl file, relative to the scene file")
@@ -430,9 +440,10 @@ def _object(ctx: _Ctx, key: str, raw: dict, base: Path, index: int) -> Object:
 
 
 def _check_camera(ctx: _Ctx, cam: Camera) -> None:
-    _single(ctx, "camera.target", np.subtract(cam.target, cam.eye), "target − eye",
+    with np.errstate(over="ignore", invalid="ignore"):
+        view = np.subtract(cam.target, cam.eye)
+    _single(ctx, "camera.target", view, "target − eye",
             "an eye and a target whose difference is finite in single precision")
-    view = np.subtract(cam.target, cam.eye)
     if not np.linalg.norm(view) > 0:
         raise ctx.error("camera.target", "equals camera.eye: the camera looks nowhere",
                         "a target different from the eye")
@@ -549,7 +560,7 @@ def _sweep(ctx: _Ctx, key: str, raw: dict, scene_raw: dict, file: Path | None) -
             raise ctx.error(f"{key}.values[{i}]", f"{show(v)} for {target} is not valid: {e.problem}",
                             e.allowed) from None
     seeds = integer(1, 64)(ctx, f"{key}.seeds", raw["seeds"]) if "seeds" in raw else 1
-    label = text(ctx, f"{key}.label", raw["label"]) if "label" in raw else ""
+    label = one_line(ctx, f"{key}.label", raw["label"]) if "label" in raw else ""
     return Sweep(key=target, values=tuple(values), label=label, seeds=seeds)
 
 
@@ -624,7 +635,7 @@ def _from_dict(raw: dict, *, file: Path | None, text_: str, name: str | None = N
     top: dict[str, Any] = {}
     for k in ("name", "description"):
         if k in raw:
-            top[k] = text(ctx, k, raw[k])
+            top[k] = (one_line if k == "name" else text)(ctx, k, raw[k])
     top.setdefault("name", file.stem if file is not None else (name or "scene"))
 
     if "camera" not in raw:
@@ -646,6 +657,8 @@ def _from_dict(raw: dict, *, file: Path | None, text_: str, name: str | None = N
     mats_raw = raw.get("materials", {})
     if not isinstance(mats_raw, dict):
         raise ctx.error("materials", f"expected a table of named materials, got {_type_name(mats_raw)}", "[materials.NAME] tables")
+    for n in mats_raw:
+        one_line(ctx, f"materials.{_key_name(n)}", n)  # a material's name is its key
     materials = {n: Material(name=n, **_table(ctx, f"materials.{n}", t, SCHEMAS["materials"]))
                  for n, t in mats_raw.items()}
     for n, m in materials.items():

@@ -208,13 +208,26 @@ def _skip_record(buf, off, el, order):
     return _read_record(buf, off, el, order, index=None)[0]
 
 
-def _ascii_numbers(buf, start: int, need: int) -> np.ndarray:
-    text = bytes(buf[start:])
+def _ascii_numbers(buf, start: int) -> np.ndarray:
+    """Every number after the header; a token that is none is an error naming its line."""
     import warnings
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # a bad token stops the parse: counted below
-        return np.fromstring(text, dtype=np.float64, sep=" ") if text.strip() else np.zeros(0)
+    text = bytes(buf[start:])
+    if not text.strip():
+        return np.zeros(0)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # NumPy < 2.3 warns where newer ones raise
+            return np.fromstring(text, dtype=np.float64, sep=" ")
+    except (ValueError, DeprecationWarning):
+        header_lines = bytes(buf[:start]).count(b"\n")
+        for i, line in enumerate(text.splitlines(), start=header_lines + 1):
+            for token in line.split():
+                try:
+                    float(token)
+                except ValueError:
+                    raise MeshFileError(f"line {i}: {token[:20].decode('ascii', 'replace')!r} is not a number") from None
+        raise MeshFileError("its data after the header is not numbers") from None
 
 
 def _ascii_elements(buf, start: int, elements: list[_Element]):
@@ -223,7 +236,7 @@ def _ascii_elements(buf, start: int, elements: list[_Element]):
     if 2 * need_tokens - 1 > size:
         raise MeshFileError(f"truncated: its header claims " + ", ".join(f"{e.count:,} {e.name}" for e in elements)
                             + f" (at least {need_tokens:,} numbers), but {size:,} bytes follow it")
-    values = _ascii_numbers(buf, start, need_tokens)
+    values = _ascii_numbers(buf, start)
     out, pos = {}, 0
 
     def take(n):
