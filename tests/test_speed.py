@@ -179,39 +179,15 @@ def test_the_load_average_is_said():
 # -- the analysis: every configuration warmed before it is timed ----------------------
 
 
-SCENE = """
-name = "speed-tiny"
-[camera]
-eye = [0.0, 1.0, 4.0]
-target = [0.0, 0.4, 0.0]
-resolution = [48, 32]
-[[lights]]
-position = [2.0, 4.0, 3.0, 0.0]
-[materials.red]
-diffuse = [0.7, 0.1, 0.1]
-specular = [0.3, 0.3, 0.3]
-shininess = 20
-[[objects]]
-shape = "sphere"
-material = "red"
-translate = [0.0, 0.5, 0.0]
-scale = 0.5
-tessellation = 10
-[[objects]]
-shape = "plane"
-scale = 2.0
-[render]
-shadows = "map"
-shadow_map_size = 256
-[reference]
-spp = 16
-"""
+# a suite scene with built-in shapes and a shadow map, made small: tessellation and
+# shadow-map variants both
+SCENE = "stress-shadow-acne"
 
 SETUP_S, WARM_S = 1.0, 0.04  # what the wrappers charge a configuration's first call, and every later one
 
 
 @pytest.fixture(scope="module")
-def counted(tmp_path_factory):
+def counted():
     """The speed section of a real analysis (real phong and Mitsuba renders), through
     wrappers that charge SETUP_S to a configuration's first call (its set-up) and
     WARM_S to every later one, on the protocol's clock; and the calls they saw."""
@@ -220,9 +196,10 @@ def counted(tmp_path_factory):
     import scenes
     from reports import analysis
 
-    path = tmp_path_factory.mktemp("speed") / "speed-tiny.toml"
-    path.write_text(SCENE)
-    scene = scenes.load(path)
+    from scenes.model import replace
+
+    scene = scenes.load(next(p for p in scenes.builtin_scenes() if p.stem == SCENE))
+    scene = scene.replace(camera=replace(scene.camera, resolution=(48, 32)))
     fake = FakeClock()
     seen: dict = {}
     keep = []  # the scenes seen, so that no id is reused while the test runs
@@ -245,7 +222,7 @@ def counted(tmp_path_factory):
     saved = timing.clock
     timing.clock = fake
     try:
-        a = analysis.analyze(scene, analysis.Plan.make(scene), sections=("speed",),
+        a = analysis.analyze(scene, analysis.Plan.make(scene, spp=16), sections=("speed",),
                              renderers=analysis.Renderers(local, ref))
     finally:
         timing.clock = saved
@@ -259,7 +236,7 @@ def test_every_configuration_is_warmed_before_it_is_timed(counted):
     ladder = [p for p in a.speed if p.kind == "reference"]
     # 3 tessellations × (3 shadings at the scene's map size + per-pixel at ¼ of it); spp 1, 2, 4
     assert len(local) == 12 and [p.params["spp"] for p in ladder] == [1, 2, 4]
-    assert {p.params["shadow_map"] for p in local} == {64, 256}
+    assert {p.params["shadow_map"] for p in local} == {scene.render.shadow_map_size // 4, scene.render.shadow_map_size}
     for p in a.speed:  # no timed run paid a set-up: each was preceded by its configuration's warm-up
         assert p.time_s == pytest.approx(WARM_S) and p.time_spread == pytest.approx((WARM_S, WARM_S)), p.label
         assert not p.flagged
@@ -279,7 +256,7 @@ def test_the_scene_own_configuration_carries_its_cold_first_frame(counted):
     scene, a, _, _ = counted
     own = [p for p in a.speed if p.cold_s is not None]
     assert [(p.params["shading"], p.params["tessellation"], p.params["shadow_map"]) for p in own] == \
-        [(scene.render.shading, 1.0, 256)]
+        [(scene.render.shading, 1.0, scene.render.shadow_map_size)]
     assert own[0].cold_s == a.timings["local"] > 0  # the analysis' first local frame, on the real clock
     assert a.speed_load["load_text"].startswith("load average") and "warmed by" in a.speed_load["protocol"]
     assert "judged on RMSE and FLIP" in a.speed_summary
