@@ -8,11 +8,14 @@ its own module; this file only parses arguments and dispatches.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 
-from scenes import SceneError
+from scenes import SceneError, budget
+from scenes.budget import parse_size
+from scenes.errors import printable
 from scenes.loader import MAX_SEED, MAX_SPP, MAX_SUPERSAMPLING
 from scenes.runtime import RuntimeSetupError
 
@@ -101,7 +104,7 @@ def cmd_validate(args) -> int:
         try:
             s = _load(path)
             geom = build(s)
-            print(f"ok     {path}  ({len(s.objects)} objects, {geom.triangle_count} triangles, {len(s.lights)} lights)")
+            print(f"ok     {printable(path)}  ({len(s.objects)} objects, {geom.triangle_count} triangles, {len(s.lights)} lights)")
         except SceneError as e:
             bad += 1
             print(f"error  {e.message()}", file=sys.stderr)
@@ -294,6 +297,11 @@ def parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("doctor", help="what was found: Mitsuba variant, libLLVM, OpenGL/EGL, GPU")
     s.set_defaults(run=cmd_doctor)
+    for verb in ("render", "compare", "report", "check"):  # the memory budget (scenes.budget)
+        sub.choices[verb].add_argument(
+            "--max-memory", type=_option(parse_size, lambda v: v > 0, "a size such as 4G or 512M"),
+            metavar="SIZE", help="refuse a render whose estimated peak memory exceeds SIZE "
+                                 "(default: the memory available; also LIGHTGAP_MAX_MEMORY)")
     return p
 
 
@@ -303,11 +311,19 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
 
     def say(message, category, filename, lineno, file=None, line=None):
-        print(f"lightgap {args.verb}: warning: {message}", file=sys.stderr)
+        print(f"lightgap {args.verb}: warning: {printable(str(message))}", file=sys.stderr)
 
     warnings.showwarning = say  # one line each, not Python's file:line and source
+    if getattr(args, "max_memory", None):
+        os.environ[budget.ENV] = str(args.max_memory)  # workers started from here inherit it
+    streams = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = _Escaping(sys.stdout), _Escaping(sys.stderr)
     try:
         return args.run(args)
+    except MemoryError:  # what the budget's estimate missed: said, not a traceback
+        print(f"lightgap {args.verb}: out of memory; lower the resolution, supersampling, shadow map size or "
+              f"spp, or see --max-memory", file=sys.stderr)
+        return 2
     except SceneError as e:
         print(f"lightgap {args.verb}: {e.message()}", file=sys.stderr)
         return 2
@@ -320,6 +336,24 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("lightgap: interrupted", file=sys.stderr)
         return 130
+    finally:
+        sys.stdout, sys.stderr = streams
+
+
+class _Escaping:
+    """A terminal stream that writes control characters other than newline, tab and
+    carriage return as escapes: a string from a scene cannot move the cursor, clear
+    the screen or recolour what follows (names are one line: the loader says so)."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        self._stream.write(printable(text, keep="\n\t\r"))
+        return len(text)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
 
 
 if __name__ == "__main__":
