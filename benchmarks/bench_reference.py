@@ -7,8 +7,15 @@ adaptive stop against fixed budgets (issue 4's goals).
 Every timing runs in a fresh process (Mitsuba traces each live scene's Python
 BSDFs into every kernel, and a warm kernel cache would favour whoever runs
 second), warms up once with the same call, then takes the best of `--repeat`.
-Both sides of the overhead ratio are end to end: scene construction + render +
-the image in NumPy.
+`reference.render` keeps the loaded Mitsuba scene while the scene is unchanged
+(`reference.render.loaded`), so its repeated calls pay translation and loading
+once, as a ladder, the halves or adaptive passes do. It is set side by side, in
+the same run, against two plain baselines on the exported XML: `mi.load_file` +
+`mi.render` on every call (the old per-call cost of reference.render), and
+`mi.render` alone on a scene loaded once (the strict one: the goal's ratio); and,
+in the reference's own process, `mi.render` of the very scene it keeps ("in-process":
+reference.render's own overhead, with no difference of process or load between
+the two sides). All include the image in NumPy.
 
 Goals: overhead ≤ 1.05×; physical ≤ 1.2× diffuse; adaptive spp ≤ the first fixed
 budget that reaches the same target error.
@@ -64,15 +71,20 @@ def worker(job: dict) -> dict:
             box["f"] = reference.render(scene, spp=spp, seed=1)
         t = _best(run, repeat)
         f = box["f"]
-        return {"s": t, "spp": f.metadata["spp"], "mode": f.metadata["integrator_mode"],
+        # the same process, the very scene reference.render keeps: its own overhead alone
+        import importlib
+
+        kept = importlib.import_module("reference.render")._LOADED[0][1]
+        t_kept = _best(lambda: np.asarray(mi.render(kept, spp=f.metadata["spp"], seed=1024)), repeat)
+        return {"s": t, "kept_s": t_kept, "spp": f.metadata["spp"], "mode": f.metadata["integrator_mode"],
                 "variant": f.metadata["variant"], "passes": f.metadata["passes"], "mean": float(f.rgb.mean())}
-    if kind == "plain":
+    if kind in ("plain", "plain-loaded"):
         tmp = Path(tempfile.mkdtemp()) / "scene.xml"
         export_mitsuba(scene, tmp)
-        box = {}
+        box = {"scene": mi.load_file(str(tmp))}
 
         def run():
-            s = mi.load_file(str(tmp))
+            s = mi.load_file(str(tmp)) if kind == "plain" else box["scene"]
             box["img"] = np.asarray(mi.render(s, spp=spp, seed=1))
         t = _best(run, repeat)
         return {"s": t, "spp": spp, "mean": float(box["img"][..., :3].mean())}
@@ -137,24 +149,31 @@ def main(argv=None):
     import scenes
 
     print(f"reference benchmark: spp {args.spp}, best of {args.repeat}, one process per timing")
-    print(f"{'scene':28s} {'mode':6s} {'px':>6s} {'reference s':>12s} {'plain s':>9s} "
-          f"{'ref Msamples/s':>15s} {'plain Msamples/s':>17s} {'ratio':>6s}")
-    ratios = []
+    print("reference: repeated reference.render (the loaded scene kept); plain: mi.load_file + mi.render a call; "
+          "loaded: mi.render of a scene loaded once")
+    print(f"{'scene':28s} {'mode':6s} {'px':>6s} {'reference s':>12s} {'plain s':>9s} {'loaded s':>9s} "
+          f"{'ref Msamples/s':>15s} {'ref/plain':>10s} {'ref/loaded':>11s} {'in-process':>11s}")
+    ratios, ratios_plain, ratios_kept = [], [], []
+    kinds = ("reference", "plain", "plain-loaded")
     for name in args.scenes:
         sc = scenes.load(SUITE / f"{name}.toml")
         px = sc.camera.width * sc.camera.height
         job = {"scene": name, "spp": args.spp, "repeat": args.repeat}
         # interleaved, best of two processes each: the machine's load drifts
-        runs = [spawn({**job, "kind": kind}) for kind in ("reference", "plain", "reference", "plain")]
-        ref = min(runs[0::2], key=lambda r: r["s"])
-        plain = min(runs[1::2], key=lambda r: r["s"])
-        ratio = ref["s"] / plain["s"]
-        ratios.append(ratio)
-        print(f"{name:28s} {ref['mode']:6s} {px:6d} {ref['s']:12.3f} {plain['s']:9.3f} "
-              f"{px * ref['spp'] / ref['s'] / 1e6:15.2f} {px * args.spp / plain['s'] / 1e6:17.2f} {ratio:6.3f}")
+        runs = [(kind, spawn({**job, "kind": kind})) for _ in range(2) for kind in kinds]
+        best = {k: min((r for kk, r in runs if kk == k), key=lambda r: r["s"]) for k in kinds}
+        ref, plain, loaded = best["reference"], best["plain"], best["plain-loaded"]
+        ratios.append(ref["s"] / loaded["s"])
+        ratios_plain.append(ref["s"] / plain["s"])
+        ratios_kept.append(min(r["s"] / r["kept_s"] for kk, r in runs if kk == "reference"))
+        print(f"{name:28s} {ref['mode']:6s} {px:6d} {ref['s']:12.3f} {plain['s']:9.3f} {loaded['s']:9.3f} "
+              f"{px * ref['spp'] / ref['s'] / 1e6:15.2f} {ratios_plain[-1]:10.3f} {ratios[-1]:11.3f} "
+              f"{ratios_kept[-1]:11.3f}")
     if ratios:
-        print(f"variant {ref['variant']}; overhead reference.render / plain mi.render: "
-              f"max {max(ratios):.3f}× (goal ≤ 1.05×)")
+        print(f"variant {ref['variant']}; overhead of a repeated reference.render: max {max(ratios):.3f}× a plain "
+              f"mi.render of the exported scene loaded once (goal ≤ 1.05×), max {max(ratios_plain):.3f}× load + "
+              f"render; in-process (mi.render of the scene reference.render keeps, same process) max "
+              f"{max(ratios_kept):.3f}×")
 
     job = {"scene": DIFFUSE_SCENE, "spp": args.spp, "repeat": args.repeat}
     phys = spawn({**job, "kind": "bsdf-physical"})
