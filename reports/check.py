@@ -218,9 +218,9 @@ def render(scene: Scene, renderer: str, *, seed_offset: int = 0, spp: int | None
 
         return phong.render(scene)
     if renderer == "reference":
-        import reference
+        from reference import cache
 
-        return reference.render(scene, spp=spp, seed=scene.reference.seed + seed_offset)
+        return cache.render(scene, spp=spp, seed=scene.reference.seed + seed_offset)
     raise ValueError(f"renderer {renderer!r}: allowed: {', '.join(RENDERERS)}")
 
 
