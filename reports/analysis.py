@@ -366,6 +366,8 @@ def merge_frames(frames: list) -> Frame:
     meta["spp"] = int(n.sum())
     meta["time_s"] = round(sum(float(f.metadata.get("time_s") or 0.0) for f in frames), 4)
     meta["seeds"] = [f.metadata.get("seed") for f in frames]
+    if any("cached" in f.metadata for f in frames):
+        meta["cached"] = all(bool(f.metadata.get("cached")) for f in frames)
     if any("converged" in f.metadata for f in frames):
         meta["converged"] = all(f.metadata.get("converged", True) for f in frames)
     notes = [x for f in frames for x in (f.metadata.get("convergence_notes") or [])]
@@ -822,6 +824,14 @@ def _chain(scene, plan, R, local_scene_cfg, notes):
     return sources, factors
 
 
+# Sweeps plot the error relative to the reference's brightness, RMSE / RMS(reference):
+# a sweep that changes how bright the scene is (a light's power, the fall-off) would
+# otherwise show the brightness change, not the agreement.
+def _relative(error: float, target) -> float:
+    rms = float(np.sqrt(np.mean(np.square(_masked(target)))))
+    return error / rms if rms > 0 else math.nan
+
+
 def _sweeps(scene, plan, R, ref_rgb, exposures, notes=None):
     from scenes.loader import with_value
 
@@ -862,7 +872,7 @@ def _sweeps(scene, plan, R, ref_rgb, exposures, notes=None):
                     test = local.rgb
                 if target.shape != test.shape:
                     raise ValueError(f"sweep {sw.key} = {v!r} changes the image size; sweep another key")
-                errs.append(_measure(test, target, exposures)[ERROR])
+                errs.append(_relative(_measure(test, target, exposures)[ERROR], target))
             mean.append(float(np.mean(errs)))
             lo.append(float(np.min(errs)))
             hi.append(float(np.max(errs)))

@@ -202,7 +202,7 @@ def write_scene(a, folder: Path, *, assets: str = "assets", index_href: str | No
                                               metric=M.METRICS[ERROR].label).name
     sweeps = []
     for i, sw in enumerate(a.sweeps):
-        sweeps.append({"curve": sw, "src": charts.sweep(sw, folder / f"sweep_{i}.png", metric=M.METRICS[ERROR].label).name,
+        sweeps.append({"curve": sw, "src": charts.sweep(sw, folder / f"sweep_{i}.png", metric="relative RMSE").name,
                        "rows": list(zip(sw.values, sw.error, sw.lo, sw.hi))})
     try:
         figs["chromaticity"] = charts.chromaticity(loc_rgb, ref_rgb, folder / "chromaticity.png").name

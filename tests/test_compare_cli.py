@@ -31,7 +31,7 @@ tessellation = 10
 shape = "plane"
 scale = 2.0
 [reference]
-spp = 8
+spp = 16  # enough for its relative error to be below the verdict's 0.1 (8 gives 0.1003: warn)
 [[sweeps]]
 key = "objects[0].tessellation"
 values = [6, 12]
@@ -205,7 +205,7 @@ def test_spp_sweep_leaves_out_counts_above_the_reference(tiny):
     scene = scenes.parse(TINY.replace('key = "objects[0].tessellation"\nvalues = [6, 12]',
                                       'key = "reference.spp"\nvalues = [2, 4, 64, 128]\nseeds = 2'))
     plan = Plan.make(scene, quick=True)
-    assert plan.ref_spp == 8
+    assert plan.ref_spp == 16
     asked = []
 
     def reference(s, spp=None, seed=0, **_):

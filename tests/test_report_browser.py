@@ -43,7 +43,7 @@ tessellation = 12
 shape = "plane"
 scale = 2.0
 [reference]
-spp = 8
+spp = 16
 """
 
 # `make test` installs Debian's chromium first (make browser): a missing browser is a
@@ -146,6 +146,24 @@ def test_scene_page(report, browser):
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     page.locator("#show button[data-show=local]").click()
     page.screenshot(path=str(ARTIFACTS / "report-scene.png"), full_page=True)
+    assert errors == []
+
+
+def test_chain_images_open_in_the_ab_viewer(report, browser):
+    page, errors = _open(browser, (report / "script-scene" / "index.html").as_uri())
+    canvas = page.locator("#view")
+    local_hash = _canvas_hash(page)
+    options = page.locator("#pickA option").all_inner_texts()
+    assert options[:2] == ["local", "reference"] and any(o.startswith("chain 0 ·") for o in options)
+    assert any(o == "real OpenGL" for o in options) or "no real-OpenGL image" in page.content()
+    # a chain image's link puts it in A, the next image in B
+    page.locator("a.open-ab[data-a=chain_2]").click()
+    assert page.locator("#pickA").input_value() == "chain_2" and page.locator("#pickB").input_value() == "chain_3"
+    assert canvas.get_attribute("data-showing") == "local" and "chain 2" in page.locator("#showing").inner_text()
+    assert _canvas_hash(page) != local_hash
+    # the chain's step 0 is the local image itself: the same pixels
+    page.locator("#pickA").select_option("chain_0")
+    assert _canvas_hash(page) == local_hash
     assert errors == []
 
 

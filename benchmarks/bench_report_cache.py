@@ -1,0 +1,86 @@
+"""`lightgap report` twice: the first run with an empty reference cache, the second
+hitting it (issue 9's goal: a fresh clone's report ≤ 10 minutes on a 2-core
+machine, a second run ≤ 2).
+
+    python benchmarks/bench_report_cache.py [SCENE ...] [--jobs N] [--quick] [--time-budget S]
+
+Both runs are the real command line in fresh processes, side by side in one run,
+into the same output folder under out/ and with one cache folder of their own
+(`LIGHTGAP_CACHE` set to a new temporary folder, so the first run is cold however
+warm the user's cache is). Printed: each run's wall time, the ratio, the number
+of scenes and how many of the second run's references came from the cache (read
+from the scenes' results.json). Without SCENE arguments: the built-in suite, as
+`make report` renders it. The set-up of a fresh clone (`make setup`: the virtual
+environment, libLLVM) is not timed here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+GOAL_FIRST_S, GOAL_SECOND_S = 600.0, 120.0
+
+
+def _run(cmd: list[str], env: dict) -> float:
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    took = time.perf_counter() - t0
+    if done.returncode not in (0, 1):  # 1: some scene failed, which the report records
+        sys.exit(f"{' '.join(cmd)} exited with {done.returncode}:\n{done.stderr[-2000:]}")
+    print(done.stdout.strip().splitlines()[-1] if done.stdout.strip() else "(no output)")
+    return took
+
+
+def _cached(out: Path) -> tuple[int, int]:
+    hits = total = 0
+    for f in sorted(out.glob("*/results.json")):
+        rec = json.loads(f.read_text(encoding="utf-8"))
+        if rec.get("reference"):
+            total += 1
+            hits += bool(rec["reference"].get("cached"))
+    return hits, total
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scenes", nargs="*")
+    ap.add_argument("--jobs", type=int, default=None)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--time-budget", type=float, default=None)
+    ap.add_argument("-o", "--output", default=str(ROOT / "out" / "bench-report-cache"))
+    args = ap.parse_args()
+
+    cmd = [str(Path(sys.executable).with_name("lightgap")), "report", *args.scenes, "-o", args.output]
+    if args.jobs:
+        cmd += ["--jobs", str(args.jobs)]
+    if args.quick:
+        cmd.append("--quick")
+    if args.time_budget is not None:
+        cmd += ["--time-budget", str(args.time_budget)]
+    with tempfile.TemporaryDirectory(prefix="lightgap-bench-cache-") as cache:
+        env = dict(os.environ, LIGHTGAP_CACHE=cache)
+        env.pop("LIGHTGAP_NO_CACHE", None)
+        first = _run(cmd, env)
+        second = _run(cmd, env)
+    hits, total = _cached(Path(args.output))
+    print(f"first run (empty cache)  {first:8.1f} s   goal ≤ {GOAL_FIRST_S:.0f} s   "
+          f"{'met' if first <= GOAL_FIRST_S else 'NOT met'}")
+    print(f"second run (cache warm)  {second:8.1f} s   goal ≤ {GOAL_SECOND_S:.0f} s   "
+          f"{'met' if second <= GOAL_SECOND_S else 'NOT met'}")
+    print(f"second / first           {second / first:8.2f}×   references from the cache in the second run: "
+          f"{hits} of {total} scenes")
+    load = os.getloadavg()
+    print(f"load average while it ran: {load[0]:.2f} (1 min), {os.cpu_count()} cores")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
