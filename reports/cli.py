@@ -129,11 +129,11 @@ def cmd_render(args) -> int:
         frame = opengl.render(scene, shading=args.shading, shadows=args.shadows, supersampling=args.supersampling,
                               shader=args.shader)
     else:
-        import reference
+        from reference import cache
 
-        frame = reference.render(scene, spp=args.spp, max_depth=args.max_depth, bsdf=args.bsdf,
-                                 seed=args.seed, target_error=args.target_error,
-                                 time_budget=args.time_budget, progress=True)
+        frame = cache.render(scene, spp=args.spp, max_depth=args.max_depth, bsdf=args.bsdf,
+                             seed=args.seed, target_error=args.target_error,
+                             time_budget=args.time_budget, progress=True)
     exr, png = frame.write(out)
     took = time.perf_counter() - t0
     print(f"{scene.name}: {args.renderer} {frame.width}×{frame.height} in {took:.2f} s → {exr}, {png}")
@@ -141,7 +141,7 @@ def cmd_render(args) -> int:
 
 
 LOCAL_OPTIONS = ("shading", "shadows", "supersampling")
-REFERENCE_OPTIONS = ("spp", "max_depth", "bsdf", "target_error", "time_budget", "seed")
+REFERENCE_OPTIONS = ("spp", "max_depth", "bsdf", "target_error", "time_budget", "seed", "no_cache")
 
 
 def _shader_only_for_opengl(args, scene) -> None:
@@ -207,6 +207,29 @@ def cmd_doctor(args) -> int:
     width = max(len(k) for k in info)
     for k, v in info.items():
         print(f"{k:<{width}}  {v}")
+    return 0
+
+
+def cmd_cache(args) -> int:
+    """`lightgap cache`: where the reference cache is, its size and entries; `clear` empties it."""
+    from reference import cache
+
+    def size(n: int) -> str:
+        return f"{n / 2 ** 20:.1f} MiB" if n >= 2 ** 20 else f"{n / 2 ** 10:.1f} KiB"
+
+    def entries(n: int) -> str:
+        return f"{n} entr{'y' if n == 1 else 'ies'}"
+
+    if args.action == "clear":
+        count, total = cache.clear()
+        print(f"reference cache {cache.location()}: removed {entries(count)} ({size(total)})")
+        return 0
+    found = cache.entries()
+    print(f"reference cache {cache.location()}: {entries(len(found))}, {size(sum(e.bytes for e in found))}"
+          + ("" if cache.enabled() else " (off: LIGHTGAP_NO_CACHE is set)"))
+    for e in found:
+        spp = f"{e.spp} spp" if e.spp is not None else "?"
+        print(f"  {e.created or '?':20s}  {size(e.bytes):>10s}  {spp:>9s}  scene {e.scene}  {e.path.name[:16]}…")
     return 0
 
 
@@ -297,6 +320,15 @@ def parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("doctor", help="what was found: Mitsuba variant, libLLVM, OpenGL/EGL, GPU")
     s.set_defaults(run=cmd_doctor)
+
+    s = sub.add_parser("cache", help="the reference cache: its location, size and entries; `cache clear` empties it")
+    s.add_argument("action", nargs="?", choices=("clear",), help="clear: remove every entry")
+    s.set_defaults(run=cmd_cache)
+    for verb in ("render", "compare", "report", "check"):  # every verb that renders a reference
+        sub.choices[verb].add_argument(
+            "--no-cache", action="store_true", default=None,
+            help="render the reference again, neither reading nor writing the reference cache "
+                 "(also LIGHTGAP_NO_CACHE=1)")
     for verb in ("render", "compare", "report", "check"):  # the memory budget (scenes.budget)
         sub.choices[verb].add_argument(
             "--max-memory", type=_option(parse_size, lambda v: v > 0, "a size such as 4G or 512M"),
@@ -316,6 +348,8 @@ def main(argv: list[str] | None = None) -> int:
     warnings.showwarning = say  # one line each, not Python's file:line and source
     if getattr(args, "max_memory", None):
         os.environ[budget.ENV] = str(args.max_memory)  # workers started from here inherit it
+    if getattr(args, "no_cache", False):
+        os.environ["LIGHTGAP_NO_CACHE"] = "1"  # read by reference.cache, here and in workers
     streams = sys.stdout, sys.stderr
     sys.stdout, sys.stderr = _Escaping(sys.stdout), _Escaping(sys.stderr)
     try:
