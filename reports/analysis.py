@@ -118,6 +118,8 @@ class Renderers:
     local: Callable
     reference: Callable
     opengl: Callable | None = None  # real fixed-function OpenGL, shown beside the local image
+    # the path tracer as the speed axis times it: rendered, never read from a cache (None: `reference`)
+    timed_reference: Callable | None = None
 
     @classmethod
     def default(cls) -> "Renderers":

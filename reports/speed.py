@@ -134,9 +134,14 @@ def sweep(scene: Scene, plan, R, measure: Callable, *, flip: Callable | None = N
         points.append(p)
     if flip is not None and best_rgb is not None:
         best_rgb[0].flip = flip(best_rgb[1])
+    render = getattr(R, "timed_reference", None) or R.reference  # rendered, never read from a cache
     spp = 1
     while spp <= plan.ladder_max:
-        t, frames = timing.time_config(lambda k, n=spp: R.reference(scene, spp=n, seed=1000 + 32 * n + k).rgb)
+        t, frames = timing.time_config(lambda k, n=spp: render(scene, spp=n, seed=1000 + 32 * n + k))
+        if any(f.metadata.get("cached") for f in frames):
+            raise ValueError("the path tracer's timed renders came from the reference cache, not from rendering: "
+                             "give Renderers.timed_reference an uncached renderer (reference.render)")
+        frames = [f.rgb for f in frames]
         errs = [measure(rgb) for rgb in frames]
         p = Point.timed("reference", f"path tracer {spp} spp", t, float(np.mean(errs)), error_lo=float(min(errs)),
                         error_hi=float(max(errs)), params={"spp": spp})

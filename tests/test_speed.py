@@ -264,6 +264,38 @@ def test_the_scene_own_configuration_carries_its_cold_first_frame(counted):
     assert all(math.isfinite(p.flip) for p in a.speed if p.kind == "reference")
 
 
+def test_the_ladder_is_rendered_never_read_from_the_reference_cache(tmp_path, monkeypatch):
+    """Through the reference cache a second report would time disk reads: the ladder
+    uses `Renderers.timed_reference` (the default's is reference.render), and a cached
+    frame among its timed ones is refused, not timed."""
+    import numpy as np
+
+    import phong
+    import reference
+    import scenes
+    from reference import cache
+    from reports import analysis
+    from scenes.model import replace
+
+    monkeypatch.setenv("LIGHTGAP_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv("LIGHTGAP_NO_CACHE", raising=False)
+    scene = scenes.load(next(p for p in scenes.builtin_scenes() if p.stem == SCENE))
+    scene = scene.replace(camera=replace(scene.camera, resolution=(24, 16)))
+    plan = analysis.Plan.make(scene, quick=True, spp=4)
+    assert plan.ladder_max == 2
+
+    def sweep(R):
+        return speed.sweep(scene, plan, R, lambda rgb: float(np.mean(rgb)), floor=0.0)
+
+    through_cache = analysis.Renderers(phong.render, cache.render)
+    sweep(through_cache)  # the first time every seed is a miss: rendered, and stored
+    with pytest.raises(ValueError, match="came from the reference cache"):
+        sweep(through_cache)
+    points, _, _ = sweep(analysis.Renderers(phong.render, cache.render, timed_reference=reference.render))
+    assert [p.params["spp"] for p in points if p.kind == "reference"] == [1, 2]
+    assert analysis.Renderers.default().timed_reference is reference.render
+
+
 def test_points_write_the_results_fields(counted):
     _, a, _, _ = counted
     rows = json.loads(json.dumps([p.to_json() for p in a.speed], allow_nan=False))
