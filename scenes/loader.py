@@ -29,6 +29,8 @@ MAX_TESSELLATION = 2048
 MAX_SPP = 1 << 20
 MAX_SEED = 2**31 - 1
 MAX_SWEEP_VALUES = 64
+SINGLE_MAX = 1e38  # about the largest single-precision number (3.4e38)
+MAX_DEPTH_RATIO = 1e30  # far / near: Mitsuba's projection and its inverse stay finite in single precision
 COORD_MAX = 1e19  # what a derived number may reach: its square stays finite in single precision
 #                   (the renderers' precision: Mitsuba, OpenGL)
 
@@ -454,6 +456,12 @@ def _check_camera(ctx: _Ctx, cam: Camera) -> None:
     if cam.near >= cam.far:
         raise ctx.error("camera.near", f"near = {cam.near:g} is not less than far = {cam.far:g}",
                         "0 < near < far")
+    if cam.far > SINGLE_MAX:  # Mitsuba's far clip is a float: larger is infinite, the image blank
+        raise ctx.error("camera.far", f"far = {cam.far:g} is beyond single precision",
+                        f"a far plane ≤ {SINGLE_MAX:.0e}")
+    if cam.far / cam.near > MAX_DEPTH_RATIO:
+        raise ctx.error("camera.near", f"far / near = {cam.far / cam.near:.3g} overflows single precision "
+                        "in the renderers' projections", f"far / near ≤ {MAX_DEPTH_RATIO:.0e}")
     with np.errstate(all="ignore"):
         view_m, proj = cam.eye_from_world(), cam.clip_from_eye()
     _single(ctx, "camera.eye", view_m, "the view matrix (gluLookAt)",

@@ -167,13 +167,14 @@ def test_a_nul_byte_in_a_mesh_file_name(tmp_path):
 
 
 @pytest.mark.parametrize("change, key", [
-    ("far = 1.7e308", "camera"),  # 1.8e308 is read as inf: "not a finite number" at camera.far
+    ("far = 1e300", "camera.far"),  # finite in double precision, infinite in the renderers'
+    ("near = 1e-20\nfar = 1e20", "camera.near"),  # the reference was blank, phong drew
     ("fov = 5e-324", "camera"),
     ("near = 1e-300\nfar = 1e-299", "camera"),
 ])
 def test_a_projection_that_overflows_or_is_singular(change, key):
     e = error_of(MINIMAL.replace("[camera]\n", f"[camera]\n{change}\n"))
-    assert e.key == key and "projection" in e.problem
+    assert e.key == key and ("projection" in e.problem or "single precision" in e.problem), e.message()
 
 
 @pytest.mark.parametrize("eye, target", [("[1e308, 0, 5]", "[-1e308, 0, 0]"), ("[0, 0, 1e308]", "[0, 0, 0]")])
@@ -221,6 +222,11 @@ def test_a_sweep_over_an_element_and_a_material_is_fine():
                      + '[[sweeps]]\nkey = "camera.eye[1]"\nvalues = [0.5, 1]\n'
                      + '[[sweeps]]\nkey = "materials.m.shininess"\nvalues = [8, 16]\n')
     assert [sw.key for sw in s.sweeps] == ["camera.eye[1]", "materials.m.shininess"]
+
+
+def test_a_sweep_is_bounded_by_the_triangle_budget():
+    e = error_of(MINIMAL + '[[sweeps]]\nkey = "objects[0].tessellation"\nvalues = [16, 2048]\n')
+    assert e.key == "sweeps[0].values[1]" and "budget" in e.problem
 
 
 def test_a_sweep_of_too_many_values():
