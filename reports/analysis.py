@@ -31,8 +31,10 @@ involves them), by first-order propagation of the per-pixel variances, which com
 from independent halves (the reference) or the samples' second moments (the
 direct-only images). A step within 3× its noise is *unresolved*. The reference is
 budgeted by that: rounds of more samples (doubling, new seeds) are added until every
-step's noise is at most a third of the step (or too small to matter), or the plan's
-`time_budget` is spent.
+step's noise is at most a third of the step (or too small to matter: RESOLVED·noise
+below NEGLIGIBLE of the starting error), or the plan's `time_budget` — seconds of
+rendering as the renders record them, so that a run served by the reference cache
+takes the same rounds — is spent.
 
 Also here: the best-fit ambient scale (closed-form least squares), the
 speed–accuracy sweep of local configurations and of the path tracer's sample
@@ -431,7 +433,7 @@ DIRECT_SEEDS = 1 << 16
 RESOLVED = 3.0
 # A step whose RESOLVED·noise is below this fraction of the chain's starting error
 # is not worth more samples: it stays unresolved, and negligible.
-NEGLIGIBLE = 0.01
+NEGLIGIBLE = 0.02
 
 
 def _step_noise(before: ChainImage, after: ChainImage, ref: ChainImage) -> float:
@@ -510,6 +512,11 @@ def _measure_chain(sources: list, ref: Frame, exposures) -> tuple[list, list]:
     return images, steps
 
 
+def _render_s(frames: list) -> float:
+    """The render time the frames record (reference.render's metadata time_s)."""
+    return sum(float(f.metadata.get("time_s") or 0.0) for f in frames)
+
+
 def _settled(images: list, steps: list) -> bool:
     """Every step resolved, or too small to matter (module docstring)."""
     start = images[0].error if images else 0.0
@@ -527,7 +534,6 @@ def analyze(scene: Scene, plan: Plan | None = None, *, renderers: Renderers | No
     say = progress or (lambda s: None)
     seed = scene.reference.seed
     half = max(1, plan.ref_spp // 2)
-    t_budget = time.perf_counter()
 
     # The reference, from two independent halves (seeds s, s + 1; later rounds s + 2r, s + 2r + 1).
     say("reference")
@@ -556,24 +562,26 @@ def analyze(scene: Scene, plan: Plan | None = None, *, renderers: Renderers | No
             for src in sources:
                 if src.render is not None:
                     src.frames.append(src.render(direct_spp, seed + DIRECT_SEEDS))
-        t_round = time.perf_counter() - t_budget
+        # The budget counts render time as the renders record it (metadata time_s, which
+        # the reference cache keeps), not wall time: a second run that reads every
+        # render from the cache takes the same rounds, and so hits the cache again.
+        t_round = _render_s(halves[0] + halves[1] + [f for src in sources for f in src.frames])
+        spent = t_round
         while True:
             chain, steps = _measure_chain(sources, ref, M.flip_exposures(ref.rgb))
             rounds.append({"round": r, "reference_spp": int(ref.metadata.get("spp") or plan.ref_spp),
                            "direct_spp": sum(int(f.metadata.get("spp") or 0) for f in sources[-2].frames),
                            "unresolved": sum(not s.resolved for s in steps),
-                           "elapsed_s": round(time.perf_counter() - t_budget, 2)})
+                           "render_s": round(spent, 2)})
             if _settled(chain, steps):
                 rounds[-1]["stopped_by"] = "resolved"
                 break
             # the next round doubles the samples so far: about twice the last round's time
-            left = plan.time_budget - (time.perf_counter() - t_budget)
-            if 2.0 * t_round > left:
+            if spent + 2.0 * t_round > plan.time_budget:
                 rounds[-1]["stopped_by"] = "time_budget"
                 break
             r += 1
             say(f"reference round {r}")
-            t0 = time.perf_counter()
             with clock("reference"):
                 spp_half = sum(int(f.metadata.get("spp") or half) for f in halves[0])
                 for k in (0, 1):
@@ -583,7 +591,8 @@ def analyze(scene: Scene, plan: Plan | None = None, *, renderers: Renderers | No
                     if src.render is not None:
                         n = sum(int(f.metadata.get("spp") or direct_spp) for f in src.frames)
                         src.frames.append(src.render(n, seed + DIRECT_SEEDS + r))
-            t_round = time.perf_counter() - t0
+            t_round = _render_s([h[-1] for h in halves] + [src.frames[-1] for src in sources if src.frames])
+            spent += t_round
         unresolved = [s.cause for s in steps if not s.resolved]
         if unresolved and rounds[-1].get("stopped_by") == "time_budget":
             notes.append(f"{len(unresolved)} step(s) not resolved within the time budget of "

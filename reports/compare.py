@@ -115,7 +115,7 @@ def format_tables(a) -> str:
         if a.rounds:
             r = a.rounds[-1]
             lines.append(f"  reference budget: {len(a.rounds)} round(s), {r['reference_spp']} spp, stopped by "
-                         f"{r.get('stopped_by', '?').replace('_', ' ')} after {r['elapsed_s']:.1f} s")
+                         f"{r.get('stopped_by', '?').replace('_', ' ')} after {r['render_s']:.1f} s of rendering")
         b = a.best_fit
         if b and math.isfinite(b.get("k", math.nan)):
             lines.append("")

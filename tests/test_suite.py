@@ -75,13 +75,27 @@ def test_stress_scene_has_a_sweep(name):
         assert 3 <= len(sw.values) <= 5, f"{name}: {sw.key} has {len(sw.values)} values (keep 3–5)"
 
 
+# The scenes a lecture shows, big enough to look at (issue 9: at least 256² pixels);
+# the stress scenes stay small, their point is one failure each.
+LECTURE = ("ambient-diffuse-grid", "emissive-object", "foley-room", "positional-vs-directional", "shading-modes",
+           "shininess-sweep", "specular-only", "teapot-shadow", "teapot-tessellation", "transparency",
+           "two-directional-lights", "two-sided")
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_modest_size(name):
-    """The report renders the whole suite in minutes: keep each scene small."""
+    """The report renders the whole suite in minutes: keep each scene small, the
+    lecture's scenes at least 256² pixels."""
     scene = load(name)
     w, h = scene.camera.resolution
-    assert w * h <= 256 * 192, f"{name}: {w}×{h}"
+    assert w * h <= 384 * 240, f"{name}: {w}×{h}"
+    if name in LECTURE:
+        assert w * h >= 256 * 256, f"{name}: {w}×{h}, below 256² pixels"
     assert scene.reference.spp <= 256, f"{name}: {scene.reference.spp} spp"
+
+
+def test_lecture_scenes_are_in_the_suite():
+    assert set(LECTURE) <= set(NAMES)
 
 
 @pytest.mark.parametrize("name", NAMES)
