@@ -1,25 +1,37 @@
-"""Speed of the local model against real OpenGL (the `opengl` backend), side by side.
+"""Speed and memory of the local model against fixed-function OpenGL at its best.
 
     .venv/bin/python benchmarks/bench_phong.py            # the full table
     .venv/bin/python benchmarks/bench_phong.py --quick    # 1k and 100k triangles at 512² only
 
-For 1k, 100k and 1M triangles at 512² and 1024², flat / smooth / per-pixel with 1
-and 8 lights: the warm milliseconds per frame (best of --repeat after one warm-up)
-of `phong` and of `opengl`, and their ratio; then the first frame of a fresh
-process (100k triangles) and the peak memory of a 1M-triangle frame at 1024², each
-in a subprocess. OpenGL has no per-pixel shading: its "phong" column draws smooth
-(its fallback). A backend that cannot run prints "n/a".
+The baseline is not `phong.opengl.render` (which re-uploads the geometry every call,
+reads back floats and draws id/depth passes for its layers) but OpenGL at its best,
+`StaticGL` below: geometry uploaded once (static VBO/IBO, GL_STATIC_DRAW), one lit
+fixed-function pass per frame, only the 8-bit RGBA colour read back, on the same
+EGL context as the `opengl` backend. Fixed function has no per-pixel shading: its
+"phong" column draws smooth (its fallback).
 
-Goals (issue 3): warm ≤ 0.6× llvmpipe at 100k / 512² / 1 light (smooth, per-pixel);
-≤ 1.0× with 8 lights and all layers; first frame ≤ 0.5 s; peak ≤ 2 GB at 1024² / 1M.
+For 1k, 100k and 1M triangles (a sphere: built-in shape, and the same mesh read
+from a PLY file with its own normals), 512² (and 1024² in the full run), flat /
+smooth / per-pixel with 1 and 8 lights: the warm milliseconds per frame (best of
+--repeat after one warm-up) of `phong.render` with all its layers and with the RGBA
+image alone (``layers=()``, what the baseline produces), of the baseline, and the
+ratios. Then, each in a fresh process: the first frame (100k triangles, 512²) and
+the peak memory (VmHWM) at 2048², with all layers and RGBA only, as bytes per pixel
+(the growth from 256² to 2048², over the pixels added).
+
+Goals (issue 10): RGBA-only ≤ 1.0× the baseline at 1k triangles, ≤ 0.5× at 100k,
+≤ 0.3× at 1M, every row. Issue 16: bytes per pixel down to what the layers need
+(RGBA 16, every layer 84).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -28,11 +40,16 @@ sys.path.insert(0, str(ROOT))
 
 # A sphere of 2·t·(t−2) triangles: t = 24 → ~1k, 224 → ~100k, 708 → ~1M.
 TESSELLATION = {"1k": 24, "100k": 224, "1M": 708}
+GOALS = {"1k": 1.0, "100k": 0.5, "1M": 0.3}  # RGBA-only phong / static-buffer OpenGL, at most
+SOURCES = ("shape", "file")
+_MESH_DIR = tempfile.TemporaryDirectory(prefix="bench_phong-")
 
 
-def scene_text(tessellation: int, lights: int, width: int, height: int) -> str:
+def scene_text(tessellation: int, lights: int, width: int, height: int, mesh_file: str | None = None) -> str:
     import math
 
+    shape = (f'shape = "mesh"\nfile = "{mesh_file}"' if mesh_file
+             else f'shape = "sphere"\ntessellation = {tessellation}')
     parts = [f"""
 [camera]
 eye = [0.0, 0.3, 3.2]
@@ -43,9 +60,8 @@ diffuse = [0.7, 0.5, 0.3]
 specular = [0.5, 0.5, 0.5]
 shininess = 24.0
 [[objects]]
-shape = "sphere"
 material = "m"
-tessellation = {tessellation}
+{shape}
 """]
     for k in range(lights):
         a = 2 * math.pi * k / max(lights, 1)
@@ -58,70 +74,210 @@ specular = [{0.5 / lights:.4f}, {0.5 / lights:.4f}, {0.5 / lights:.4f}]
     return "".join(parts)
 
 
-def make_scene(size: str, lights: int, res: int):
+def mesh_file(size: str) -> str:
+    """The built-in sphere of `size` written once as a binary PLY with its vertex normals."""
+    import numpy as np
+
+    from scenes import geometry, parse
+
+    path = Path(_MESH_DIR.name) / f"sphere-{size}.ply"
+    if not path.exists():
+        g = geometry.build(parse(scene_text(TESSELLATION[size], 1, 8, 8)))
+        v = np.hstack([g.positions, g.normals]).astype("<f4")
+        f = np.empty(len(g.faces), dtype=[("n", "u1"), ("i", "<i4", 3)])
+        f["n"], f["i"] = 3, g.faces
+        header = ("ply\nformat binary_little_endian 1.0\n"
+                  f"element vertex {len(v)}\nproperty float x\nproperty float y\nproperty float z\n"
+                  "property float nx\nproperty float ny\nproperty float nz\n"
+                  f"element face {len(f)}\nproperty list uchar int vertex_indices\nend_header\n")
+        path.write_bytes(header.encode() + v.tobytes() + f.tobytes())
+    return str(path)
+
+
+def make_scene(size: str, lights: int, res: int, source: str = "shape"):
     from scenes import parse
 
-    return parse(scene_text(TESSELLATION[size], lights, res, res))
+    return parse(scene_text(TESSELLATION[size], lights, res, res, mesh_file(size) if source == "file" else None))
 
 
-def backends():
-    import warnings
-
-    warnings.filterwarnings("ignore", message=".*not fixed function.*")
-    import phong
-
-    found = {"phong": phong.render}
-    try:
-        from phong import opengl
-
-        opengl.context_info()
-        found["opengl"] = opengl.render
-    except Exception as e:  # no driver, no EGL, or not written yet
-        print(f"# opengl backend unavailable: {type(e).__name__}: {e}", file=sys.stderr)
-        found["opengl"] = None
-    return found
+# -- OpenGL at its best -------------------------------------------------------------------
 
 
-def warm_ms(render, scene, shading: str, repeat: int) -> float:
-    render(scene, shading=shading)  # warm-up: geometry, BVH, kernels, contexts
+class StaticGL:
+    """The baseline: fixed-function OpenGL at its best, written here, not `opengl.render`.
+
+    The geometry goes to the driver once (static VBO and IBO, GL_STATIC_DRAW); each
+    frame sets the scene's lights, light model and materials, draws one lit pass into
+    an RGBA8 framebuffer and reads back only the 8-bit colour — no id or depth passes,
+    no float read-back, no re-upload. The EGL context and the GL state are those of
+    `phong.opengl` (`phong.egl` where that module exists)."""
+
+    def __init__(self, scene):
+        import ctypes
+
+        import numpy as np
+
+        from phong import opengl  # first: it picks EGL as PyOpenGL's platform
+        from scenes import geometry
+        from OpenGL import GL
+
+        self.gl, self.opengl, self.ctypes, self.scene = GL, opengl, ctypes, scene
+        opengl._context()  # the same EGL display, context and current surface as the backend
+        g = geometry.build(scene)
+        self.w, self.h = scene.camera.width, scene.camera.height
+        self.fbo = GL.glGenFramebuffers(1)
+        self.color, self.depth = GL.glGenRenderbuffers(2)
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self.fbo)
+        for rb, fmt, att in ((self.color, GL.GL_RGBA8, GL.GL_COLOR_ATTACHMENT0),
+                             (self.depth, GL.GL_DEPTH_COMPONENT24, GL.GL_DEPTH_ATTACHMENT)):
+            GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, rb)
+            GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, fmt, self.w, self.h)
+            GL.glFramebufferRenderbuffer(GL.GL_FRAMEBUFFER, att, GL.GL_RENDERBUFFER, rb)
+        if GL.glCheckFramebufferStatus(GL.GL_FRAMEBUFFER) != GL.GL_FRAMEBUFFER_COMPLETE:
+            raise RuntimeError("static-buffer baseline: framebuffer incomplete")
+        self.vbo, self.ibo = GL.glGenBuffers(2)
+        vertices = np.ascontiguousarray(np.hstack([g.positions, g.normals]), np.float32)
+        indices = np.ascontiguousarray(g.faces, np.uint32)
+        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, self.vbo)
+        GL.glBufferData(GL.GL_ARRAY_BUFFER, vertices.nbytes, vertices, GL.GL_STATIC_DRAW)
+        GL.glBindBuffer(GL.GL_ELEMENT_ARRAY_BUFFER, self.ibo)
+        GL.glBufferData(GL.GL_ELEMENT_ARRAY_BUFFER, indices.nbytes, indices, GL.GL_STATIC_DRAW)
+        self.meshes, first = [], 0
+        for m in g.meshes:
+            self.meshes.append((m, first, 3 * len(m.faces)))
+            first += 3 * len(m.faces)
+        self.pixels = np.empty((self.h, self.w, 4), np.uint8)
+
+    def frame(self, shading: str):
+        """One frame: lit pass, 8-bit colour read back (bottom row first, as GL has it)."""
+        GL, gl, c = self.gl, self.opengl, self.ctypes
+        sc = self.scene
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self.fbo)
+        GL.glDrawBuffer(GL.GL_COLOR_ATTACHMENT0)
+        GL.glReadBuffer(GL.GL_COLOR_ATTACHMENT0)
+        GL.glViewport(0, 0, self.w, self.h)
+        gl._set_common_state(sc, sc.render.cull)
+        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, self.vbo)
+        GL.glBindBuffer(GL.GL_ELEMENT_ARRAY_BUFFER, self.ibo)
+        GL.glEnableClientState(GL.GL_VERTEX_ARRAY)
+        GL.glVertexPointer(3, GL.GL_FLOAT, 24, c.c_void_p(0))
+        GL.glEnableClientState(GL.GL_NORMAL_ARRAY)
+        GL.glNormalPointer(GL.GL_FLOAT, 24, c.c_void_p(12))
+        bg = sc.camera.background
+        GL.glClearColor(bg[0], bg[1], bg[2], 0.0)
+        GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+        GL.glEnable(GL.GL_LIGHTING)
+        GL.glDisable(GL.GL_BLEND)
+        gl._set_lighting(sc)
+        mode = GL.GL_FLAT if shading == "flat" else GL.GL_SMOOTH  # per-pixel: smooth, its fallback
+        for m, first, count in self.meshes:
+            GL.glShadeModel(mode)
+            gl._set_material(GL.GL_FRONT, m.material)
+            gl._set_material(GL.GL_BACK, m.back_material)
+            GL.glDrawElements(GL.GL_TRIANGLES, count, GL.GL_UNSIGNED_INT, c.c_void_p(4 * first))
+        GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
+        GL.glReadPixels(0, 0, self.w, self.h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, self.pixels)
+        return self.pixels
+
+    def close(self):
+        GL = self.gl
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, 0)
+        GL.glDeleteBuffers(2, [self.vbo, self.ibo])
+        GL.glDeleteRenderbuffers(2, [self.color, self.depth])
+        GL.glDeleteFramebuffers(1, [self.fbo])
+
+
+# -- timing ---------------------------------------------------------------------------------
+
+
+def best_ms(frame, repeat: int) -> float:
+    """Best of `repeat` warm calls, after one warm-up (geometry, BVH, kernels, buffers)."""
+    frame()
     best = float("inf")
     for _ in range(repeat):
         t = time.perf_counter()
-        render(scene, shading=shading)
+        frame()
         best = min(best, time.perf_counter() - t)
     return best * 1000.0
 
 
-def fmt(x):
-    return "n/a" if x is None else f"{x:8.1f}"
+def _load() -> str:
+    return " ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
-def table(sizes, resolutions, repeat: int):
+def machine() -> str:
+    cpu = next((line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name")),
+               "?")
+    try:
+        from phong import opengl
+
+        gl = opengl.context_info()["renderer"]
+    except Exception as e:  # no driver, no EGL
+        gl = f"unavailable ({type(e).__name__}: {e})"
+    return f"{cpu}, {os.cpu_count()} CPUs; OpenGL: {gl}"
+
+
+def table(sizes, resolutions, repeat: int) -> list[dict]:
+    import warnings
+
+    import phong
     from scenes import geometry
 
-    found = backends()
-    print(f"{'tris':>6} {'res':>5} {'lights':>6} {'shading':>8} {'phong ms':>9} {'opengl ms':>9} {'ratio':>6}")
+    warnings.filterwarnings("ignore", message=".*not fixed function.*")
+    print("| triangles | mesh | size | lights | shading | phong, all layers | phong, RGBA only | OpenGL static "
+          "| ratio all | ratio RGBA |")
+    print("|---:|---|---:|---:|---|---:|---:|---:|---:|---:|", flush=True)
     rows = []
     for size in sizes:
-        for res in resolutions:
-            for lights in (1, 8):
-                sc = make_scene(size, lights, res)
-                tris = geometry.build(sc).triangle_count
-                for shading in ("flat", "smooth", "phong"):
-                    ms = {}
-                    for name, render in found.items():
-                        try:
-                            ms[name] = None if render is None else warm_ms(render, sc, shading, repeat)
-                        except Exception as e:
-                            print(f"# {name} failed: {type(e).__name__}: {e}", file=sys.stderr)
-                            ms[name] = None
-                    ratio = (ms["phong"] / ms["opengl"]) if ms.get("opengl") and ms.get("phong") else None
-                    print(f"{tris:>6} {res:>5} {lights:>6} {shading:>8} {fmt(ms['phong']):>9} "
-                          f"{fmt(ms['opengl']):>9} {'n/a' if ratio is None else f'{ratio:6.2f}':>6}", flush=True)
-                    rows.append(dict(triangles=tris, resolution=res, lights=lights, shading=shading,
-                                     phong_ms=ms["phong"], opengl_ms=ms["opengl"], ratio=ratio))
+        for source in SOURCES:
+            for res in resolutions:
+                for lights in (1, 8):
+                    sc = make_scene(size, lights, res, source)
+                    tris = geometry.build(sc).triangle_count
+                    try:
+                        gl = StaticGL(sc)
+                    except Exception as e:  # no driver, no EGL
+                        print(f"# OpenGL baseline unavailable: {type(e).__name__}: {e}", file=sys.stderr)
+                        gl = None
+                    for shading in ("flat", "smooth", "phong"):
+                        ms_all = best_ms(lambda: phong.render(sc, shading=shading), repeat)
+                        ms_rgba = best_ms(lambda: phong.render(sc, shading=shading, layers=()), repeat)
+                        ms_gl = best_ms(lambda: gl.frame(shading), repeat) if gl else None
+                        row = dict(triangles=tris, size=size, mesh=source, resolution=res, lights=lights,
+                                   shading=shading, phong_all_ms=ms_all, phong_rgba_ms=ms_rgba, opengl_ms=ms_gl,
+                                   ratio_all=ms_all / ms_gl if ms_gl else None,
+                                   ratio_rgba=ms_rgba / ms_gl if ms_gl else None)
+                        rows.append(row)
+                        print(_row(row), flush=True)
+                    if gl:
+                        gl.close()
     return rows
 
+
+def _row(r: dict) -> str:
+    f = lambda x: "n/a" if x is None else f"{x:.1f}"  # noqa: E731
+    g = lambda x: "n/a" if x is None else f"{x:.2f}×"  # noqa: E731
+    return (f"| {r['triangles']} | {'PLY file' if r['mesh'] == 'file' else 'sphere'} | {r['resolution']}² "
+            f"| {r['lights']} | {r['shading']} | {f(r['phong_all_ms'])} | {f(r['phong_rgba_ms'])} "
+            f"| {f(r['opengl_ms'])} | {g(r['ratio_all'])} | {g(r['ratio_rgba'])} |")
+
+
+def verdicts(rows: list[dict]) -> list[str]:
+    out = []
+    for size, goal in GOALS.items():
+        mine = [r for r in rows if r["size"] == size and r["ratio_rgba"] is not None]
+        if not mine:
+            continue
+        worst = max(mine, key=lambda r: r["ratio_rgba"])
+        worst_all = max(r["ratio_all"] for r in mine)
+        met = "met" if worst["ratio_rgba"] <= goal else "NOT met"
+        out.append(f"{size} triangles: RGBA-only ≤ {goal}× the static-buffer baseline: {met} "
+                   f"(worst {worst['ratio_rgba']:.2f}×: {worst['mesh']}, {worst['resolution']}², "
+                   f"{worst['lights']} light(s), {worst['shading']}; with all layers worst {worst_all:.2f}×)")
+    return out
+
+
+# -- a fresh process ------------------------------------------------------------------------
 
 FRESH = """
 import json, sys, time, resource
@@ -133,7 +289,7 @@ from scenes.runtime import mitsuba
 mitsuba()  # Mitsuba and Dr.Jit are imported on first use; count them with the imports
 sc = make_scene({size!r}, 1, {res})
 t1 = time.perf_counter()
-phong.render(sc, shading="smooth")
+phong.render(sc, shading="smooth", layers={layers!r})
 t2 = time.perf_counter()
 # VmHWM, not ru_maxrss: Linux carries ru_maxrss over exec, so it would report the
 # forking benchmark's own size; the high-water mark is this process's alone.
@@ -143,13 +299,13 @@ print(json.dumps(dict(import_s=t1 - t0, first_frame_s=t2 - t1, peak_mb=peak_mb))
 """
 
 
-def fresh(size: str, res: int) -> dict:
+def fresh(size: str, res: int, layers=None) -> dict:
     """One frame in a new interpreter: imports (Python, phong, Mitsuba/Dr.Jit), the
     first frame after them (geometry, BVH, kernels — Dr.Jit's on-disk kernel cache
     is warm after the first run on a machine) and, measured from outside, the whole
     process from spawn to exit."""
     t = time.perf_counter()
-    out = subprocess.run([sys.executable, "-c", FRESH.format(root=str(ROOT), size=size, res=res)],
+    out = subprocess.run([sys.executable, "-c", FRESH.format(root=str(ROOT), size=size, res=res, layers=layers)],
                          capture_output=True, text=True, cwd=ROOT)
     process_s = time.perf_counter() - t
     if out.returncode != 0:
@@ -164,6 +320,20 @@ def _fmt_fresh(d: dict) -> str:
             f"process spawn→exit {d['process_s']:.3f} s; peak memory {d['peak_mb']:.0f} MB")
 
 
+def memory(size: str = "100k", small: int = 256, big: int = 2048) -> dict:
+    """Peak memory of one smooth frame at `big`², all layers and RGBA only, and the bytes
+    per pixel: (peak at big² − peak at small²) / (big² − small²)."""
+    out = {}
+    for name, layers in (("all layers", None), ("RGBA only", ())):
+        lo, hi = fresh(size, small, layers), fresh(size, big, layers)
+        if "error" in lo or "error" in hi:
+            out[name] = {"error": lo.get("error") or hi.get("error")}
+            continue
+        per_px = (hi["peak_mb"] - lo["peak_mb"]) * 2 ** 20 / (big * big - small * small)
+        out[name] = dict(peak_mb=hi["peak_mb"], bytes_per_pixel=per_px)
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="1k and 100k triangles at 512² only")
@@ -173,15 +343,26 @@ def main(argv=None):
     a = ap.parse_args(argv)
     sizes = ("1k", "100k") if a.quick else ("1k", "100k", "1M")
     resolutions = (512,) if a.quick else (512, 1024)
+    load0 = _load()
+    print(f"# {machine()}")
+    print("# baseline: OpenGL at its best — static VBO/IBO uploaded once, one lit fixed-function pass, "
+          "8-bit RGBA read back (per-pixel rows: OpenGL draws smooth)")
+    print(f"# warm ms per frame, best of {a.repeat} after one warm-up; load average at the start {load0}\n")
     rows = table(sizes, resolutions, a.repeat)
+    print()
+    for line in verdicts(rows):
+        print(line)
     first = min((fresh("100k", 512) for _ in range(a.fresh_repeat)), key=lambda d: d.get("first_frame_s", 1e9))
     print(f"fresh process, 100k triangles, 512² (best of {a.fresh_repeat}): {_fmt_fresh(first)}")
-    peak = None
-    if not a.quick:
-        peak = fresh("1M", 1024)
-        print(f"fresh process, 1M triangles, 1024²: {_fmt_fresh(peak)}")
+    mem = memory()
+    for name, d in mem.items():
+        print(f"peak memory, 100k triangles, 2048², smooth, {name}: " + (
+            d["error"] if "error" in d else f"{d['peak_mb']:.0f} MB, {d['bytes_per_pixel']:.0f} bytes per pixel"))
+    load1 = _load()
+    busy = max(float(x) for x in (load0 + " " + load1).split()[::3]) > 1.0
+    print(f"load average at the end {load1}" + (" — the machine was busy: timings are noisy" if busy else ""))
     if a.json:
-        a.json.write_text(json.dumps(dict(rows=rows, first=first, peak=peak), indent=1))
+        a.json.write_text(json.dumps(dict(rows=rows, first=first, memory=mem, load=[load0, load1]), indent=1))
 
 
 if __name__ == "__main__":

@@ -164,18 +164,20 @@ def covered_samples(p_eye: np.ndarray, faces: np.ndarray, clip_from_eye: np.ndar
     projection (widened by a sample for rounding); one that crosses the eye plane may
     cover anything and marks every tile; one wholly nearer than `near` or farther than
     `far` is left out, since no ray reaches it."""
-    p = np.asarray(p_eye, np.float64)[faces]  # (M, 3 corners, 3)
-    depth = -p[..., 2]
+    p = np.asarray(p_eye, np.float64)
+    w_v = -p[:, 2]  # eye depth = clip w of each vertex
+    depth = w_v[faces]  # (M, 3 corners)
     reach = (depth.max(axis=1) >= near * (1 - 1e-5)) & (depth.min(axis=1) <= far * (1 + 1e-5))
     ahead = reach & (depth.min(axis=1) > 0)
     tw, th = -(-width // tile), -(-height // tile)
     if (reach & ~ahead).any():  # through the eye plane: anywhere
         return np.arange(width * height, dtype=np.uint32)
-    p, w = p[ahead], depth[ahead]
-    clip = p @ np.asarray(clip_from_eye, np.float64)[:2, :3].T  # x, y of clip space (no translation)
-    # sample i's centre is at NDC 2(i + ½ + nudge)/W − 1 (see `sample_grid`); row j's at 1 − 2(j + ½ + nudge)/H
-    u = (clip[..., 0] / w + 1.0) * (width / 2.0) - 0.5 - EDGE_NUDGE[0]
-    v = (1.0 - clip[..., 1] / w) * (height / 2.0) - 0.5 - EDGE_NUDGE[1]
+    P = np.asarray(clip_from_eye, np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):  # vertices at the eye belong to no kept triangle
+        # sample i's centre is at NDC 2(i + ½ + nudge)/W − 1 (see `sample_grid`); row j's at 1 − 2(j + ½ + nudge)/H
+        u_v = ((p @ P[0, :3]) / w_v + 1.0) * (width / 2.0) - 0.5 - EDGE_NUDGE[0]
+        v_v = (1.0 - (p @ P[1, :3]) / w_v) * (height / 2.0) - 0.5 - EDGE_NUDGE[1]
+    u, v = u_v[faces[ahead]], v_v[faces[ahead]]
     i0 = np.clip(np.floor(u.min(axis=1)) - 1, 0, width - 1).astype(np.int64)
     i1 = np.clip(np.ceil(u.max(axis=1)) + 1, -1, width - 1).astype(np.int64)
     j0 = np.clip(np.floor(v.min(axis=1)) - 1, 0, height - 1).astype(np.int64)

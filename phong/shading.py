@@ -52,7 +52,10 @@ F32 = np.float32
 LAYERS = ("emission", "ambient", "diffuse", "specular", "depth", "normal", "object")  # all, by default
 TERMS = ("emission", "ambient", "diffuse", "specular")  # the lighting terms before clamping
 TILE = 8  # side, in samples, of the screen tiles that decide which samples are traced
-COMPACT_BELOW = 0.9  # trace a subset of the samples only when it is smaller than this share
+COMPACT_BELOW = 0.9  # trace a subset of the samples only when it is smaller than this share …
+COMPACT_MAX = 1 << 20  # … and the frame has at most this many samples: a subset is shaded into arrays
+# of its own before the frame takes them (up to 84 more bytes a traced sample); a bigger
+# frame is traced whole, so that its peak memory is what its layers need.
 
 
 # -- what is fixed per scene ------------------------------------------------------------
@@ -107,12 +110,14 @@ class SceneState:
         key = (n, cull)
         if key not in self.sample_sets:
             cam = self.scene.camera
-            idx = raster.covered_samples(self.p_eye, self.geom.faces[self.face_ids("opaque", cull)],
-                                         cam.clip_from_eye(), cam.near, cam.far, cam.width * n, cam.height * n, TILE)
-            if len(idx) >= COMPACT_BELOW * cam.width * cam.height * n * n:
+            S = cam.width * cam.height * n * n
+            idx = None if S > COMPACT_MAX else raster.covered_samples(
+                self.p_eye, self.geom.faces[self.face_ids("opaque", cull)], cam.clip_from_eye(), cam.near, cam.far,
+                cam.width * n, cam.height * n, TILE)
+            if idx is None or len(idx) >= COMPACT_BELOW * S:
                 self.sample_sets[key] = None
             else:
-                slot = np.full(cam.width * cam.height * n * n, 0xFFFFFFFF, np.uint32)
+                slot = np.full(S, 0xFFFFFFFF, np.uint32)
                 slot[idx] = np.arange(len(idx), dtype=np.uint32)
                 self.sample_sets[key] = (idx, jit_ops().UInt32(idx), jit_ops().UInt32(slot))
         return self.sample_sets[key]

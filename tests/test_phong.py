@@ -442,6 +442,82 @@ def test_options_are_checked():
             phong.render(sc, **kw)
 
 
+def test_layers_option_makes_only_the_layers_asked_for():
+    sc = scene(SPHERE_LAMBERT + "[[lights]]\nposition = [-1.0, 0.5, 2.0, 1.0]\n")
+    for shading in ("flat", "smooth", "phong"):
+        for n in (1, 2):
+            full = phong.render(sc, shading=shading, supersampling=n)
+            assert sorted(full.layers) == sorted(phong.shading.LAYERS)
+            for layers in ((), ("depth",), ("object",), ("diffuse", "normal")):
+                f = phong.render(sc, shading=shading, supersampling=n, layers=layers)
+                assert sorted(f.layers) == sorted(layers)
+                np.testing.assert_array_equal(f.rgba, full.rgba)
+                for k in layers:
+                    np.testing.assert_array_equal(f.layers[k], full.layers[k])
+    gl = phong.render(sc, backend="opengl", layers=("depth",))
+    assert sorted(gl.layers) == ["depth"]
+    for bad in ("depth", ("colour",), [1]):
+        with pytest.raises(ValueError, match="allowed"):
+            phong.render(sc, layers=bad)
+
+
+def _whole_and_subset(sc, monkeypatch, **kw):
+    """The frame with every sample traced, and as rendered (a subset where it may)."""
+    import dataclasses
+
+    from phong import shading
+
+    with monkeypatch.context() as m:
+        m.setattr(shading, "COMPACT_BELOW", 0.0)
+        whole = phong.render(dataclasses.replace(sc), **kw)  # a new Scene: its own cached state
+    sub = phong.render(sc, **kw)
+    n, cull = kw.get("supersampling") or sc.render.supersampling, kw.get("cull") or sc.render.cull
+    return whole, sub, shading.scene_state(sc).sample_sets.get((n, cull))
+
+
+@pytest.mark.parametrize("name", ["stress-near-plane", "shading-modes", "two-sided", "stress-clipping",
+                                  "stress-degenerate-triangles", "emissive-object"])
+def test_tracing_a_subset_of_the_samples_loses_none(name, monkeypatch):
+    """Only samples in screen tiles that a visible triangle's bounding box touches are
+    traced: the frame is bit for bit the one where every sample is traced."""
+    from pathlib import Path
+
+    import scenes
+
+    sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+    for shading in ("flat", "smooth", "phong"):
+        whole, sub, _ = _whole_and_subset(sc, monkeypatch, shading=shading)
+        np.testing.assert_array_equal(sub.rgba, whole.rgba)
+        for k in whole.layers:
+            np.testing.assert_array_equal(sub.layers[k], whole.layers[k])
+
+
+def test_a_subset_is_traced_where_the_scene_covers_little(monkeypatch):
+    """A small sphere off-centre, one crossing the frame's edge, one behind the eye
+    (left out by its depth), and a triangle through the eye plane (every tile)."""
+    far = SPHERE_LAMBERT.replace('shape = "sphere"', 'shape = "sphere"\nscale = [0.3, 0.3, 0.3]\n'
+                                 'translate = [0.9, -0.6, 0.0]')
+    edge = SPHERE_LAMBERT.replace('shape = "sphere"', 'shape = "sphere"\ntranslate = [1.6, 0.0, 0.0]')
+    behind = far + '[[objects]]\nshape = "sphere"\nmaterial = "m"\ntranslate = [0.0, 0.0, 6.0]\n'
+    for text, subset in ((far, True), (edge, True), (behind, True)):
+        for n in (1, 3):
+            whole, sub, traced = _whole_and_subset(scene(text), monkeypatch, supersampling=n)
+            assert (traced is not None) == subset
+            np.testing.assert_array_equal(sub.rgba, whole.rgba)
+            for k in whole.layers:
+                np.testing.assert_array_equal(sub.layers[k], whole.layers[k])
+            assert 0 < sub.alpha.mean() < 0.5
+    through = far + """[[objects]]
+shape = "mesh"
+material = "m"
+vertices = [[-0.2, -0.9, 5.0], [0.2, -0.9, 5.0], [0.0, -0.9, -2.0]]
+faces = [[0, 1, 2]]
+"""
+    whole, sub, traced = _whole_and_subset(scene(through), monkeypatch, cull="none")
+    assert traced is None  # a triangle through the eye plane may cover any sample
+    np.testing.assert_array_equal(sub.rgba, whole.rgba)
+
+
 # -- transparency -------------------------------------------------------------------------------
 
 SHEETS = """
