@@ -297,8 +297,8 @@ def render(scene: Scene, *, shading: str | None = None, supersampling: int | Non
     shadows : "none" | "map": shadow maps rendered by OpenGL and tested in the
         built-in programs (flat and smooth objects then drawn by the vertex-lit one).
     shader : (vertex path, fragment path) of a GLSL program drawing every object
-        instead (default: the scene's ``[render] shader``); `ShaderError` when it does
-        not compile or link, or writes no colour.
+        instead (default: the scene's ``[render] shader``; False: none, whatever the
+        scene names); `ShaderError` when it does not compile or link, or writes no colour.
     strict : raise `Unsupported` instead of substituting for what cannot be drawn.
 
     Returns
@@ -324,8 +324,9 @@ def render(scene: Scene, *, shading: str | None = None, supersampling: int | Non
     shadows = scene.render.shadows if shadows is None else shadows
     if shadows not in ("none", "map"):
         raise ValueError(f"opengl: shadows={shadows!r}; allowed: none, map")
-    if shader is None and getattr(scene.render, "shader", None) is not None:
+    if shader is None and scene.render.shader is not None:
         shader = (scene.render.shader.vertex, scene.render.shader.fragment)
+    shader = shader or None  # False: fixed function and the built-ins, whatever the scene names
 
     unsupported: list[str] = []
     shadings = [shading or scene.shading_of(obj) for obj in scene.objects]

@@ -131,7 +131,7 @@ class Renderers:
         def opengl(scene):
             from phong import opengl as gl
 
-            return gl.render(scene)
+            return gl.render(scene, shader=False)  # a user's program is graded on its own (reports.program)
         return cls(phong.render, reference.render, opengl)
 
 
@@ -208,6 +208,7 @@ class Analysis:
     mapping: list = field(default_factory=list)  # scenes.lint.reference_mapping: what the reference ignores
     opengl: Frame | None = None  # the real-OpenGL image of the scene, when GL is available
     opengl_note: str = ""  # why there is none, or what it could not draw
+    program: object = None  # reports.program.ProgramResult: a user's GLSL program, graded
     rounds: list = field(default_factory=list)  # the reference budget: one dict per round of samples
     halves: tuple = ()  # the reference's two independent halves (Frames)
 
@@ -645,6 +646,9 @@ def analyze(scene: Scene, plan: Plan | None = None, *, renderers: Renderers | No
             except Exception as e:  # a section that fails is said on the page; the rest stands
                 notes.append(f"speed–accuracy failed: {type(e).__name__}: {e}")
                 notes.append(traceback.format_exc(limit=3))
+    from . import program as _program  # a GLSL program (--shader, [render] shader): one more configuration
+
+    _program.analyse(a, R, ref_rgb, exposures, clock, say)
     if "sweeps" in sections and scene.sweeps:
         say("sweeps")
         with clock("sweeps"):

@@ -48,10 +48,17 @@ def waterfall(data: dict, path: Path) -> Path:
     level = data["start"][1]
     ax.bar(0, level, color=LOCAL, width=0.62)
     ax.text(0, level, f"{level:.4f}", ha="center", va="bottom", fontsize=7)
-    for i, (_, d) in enumerate(data["steps"], start=1):
+    resolved = data.get("resolved") or [True] * len(data["steps"])
+    noise = data.get("noise") or [math.nan] * len(data["steps"])
+    for i, ((_, d), ok, sd) in enumerate(zip(data["steps"], resolved, noise), start=1):
         lo, hi = sorted((level, level + d))
-        ax.bar(i, max(hi - lo, 1e-12), bottom=lo, color=GOOD if d <= 0 else BAD, width=0.62)
-        ax.text(i, hi, f"{d:+.4f}", ha="center", va="bottom", fontsize=7)
+        # a step the reference does not resolve (|Δ| ≤ 3σ) is grey, with its ±σ
+        ax.bar(i, max(hi - lo, 1e-12), bottom=lo, color=(GOOD if d <= 0 else BAD) if ok else GREY,
+               alpha=1.0 if ok else 0.45, width=0.62)
+        if math.isfinite(sd) and sd > 0:
+            ax.errorbar(i, level + d, yerr=sd, color="black", lw=0.7, capsize=2)
+        ax.text(i, hi, f"{d:+.4f}" if ok else f"{d:+.4f}\n(±{sd:.4f})", ha="center", va="bottom", fontsize=7,
+                color="black" if ok else GREY)
         if i < len(labels) - 1:
             ax.plot([i - 0.31, i + 1.31], [level + d] * 2, color=GREY, lw=0.6, ls=":")
         level += d
@@ -117,20 +124,21 @@ def speed_accuracy(points: list, path: Path, *, floor: float | None = None, metr
     fig, ax = plt.subplots(figsize=(6.0, 3.6))
     loc = [p for p in points if p.kind == "local"]
     ref = sorted((p for p in points if p.kind == "reference"), key=lambda p: p.params.get("spp") or 0)
-    marker = {"flat": "s", "smooth": "^", "phong": "o"}
+    marker = {"flat": "s", "smooth": "^", "phong": "o", "program": "*"}  # program: a user's GLSL (reports.program)
 
     def xerr(ps):
         return np.array([[max(0.0, p.time_s - p.time_spread[0]) for p in ps],
                          [max(0.0, p.time_spread[1] - p.time_s) for p in ps]])
 
-    for shading in ("flat", "smooth", "phong"):
+    for shading in ("flat", "smooth", "phong", "program"):
         ps = [p for p in loc if p.params.get("shading") == shading]
         if ps:
             ax.errorbar([p.time_s for p in ps], [p.error for p in ps], xerr=xerr(ps), fmt="none",
                         ecolor=LOCAL, elinewidth=0.8, capsize=2, alpha=0.7, zorder=2)
             ax.scatter([p.time_s for p in ps], [p.error for p in ps], marker=marker[shading], s=26,
                        color=LOCAL, edgecolor="white", linewidth=0.5, zorder=3,
-                       label={"flat": "local flat", "smooth": "local Gouraud", "phong": "local per-pixel"}[shading])
+                       label={"flat": "local flat", "smooth": "local Gouraud", "phong": "local per-pixel",
+                              "program": "GLSL program (OpenGL)"}[shading])
     if ref:
         t = [p.time_s for p in ref]
         e = [p.error for p in ref]
@@ -182,7 +190,7 @@ def speed_accuracy(points: list, path: Path, *, floor: float | None = None, metr
     ax.grid(which="minor", color="#f0f1f3", lw=0.4)
     ax.set_xlabel("time a frame, warm: median of the runs (bars: min–max)")
     ax.set_ylabel(f"{metric} against the converged reference")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, ncols=1)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), borderaxespad=0.0, ncols=3)  # below, clear of the data
     return _save(fig, path)
 
 

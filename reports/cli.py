@@ -236,13 +236,26 @@ def cmd_cache(args) -> int:
 def cmd_compare(args) -> int:
     from reports.compare import run_compare
 
+    _grade_shader(args)
     return run_compare(args)
 
 
 def cmd_report(args) -> int:
     from reports.batch import run_report
 
+    _grade_shader(args)
     return run_report(args)
+
+
+def _grade_shader(args) -> None:
+    """--shader VERT FRAG: graded on every scene of the run (reports.program)."""
+    if getattr(args, "shader", None):
+        from reports import program
+
+        missing = [p for p in args.shader if not Path(p).is_file()]
+        if missing:
+            raise UsageError(f"--shader: {', '.join(missing)}: no such file (a GLSL vertex and a fragment shader)")
+        program.set_shader(args.shader)
 
 
 def cmd_check(args) -> int:
@@ -252,6 +265,10 @@ def cmd_check(args) -> int:
 
 
 # -- the parser ----------------------------------------------------------------
+
+
+SHADER_HELP = ("grade this GLSL program against the local model and the reference: one more local "
+               "configuration on every page (docs/shaders.md)")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -283,6 +300,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", metavar="DIR")
     s.add_argument("--spp", type=_bounded_int(1, MAX_SPP), metavar="N")
     s.add_argument("--quick", action="store_true", help="fewer samples, smaller sweeps (said on the page)")
+    s.add_argument("--shader", nargs=2, metavar=("VERT", "FRAG"), help=SHADER_HELP)
     s.set_defaults(run=cmd_compare)
 
     s = sub.add_parser("report", help="the batch HTML report (default: the built-in suite → out/report)")
@@ -290,6 +308,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", default="out/report", metavar="DIR")
     s.add_argument("--jobs", type=_positive_int, default=1, metavar="N")
     s.add_argument("--quick", action="store_true")
+    s.add_argument("--shader", nargs=2, metavar=("VERT", "FRAG"), help=SHADER_HELP)
     s.set_defaults(run=cmd_report)
 
     s = sub.add_parser("check", help="compare fresh renders with stored baselines")

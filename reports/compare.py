@@ -167,6 +167,10 @@ def run_compare(args) -> int:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     print(format_tables(a))
+    from .program import format_line  # a GLSL program's grade, if any
+
+    if format_line(a):
+        print(format_line(a))
     if plan.quick:
         print(f"\n  --quick: {plan.describe()}")
     print(f"\n{scene.name}: {time.perf_counter() - t0:.1f} s → {out / 'index.html'}")

@@ -26,6 +26,7 @@ import numpy as np
 from scenes.frame import srgb_encode
 
 from . import metrics as M
+from . import program as program_
 from . import results as results_
 
 TEMPLATES = Path(__file__).parent / "templates"
@@ -193,6 +194,7 @@ def write_scene(a, folder: Path, *, assets: str = "assets", index_href: str | No
     if a.opengl is not None:
         a.opengl.write(folder / "opengl")
         opengl_png = "opengl.png"
+    program_html = program_.write_section(a, folder)  # a user's GLSL program, graded (reports.program)
 
     figs = {}
     if a.chain:
@@ -244,10 +246,11 @@ def write_scene(a, folder: Path, *, assets: str = "assets", index_href: str | No
                "noise": {k: M.within_noise(k, a.metrics.get(k), a.floor.get(k)) for k in M.METRICS},
                "top_cause": top.cause if top else "", "top_delta": top.delta if top else None,
                "best_k": a.best_fit.get("k"), "time_s": took_s, "quick": quick,
-               "description": scene.description.strip().split("\n\n")[0][:300]}
+               "description": scene.description.strip().split("\n\n")[0][:300],
+               "program": program_.summary(a)}
     html = _env().get_template("scene.html").render(
         a=a, scene=scene, rows=rows, layers=layers, maps=maps, flip_png=flip_png, chain=chain, steps=steps,
-        opengl_png=opengl_png,
+        opengl_png=opengl_png, program_html=program_html,
         figs=figs, sweeps=sweeps, view=view, notes=notes, assets=assets, index_href=index_href, quick=quick,
         took_s=took_s, machine=machine_ or machine(), summary=summary, metrics=M.METRICS, error_name=ERROR,
         local_meta=json.dumps(a.local.metadata, default=str, indent=1),
