@@ -150,7 +150,7 @@ def describe_load(load: tuple | None, cores: int | None = None) -> str:
     if load is None:
         return "load average unknown on this system"
     cores = cores or os.cpu_count()
-    busy = f" — more than the {cores} cores: other work ran beside the timing" if cores and load[0] > cores else ""
+    busy = f": more than its {cores} cores, so other work ran beside the timing" if cores and load[0] > cores else ""
     return f"load average {load[0]:.2f} (1 min), {load[1]:.2f} (5 min) on {cores} cores{busy}"
 
 

@@ -171,7 +171,7 @@ def test_several_configurations_are_each_warmed_then_timed_in_turns(clock):
 
 def test_the_load_average_is_said():
     assert timing.describe_load((2.5, 1.0, 0.5), cores=2) == (
-        "load average 2.50 (1 min), 1.00 (5 min) on 2 cores — more than the 2 cores: other work ran beside the timing")
+        "load average 2.50 (1 min), 1.00 (5 min) on 2 cores: more than its 2 cores, so other work ran beside the timing")
     assert "unknown" in timing.describe_load(None)
     assert timing.load_average() is None or len(timing.load_average()) == 3
 
