@@ -132,7 +132,7 @@ class Renderers:
             from phong import opengl as gl
 
             return gl.render(scene, shader=False)  # a user's program is graded on its own (reports.program)
-        return cls(phong.render, reference.render, opengl)
+        return cls(phong.render, reference.render, opengl, reference.render)  # the speed axis times it uncached
 
 
 # -- results ------------------------------------------------------------------
