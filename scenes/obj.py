@@ -41,6 +41,7 @@ import numpy as np
 
 from .errors import SceneError
 
+CONVEXITY_CHUNK = 1 << 15  # polygons whose convexity is tested at once
 BLOCK_BYTES = 1 << 20  # lines are read and parsed in blocks of about this many bytes (peak memory)
 
 MTL_TABLE = (
@@ -540,38 +541,41 @@ def _triangulate(p: np.ndarray, cv: np.ndarray, k: np.ndarray, offsets: np.ndarr
         return None, None, []
     tris, owner = [], []
     fanned = clipped = 0
-    for n in np.unique(k):
+    sizes = np.unique(k)
+    for n in sizes:
         lines = np.flatnonzero(k == n)
-        base = offsets[lines][:, None]
         if n == 3:
-            tris.append(base + np.arange(3))
-            owner.append(lines)
+            tris.append((offsets[lines][:, None] + np.arange(3)).astype(np.int32))
+            owner.append(lines.astype(np.int32))
             continue
-        corners = base + np.arange(n)  # (G, n)
-        P = p[cv[corners]]  # (G, n, 3)
-        Pn = np.roll(P, -1, axis=1)
-        normal = np.cross(P, Pn).sum(axis=1)  # Newell's normal, (G, 3)
-        e_in = P - np.roll(P, 1, axis=1)
-        e_out = Pn - P
-        turn = np.einsum("gik,gk->gi", np.cross(e_in, e_out), normal)
-        scale = np.linalg.norm(normal, axis=1)[:, None] * np.linalg.norm(e_in, axis=2) * 1e-9
-        convex = (turn >= -scale).all(axis=1)
         fan = np.stack([np.zeros(n - 2, int), np.arange(1, n - 1), np.arange(2, n)], 1)  # (n-2, 3)
-        c = corners[convex]
-        tris.append(c[:, fan].reshape(-1, 3))
-        owner.append(np.repeat(lines[convex], n - 2))
-        fanned += int(convex.sum())
-        for g in np.flatnonzero(~convex):
-            order = _ear_clip(P[g], normal[g])
-            tris.append(corners[g][order])
-            owner.append(np.full(len(order), lines[g]))
-            clipped += 1
+        for s in range(0, len(lines), CONVEXITY_CHUNK):  # in chunks: a few (G, n, 3) arrays each
+            part = lines[s:s + CONVEXITY_CHUNK]
+            corners = offsets[part][:, None] + np.arange(n)  # (G, n)
+            P = p[cv[corners]]  # (G, n, 3)
+            e_out = np.roll(P, -1, axis=1) - P
+            normal = np.cross(P, e_out).sum(axis=1)  # Newell's normal (Σ pᵢ × pᵢ₊₁), (G, 3)
+            turn = np.einsum("gik,gk->gi", np.cross(np.roll(e_out, 1, axis=1), e_out), normal)
+            scale = np.linalg.norm(normal, axis=1)[:, None] * np.linalg.norm(e_out, axis=2) * 1e-9
+            convex = (turn >= -scale).all(axis=1)
+            tris.append(corners[convex][:, fan].reshape(-1, 3).astype(np.int32))
+            owner.append(np.repeat(part[convex], n - 2).astype(np.int32))
+            fanned += int(convex.sum())
+            for g in np.flatnonzero(~convex):
+                order = _ear_clip(P[g], normal[g])
+                tris.append(corners[g][order].astype(np.int32))
+                owner.append(np.full(len(order), part[g], np.int32))
+                clipped += 1
     notes = []
     if fanned or clipped:
         notes.append(f"polygons with more than 3 corners: {fanned} convex ones fanned from their first corner"
                      + (f", {clipped} non-convex ones ear-clipped" if clipped else ""))
-    order_ = np.argsort(np.concatenate(owner), kind="stable")  # triangles in file order
-    return np.concatenate(tris)[order_], np.concatenate(owner)[order_], notes
+    tri, tri_owner = np.concatenate(tris), np.concatenate(owner)
+    del tris, owner
+    if len(sizes) > 1 or clipped:  # back into file order
+        order_ = np.argsort(tri_owner, kind="stable")
+        tri, tri_owner = tri[order_], tri_owner[order_]
+    return tri, tri_owner, notes
 
 
 def _ear_clip(P: np.ndarray, normal: np.ndarray) -> np.ndarray:
