@@ -59,6 +59,16 @@ def shorten(text: str, width: int = 120) -> str:
     return cut.rstrip() + "…"
 
 
+TIME_BUDGET_ENV = "LIGHTGAP_TIME_BUDGET"  # `report --time-budget`, to every worker (local or on a cluster)
+
+
+def _time_budget() -> float | None:
+    import os
+
+    v = os.environ.get(TIME_BUDGET_ENV)
+    return float(v) if v else None
+
+
 def _work(what: str, folder: str, quick: bool, result: str) -> None:
     """One scene, in its own process: analysis and page, or a failure page."""
     from scenes import SceneError
@@ -73,7 +83,7 @@ def _work(what: str, folder: str, quick: bool, result: str) -> None:
     try:
         scene = _load(what)
         name, source, description = scene.name, scene.source, scene.description
-        a = analyze(scene, Plan.make(scene, quick=quick))
+        a = analyze(scene, Plan.make(scene, quick=quick, time_budget=_time_budget()))
         summary = html.write_scene(a, folder_, assets="../assets", index_href="../index.html", quick=quick,
                                    took_s=time.perf_counter() - t0)
         summary["stages"] = a.timings
@@ -144,6 +154,10 @@ def run_report(args) -> int:
         return 2
     jobs = max(1, int(getattr(args, "jobs", 1) or 1))
     quick = bool(getattr(args, "quick", False))
+    if getattr(args, "time_budget", None) is not None:
+        import os
+
+        os.environ[TIME_BUDGET_ENV] = repr(float(args.time_budget))
     tmp = temp_dir_for(out)
     ctx = _context()
     summaries: dict[str, dict] = {}
@@ -187,13 +201,16 @@ def run_report(args) -> int:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
 
-    failed = [s for s in ordered if s["status"] != "ok"]
+    failed = [s for s in ordered if s["status"] == "failed"]
     width = max(len(s["name"]) for s in ordered)
     for s in ordered:
-        status = "ok    " if s["status"] == "ok" else "FAILED"
+        status = {"ok": "ok    ", "warn": "WARN  "}.get(s["status"], "FAILED")
         extra = "" if s["status"] == "ok" else f"  {shorten(s['message'])}"
         print(f"  {status} {s['name']:<{width}}  {s.get('time_s') or 0:6.1f} s{extra}")
+        for w in s.get("warnings") or []:
+            print(f"         warning: {shorten(w)}")
     m = html.machine()
-    print(f"report: {len(ordered)} scenes, {len(failed)} failed, {time.perf_counter() - t0:.1f} s in all "
+    warned = sum(s["status"] == "warn" for s in ordered)
+    print(f"report: {len(ordered)} scenes, {len(failed)} failed, {warned} with a reference that did not converge, {time.perf_counter() - t0:.1f} s in all "
           f"({jobs} job{'s' if jobs != 1 else ''}; {m['cpu']}, {m['cores']} cores) → {out / 'index.html'}")
     return 1 if failed else 0

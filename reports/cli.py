@@ -95,6 +95,12 @@ def cmd_scenes(args) -> int:
     return 0
 
 
+def warn_lint(verb: str, scene) -> None:
+    from reports.compare import warn_lint as warn
+
+    warn(verb, scene)
+
+
 def cmd_validate(args) -> int:
     """Load each scene and build its geometry (mesh files, degenerate meshes fail there)."""
     from scenes.geometry import build
@@ -105,6 +111,7 @@ def cmd_validate(args) -> int:
             s = _load(path)
             geom = build(s)
             print(f"ok     {printable(path)}  ({len(s.objects)} objects, {geom.triangle_count} triangles, {len(s.lights)} lights)")
+            warn_lint("validate", s)
         except SceneError as e:
             bad += 1
             print(f"error  {e.message()}", file=sys.stderr)
@@ -113,6 +120,7 @@ def cmd_validate(args) -> int:
 
 def cmd_render(args) -> int:
     scene = _load(args.scene)
+    warn_lint("render", scene)
     out = Path(args.output)
     if out.suffix.lower() != ".exr":
         raise UsageError(f"-o {args.output}: the output must be an .exr file (the .png preview is written beside it)")
@@ -271,6 +279,10 @@ SHADER_HELP = ("grade this GLSL program against the local model and the referenc
                "configuration on every page (docs/shaders.md)")
 
 
+TIME_BUDGET_HELP = ("seconds for the reference per scene: samples are added until every step of the chain is "
+                    "resolved (its noise at most a third of it) or this is spent; default 30 (--quick: 0, one round)")
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="lightgap",
@@ -300,6 +312,9 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", metavar="DIR")
     s.add_argument("--spp", type=_bounded_int(1, MAX_SPP), metavar="N")
     s.add_argument("--quick", action="store_true", help="fewer samples, smaller sweeps (said on the page)")
+    s.add_argument("--seed", type=_bounded_int(0, MAX_SEED), metavar="S",
+                   help="the reference's seed (its halves and further rounds take S, S + 1, …)")
+    s.add_argument("--time-budget", type=_seconds, metavar="SECONDS", help=TIME_BUDGET_HELP)
     s.add_argument("--shader", nargs=2, metavar=("VERT", "FRAG"), help=SHADER_HELP)
     s.set_defaults(run=cmd_compare)
 
@@ -308,6 +323,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", default="out/report", metavar="DIR")
     s.add_argument("--jobs", type=_positive_int, default=1, metavar="N")
     s.add_argument("--quick", action="store_true")
+    s.add_argument("--time-budget", type=_seconds, metavar="SECONDS", help=TIME_BUDGET_HELP)
     s.add_argument("--shader", nargs=2, metavar=("VERT", "FRAG"), help=SHADER_HELP)
     s.set_defaults(run=cmd_report)
 
