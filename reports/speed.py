@@ -57,6 +57,8 @@ class Point:
         self.params = {k: self.params.get(k) for k in ("shading", "tessellation", "shadow_map", "spp")}
         if not all(map(math.isfinite, self.time_spread)):
             self.time_spread = (self.time_s, self.time_s)
+        lo, hi = self.time_spread
+        self.flagged = bool(self.flagged or (lo > 0 and hi / lo > timing.SPREAD_FLAG))  # as `Timing.flagged`
 
     @classmethod
     def timed(cls, kind: str, label: str, t: timing.Timing, error: float, **kw) -> "Point":

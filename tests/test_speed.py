@@ -296,6 +296,12 @@ def test_the_ladder_is_rendered_never_read_from_the_reference_cache(tmp_path, mo
     assert analysis.Renderers.default().timed_reference is reference.render
 
 
+def test_a_point_is_flagged_from_its_spread_however_it_was_made():
+    assert _local("a", 0.01, 0.1, time_spread=(0.004, 0.0081)).flagged
+    assert not _local("a", 0.01, 0.1, time_spread=(0.004, 0.008)).flagged
+    assert not _local("a", 0.01, 0.1).flagged  # no spread given: the median alone
+
+
 def test_points_write_the_results_fields(counted):
     _, a, _, _ = counted
     rows = json.loads(json.dumps([p.to_json() for p in a.speed], allow_nan=False))
