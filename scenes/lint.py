@@ -56,6 +56,9 @@ def lint(scene: Scene) -> list[str]:
     out: list[str] = []
     for i, light in enumerate(scene.lights):
         out += _light_warnings(i, light, scene)
+    from .obj import scene_notes  # what a scene's OBJ and MTL files say that is not read
+
+    out += scene_notes(scene)
     if not scene.light_model.two_side:
         for key, m in scene.materials.items():
             if m.back is not None:

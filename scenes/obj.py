@@ -33,7 +33,6 @@ from __future__ import annotations
 import functools
 import math
 import os
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -690,10 +689,7 @@ def _read_cached(path: str, mtime_ns: int, size: int) -> ObjMesh:
                 r.block(data, line)
     except OSError as e:
         raise _error(path, None, f"cannot be read: {e.strerror}", "a readable .obj file") from None
-    mesh = r.finish()
-    for note in mesh.notes:
-        warnings.warn(note, stacklevel=2)
-    return mesh
+    return r.finish()
 
 
 # -- MTL -----------------------------------------------------------------------------------
@@ -848,9 +844,7 @@ def with_file_materials(objects: tuple, materials: dict) -> tuple[tuple, dict]:
             out.append(obj)
             continue
         mesh = read_obj(obj.file)
-        from_file, notes = file_materials(mesh)
-        for note in notes:
-            warnings.warn(note, stacklevel=2)
+        from_file, _ = file_materials(mesh)  # its notes: scene_notes
         present = set(np.unique(mesh.face_group).tolist())
         for g, name in enumerate(mesh.groups):
             if g not in present:
@@ -867,6 +861,29 @@ def companion_files(path: Path) -> tuple[Path, ...]:
     if Path(path).suffix.lower() != ".obj":
         return ()
     return tuple(lib for lib, _ in read_obj(path).mtllibs)
+
+
+def scene_notes(scene) -> list[str]:
+    """What the scene's OBJ and MTL files say that the model does not read (statements,
+    clamps, approximations), and usemtl groups a single `material` overrides: the
+    warnings `scenes.lint` gives on the terminal and the page."""
+    out: list[str] = []
+    seen: dict[Path, set] = {}
+    for obj in scene.objects:
+        if obj.file is None or Path(obj.file).suffix.lower() != ".obj":
+            continue
+        mesh = read_obj(obj.file)
+        modes = seen.setdefault(Path(obj.file), set())
+        if not modes:
+            out += mesh.notes
+        if obj.materials == "file" and "file" not in modes:
+            out += file_materials(mesh)[1]
+        elif obj.materials != "file" and len(set(mesh.groups) - {""}) and "one" not in modes:
+            out.append(f"{obj.name}: {Path(obj.file).name} has {len(set(mesh.groups) - {''})} usemtl group(s), all "
+                       f"drawn with one material here (materials = \"file\" takes the file's own)")
+            modes.add("one")
+        modes.add("file" if obj.materials == "file" else "any")
+    return out
 
 
 def group_faces(mesh: ObjMesh, group: str | None) -> np.ndarray:
@@ -1057,5 +1074,5 @@ def load_obj_scene(path: Path):
     return parse(scene_toml(path), file=path)
 
 
-__all__ = ["read_obj", "read_mtl", "companion_files", "file_materials", "with_file_materials", "group_faces", "scene_toml",
+__all__ = ["read_obj", "read_mtl", "companion_files", "scene_notes", "file_materials", "with_file_materials", "group_faces", "scene_toml",
            "load_obj_scene", "write_scene_toml", "ObjMesh", "MtlMaterial", "MTL_TABLE"]

@@ -155,14 +155,26 @@ def test_unsupported_statements_are_noted_once_never_dropped_silently(tmp_path):
     write(tmp_path, "m.mtl", "newmtl a\nKd 1 1 1\nmap_Kd tex.png\nbump b.png\nmap_Kd tex2.png\n")
     p = write(tmp_path, "m.obj", "mtllib m.mtl\n" + SQUARE_V + "vt 0 0\ncstype bezier\ncurv 0 1 1 2\n"
               "l 1 2\nl 2 3\nusemtl a\nf 1 2 3\n")
-    with warnings.catch_warnings(record=True) as w:
-        warnings.simplefilter("always")
-        scene = scenes.load(p)
-    said = [str(x.message) for x in w]
+    from scenes.lint import lint
+
+    scene = scenes.load(p)
+    said = lint(scene)
     for word in ("`cstype`", "`curv`", "`l`", "`map_Kd`", "`bump`", "texture coordinates (vt)"):
         assert sum(word in s for s in said) == 1, (word, said)
     assert any("`l` (line elements) is not read: 2 line(s), first at line 9" in s for s in said)
     assert len(scene.objects) == 1
+    code, err = cli("validate", p)
+    assert code == 0 and err.count("warning: ") == len(said) and "`cstype`" in err  # on the terminal
+    assert "`cstype`" in scene.source  # and in the scene's comments (scene-from)
+
+
+def test_usemtl_groups_under_one_material_are_said(tmp_path):
+    from scenes.lint import lint
+
+    _two_group_obj(tmp_path)
+    write(tmp_path, "s.toml", '[camera]\neye = [0, 0, 3]\ntarget = [0, 0, 0]\n[[objects]]\nshape = "mesh"\nfile = "m.obj"\n')
+    said = lint(scenes.load(tmp_path / "s.toml"))
+    assert any("2 usemtl group(s), all drawn with one material" in s for s in said)
 
 
 # -- MTL → the OpenGL material ----------------------------------------------------
