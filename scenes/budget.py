@@ -10,7 +10,7 @@ user's limit (`--max-memory`, `LIGHTGAP_MAX_MEMORY`). The loader bounds
 tessellation and mesh files by the triangle budget (`MAX_TRIANGLES`) the same way.
 
 The bytes-per-unit figures are measured peaks (resident set, this machine), rounded
-up; `benchmarks` and tests/test_hostile.py check that they stay estimates from above.
+up; tests/test_hostile.py checks that they stay estimates from above.
 """
 
 from __future__ import annotations
@@ -24,12 +24,13 @@ from .errors import SceneError
 MAX_TRIANGLES = 1 << 22  # per scene (4,194,304): ~1.3 GB of geometry and BVH
 BYTES_PER_TRIANGLE = 320  # scenes.geometry.build (positions, normals, faces, temporaries): 300 measured
 BVH_BYTES_PER_TRIANGLE = 120  # Mitsuba's scene (vertex buffers and BVH) for the ray casts
-PHONG_BYTES_PER_SAMPLE = 250  # phong.shading at its peak, per sample (issue 16: 135–250 measured)
+FIXED_BYTES = 96 << 20  # a render's working set whatever its size (Mitsuba's scene, kernels, buffers)
+PHONG_BYTES_PER_SAMPLE = 160  # phong.shading at its peak, per sample (84 measured at 2048², 133 at 1024² × 2²)
 SHADOW_BYTES_PER_TEXEL = 180  # phong.shadowmap: one view being cast (4096² → 2.7–3.2 GB)
 SHADOW_STORED_BYTES_PER_TEXEL = 8  # each finished view kept: depth + slope
 OPENGL_BYTES_PER_SAMPLE = 64  # RGBA32F + depth renderbuffers and the float read-backs of each pass
-REFERENCE_BYTES_PER_PIXEL = 260  # film, accumulator and layers (measured 261 at 1024², 1 spp)
-REFERENCE_BYTES_PER_SAMPLE = 48  # one pass's wavefront state, per sample in flight
+REFERENCE_BYTES_PER_PIXEL = 320  # film, accumulator and layers (measured 242 at 1024², 1 spp)
+REFERENCE_BYTES_PER_SAMPLE = 8  # one pass, per sample: Dr.Jit's loops keep little per sample (2–6 measured)
 MITSUBA_MAX_PASS_SAMPLES = 2**32 - 1  # a pass's sample count is a 32-bit index in Mitsuba
 ENV = "LIGHTGAP_MAX_MEMORY"
 
@@ -171,7 +172,8 @@ def estimate(scene, renderer: str, *, supersampling: int | None = None, shadows:
     """The peak memory of one render, by part."""
     w, h = scene.camera.resolution
     tris = scene_triangles(scene)
-    parts = [("geometry and BVH", tris * (BYTES_PER_TRIANGLE + BVH_BYTES_PER_TRIANGLE), "objects")]
+    parts = [("geometry and BVH", tris * (BYTES_PER_TRIANGLE + BVH_BYTES_PER_TRIANGLE), "objects"),
+             ("working set", FIXED_BYTES, "")]
     if renderer in ("phong", "opengl"):
         n = scene.render.supersampling if supersampling is None else int(supersampling)
         samples = w * h * n * n
@@ -190,7 +192,7 @@ def estimate(scene, renderer: str, *, supersampling: int | None = None, shadows:
 
 
 LOWER = {"camera.resolution": "camera.resolution", "render.shadow_map_size": "render.shadow_map_size",
-         "objects": "the objects' tessellation or mesh sizes"}
+         "objects": "the objects' tessellation or mesh sizes", "": "nothing in the scene"}
 
 
 def check(scene, renderer: str, *, supersampling: int | None = None, shadows: str | None = None,
@@ -222,9 +224,9 @@ def check(scene, renderer: str, *, supersampling: int | None = None, shadows: st
         raise BudgetError(
             f"{renderer} would need about {fmt(est.total)} at its peak ({est.describe()}), more than the "
             f"{fmt(limit.bytes)} of {limit.source}; the largest part is the {what}",
-            file=scene.path, key=key if key != "objects" else "",
-            allowed=f"lower {lower}" + (" or raise --max-memory" if limit.user else
-                                        " (or free memory; --max-memory only lowers the limit)"))
+            file=scene.path, key=key if key != "objects" else "",  # "": the whole scene
+            allowed=(f"lower {lower}" if key else "a limit above a render's working set") +
+                    (" or raise --max-memory" if limit.user else " (or free memory; --max-memory only lowers the limit)"))
     return est
 
 

@@ -349,7 +349,8 @@ def test_the_budget_names_cause_estimate_limit_and_what_to_lower(monkeypatch):
         budget.check(big(4096), "phong")
     msg = info.value.message()
     assert info.value.key == "camera.resolution"
-    assert "4.19 GB" in msg and "1.07 GB" in msg and "LIGHTGAP_MAX_MEMORY=1G" in msg
+    est = budget.estimate(big(4096), "phong").total
+    assert est > 4096 * 4096 * 50 and budget.fmt(est) in msg and "1.07 GB" in msg and "LIGHTGAP_MAX_MEMORY=1G" in msg
     assert "lower camera.resolution or render.supersampling or raise --max-memory" in msg
     with pytest.raises(BudgetError, match="render.shadow_map_size"):
         budget.check(big(64, '[[lights]]\nposition = [0, 3, 0, 1]\n[render]\nshadows = "map"\n'
@@ -369,6 +370,37 @@ def test_max_memory_on_the_command_line(tmp_path):
     assert "camera.resolution" in line
     refused(lightgap("render", path, "-o", tmp_path / "x.exr", env={budget.ENV: "100M"}), "LIGHTGAP_MAX_MEMORY")
     assert not (tmp_path / "x.exr").exists()
+
+
+PEAK_SCRIPT = """
+import resource, sys, warnings
+warnings.simplefilter("ignore")
+import scenes, phong, reference
+from scenes import budget
+kind, text, spp = sys.argv[1], sys.argv[2], int(sys.argv[3])
+scene = scenes.parse(text)
+small = scenes.parse(text.replace("resolution = [", "resolution = [16, 12] #"))
+render = (lambda s: phong.render(s, shading="phong")) if kind == "phong" else \
+    (lambda s: reference.render(s, spp=spp, max_depth=2))
+render(small)  # imports, compiled kernels: not the frame's
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+render(scene)
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+print(peak - base, budget.estimate(scene, kind).total)
+"""
+
+
+@pytest.mark.parametrize("kind, size, extra, spp", [
+    ("phong", 1024, "", 1), ("phong", 512, "[render]\nsupersampling = 2\n", 1), ("reference", 512, "", 16)])
+def test_the_estimates_bound_the_measured_peaks(kind, size, extra, spp):
+    text = (MINIMAL.replace("[camera]\n", f"[camera]\nresolution = [{size}, {size}]\n")
+            + "[[lights]]\nposition = [1, 2, 3, 1]\n" + extra)
+    out = subprocess.run([sys.executable, "-c", PEAK_SCRIPT, kind, text, str(spp)], capture_output=True,
+                         text=True, timeout=300, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-3000:]
+    measured, estimated = map(float, out.stdout.split())
+    assert measured <= estimated, (measured, estimated)
+    assert estimated < 4 * measured + budget.FIXED_BYTES + 2**24, "an estimate from far above refuses renders that fit"
 
 
 RLIMIT_SCRIPT = """
@@ -400,7 +432,7 @@ def test_the_estimate_refuses_before_allocating_under_an_address_space_limit():
     assert out.returncode == 0 and out.stdout.startswith("REFUSED"), out.stdout + out.stderr[-3000:]
     _, rss, msg = out.stdout.split(" ", 2)
     assert int(rss) < 1 << 30
-    assert "address space left" in msg and "67.1 GB" in msg
+    assert "address space left" in msg and budget.fmt(budget.estimate(scenes.parse(large), "phong").total) in msg
 
 
 def test_reference_passes_stay_under_mitsubas_limit_and_the_memory_left(monkeypatch):
