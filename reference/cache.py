@@ -211,13 +211,20 @@ def write(key_: str, frame: Frame) -> Path | None:
 # -- the render ----------------------------------------------------------------
 
 
-def render(scene: Scene, *, use_cache: bool | None = None, **render_kwargs) -> Frame:
+def render(scene: Scene, *, use_cache: bool | None = None, compute=None, **render_kwargs) -> Frame:
     """`reference.render(scene, **render_kwargs)`, from the cache when it holds it.
 
     use_cache : None follows LIGHTGAP_NO_CACHE (on unless it is set); False renders
         and neither reads nor writes the cache.
+    compute : (how, fn): render a miss with fn(scene, **render_kwargs) instead (on a
+        cluster, `reports.cluster`); `how`, what else decides its pixels (the chunk
+        plan), is part of the key; None: the same pixels as reference.render.
     """
     from .render import render as render_reference
+
+    how = None
+    if compute is not None:
+        how, render_reference = compute
 
     if use_cache is None:
         use_cache = enabled()
@@ -227,7 +234,7 @@ def render(scene: Scene, *, use_cache: bool | None = None, **render_kwargs) -> F
         frame = render_reference(scene, **render_kwargs)
         frame.metadata["cached"] = False
         return frame
-    k = _key(tr, s)
+    k = _key(tr, dict(s, compute=how) if how else s)
     t0 = time.perf_counter()
     frame = read(k)
     if frame is not None:

@@ -23,6 +23,7 @@ import time
 import traceback
 from pathlib import Path
 
+from . import cluster
 from .compare import OutputRefused, UsageError, check_output, replace_dir, scene_paths, slug, temp_dir_for
 
 
@@ -59,18 +60,10 @@ def shorten(text: str, width: int = 120) -> str:
     return cut.rstrip() + "…"
 
 
-TIME_BUDGET_ENV = "LIGHTGAP_TIME_BUDGET"  # `report --time-budget`, to every worker (local or on a cluster)
-
-
-def _time_budget() -> float | None:
-    import os
-
-    v = os.environ.get(TIME_BUDGET_ENV)
-    return float(v) if v else None
-
-
-def _work(what: str, folder: str, quick: bool, result: str) -> None:
-    """One scene, in its own process: analysis and page, or a failure page."""
+def scene_page(what: str, folder: str, quick: bool, analyse=None, machine_: dict | None = None) -> dict:
+    """One scene's analysis and page, or a failure page; its summary for the index.
+    `analyse(scene, plan)` → (Analysis, the machine that timed it, or None); default:
+    `analysis.analyze` here. `machine_` adds to the footer's machine (a cluster's)."""
     from scenes import SceneError
 
     from . import html
@@ -83,9 +76,11 @@ def _work(what: str, folder: str, quick: bool, result: str) -> None:
     try:
         scene = _load(what)
         name, source, description = scene.name, scene.source, scene.description
-        a = analyze(scene, Plan.make(scene, quick=quick, time_budget=_time_budget()))
+        plan = Plan.make(scene, quick=quick, time_budget=_time_budget())
+        a, timed_on = analyse(scene, plan) if analyse else (analyze(scene, plan), None)
         summary = html.write_scene(a, folder_, assets="../assets", index_href="../index.html", quick=quick,
-                                   took_s=time.perf_counter() - t0)
+                                   took_s=time.perf_counter() - t0,
+                                   machine_=dict(timed_on or html.machine(), **(machine_ or {})))
         summary["stages"] = a.timings
         summary["time_s"] = time.perf_counter() - t0
     except SceneError as e:  # the page and the index give the same time
@@ -97,6 +92,22 @@ def _work(what: str, folder: str, quick: bool, result: str) -> None:
                                     detail=traceback.format_exc(), source=source, description=description,
                                     assets="../assets", index_href="../index.html", quick=quick,
                                     took_s=time.perf_counter() - t0)
+    return summary
+
+
+TIME_BUDGET_ENV = "LIGHTGAP_TIME_BUDGET"  # `report --time-budget`, to every worker (local or on a cluster)
+
+
+def _time_budget() -> float | None:
+    import os
+
+    v = os.environ.get(TIME_BUDGET_ENV)
+    return float(v) if v else None
+
+
+def _work(what: str, folder: str, quick: bool, result: str) -> None:
+    """One scene, in its own process: `scene_page`, its summary into `result`."""
+    summary = scene_page(what, folder, quick)
     Path(result).write_text(json.dumps(summary, default=str), encoding="utf-8")
 
 
@@ -130,6 +141,11 @@ def _collect(slug: str, what: str, folder: Path, result: Path, proc, quick: bool
         summary = html.write_failed(folder, name=slug, message=f"{why} while rendering {what}",
                                     source=_source_of(what), assets="../assets", index_href="../index.html",
                                     quick=quick, took_s=took_s)
+    return linked(slug, summary)
+
+
+def linked(slug: str, summary: dict) -> dict:
+    """A scene's summary with its links made relative to the index."""
     summary["href"] = f"{slug}/index.html"
     for k in ("thumb", "thumb_ref"):
         if summary.get(k):
@@ -152,20 +168,32 @@ def run_report(args) -> int:
     except (UsageError, OutputRefused) as e:
         print(f"lightgap report: {e}", file=sys.stderr)
         return 2
-    jobs = max(1, int(getattr(args, "jobs", 1) or 1))
+    jobs = 1
     quick = bool(getattr(args, "quick", False))
     if getattr(args, "time_budget", None) is not None:
         import os
 
         os.environ[TIME_BUDGET_ENV] = repr(float(args.time_budget))
+    session, footer = None, {}
+    if cluster.wanted(args):  # before anything is written: an unreachable scheduler is exit 2
+        try:
+            session = cluster.connect(**cluster.options(args))
+        except cluster.ClusterError as e:
+            print(f"lightgap report: {e}", file=sys.stderr)
+            return 2
+        jobs, footer = len(session.workers()), {"cluster": session.describe()}
     tmp = temp_dir_for(out)
     ctx = _context()
     summaries: dict[str, dict] = {}
     try:
         html.copy_assets(tmp)
-        pending = list(targets)
+        pending = [] if session else list(targets)
+        if session:
+            summaries = cluster.report_scenes(session, targets, tmp, quick)
+            footer = {"cluster": session.describe()}  # now with the workers that ran it
         running: list[tuple] = []
-        bar = tqdm(total=len(targets), unit="scene", desc="report", file=sys.stderr, dynamic_ncols=True)
+        bar = tqdm(total=len(pending), unit="scene", desc="report", file=sys.stderr, dynamic_ncols=True,
+                   disable=not pending)
         while pending or running:
             while pending and len(running) < jobs:
                 slug, what = pending.pop(0)
@@ -189,7 +217,7 @@ def run_report(args) -> int:
         bar.close()
         ordered = [summaries[slug] for slug, _ in targets]
         total = time.perf_counter() - t0
-        html.write_index(tmp, ordered, total_s=total, quick=quick, jobs=jobs)
+        html.write_index(tmp, ordered, total_s=total, quick=quick, jobs=jobs, machine_=dict(html.machine(), **footer))
         replace_dir(tmp, out)
     except OutputRefused as e:  # something appeared at `out` while we rendered
         shutil.rmtree(tmp, ignore_errors=True)
@@ -200,6 +228,9 @@ def run_report(args) -> int:
             item[4].kill()
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    finally:
+        if session is not None:
+            session.close()
 
     failed = [s for s in ordered if s["status"] == "failed"]
     width = max(len(s["name"]) for s in ordered)
@@ -213,4 +244,6 @@ def run_report(args) -> int:
     warned = sum(s["status"] == "warn" for s in ordered)
     print(f"report: {len(ordered)} scenes, {len(failed)} failed, {warned} with a reference that did not converge, {time.perf_counter() - t0:.1f} s in all "
           f"({jobs} job{'s' if jobs != 1 else ''}; {m['cpu']}, {m['cores']} cores) → {out / 'index.html'}")
+    if footer:
+        print(footer["cluster"])
     return 1 if failed else 0

@@ -19,6 +19,8 @@ from scenes.errors import printable
 from scenes.loader import MAX_SEED, MAX_SPP, MAX_SUPERSAMPLING
 from scenes.runtime import RuntimeSetupError
 
+from reports.cluster import ClusterError
+
 
 class UsageError(Exception):
     """A bad command-line value that argparse cannot catch by itself."""
@@ -275,12 +277,24 @@ def cmd_check(args) -> int:
 # -- the parser ----------------------------------------------------------------
 
 
-SHADER_HELP = ("grade this GLSL program against the local model and the reference: one more local "
-               "configuration on every page (docs/shaders.md)")
+def _cluster_options(s) -> None:
+    """--scheduler, --scheduler-file, --workers (and --jobs, its old name): where the
+    work runs (reports.cluster). Without any, it runs on this machine as it always did."""
+    g = s.add_argument_group("on a dask cluster (without these: in this process, no cluster)")
+    x = g.add_mutually_exclusive_group()
+    x.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on an existing dask.distributed cluster, e.g. tcp://host:8786")
+    x.add_argument("--scheduler-file", metavar="PATH", help="the same, its address from a scheduler file")
+    x.add_argument("--workers", "--jobs", dest="workers", type=_positive_int, metavar="N",
+                   help="start a local cluster of N worker processes here (--jobs is an alias)")
 
 
 TIME_BUDGET_HELP = ("seconds for the reference per scene: samples are added until every step of the chain is "
                     "resolved (its noise at most a third of it) or this is spent; default 30 (--quick: 0, one round)")
+
+
+SHADER_HELP = ("grade this GLSL program against the local model and the reference: one more local "
+               "configuration on every page (docs/shaders.md)")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -316,21 +330,23 @@ def parser() -> argparse.ArgumentParser:
                    help="the reference's seed (its halves and further rounds take S, S + 1, …)")
     s.add_argument("--time-budget", type=_seconds, metavar="SECONDS", help=TIME_BUDGET_HELP)
     s.add_argument("--shader", nargs=2, metavar=("VERT", "FRAG"), help=SHADER_HELP)
+    _cluster_options(s)
     s.set_defaults(run=cmd_compare)
 
     s = sub.add_parser("report", help="the batch HTML report (default: the built-in suite → out/report)")
     s.add_argument("scenes", nargs="*", metavar="SCENE|DIR")
     s.add_argument("-o", "--output", default="out/report", metavar="DIR")
-    s.add_argument("--jobs", type=_positive_int, default=1, metavar="N")
     s.add_argument("--quick", action="store_true")
     s.add_argument("--time-budget", type=_seconds, metavar="SECONDS", help=TIME_BUDGET_HELP)
     s.add_argument("--shader", nargs=2, metavar=("VERT", "FRAG"), help=SHADER_HELP)
+    _cluster_options(s)
     s.set_defaults(run=cmd_report)
 
     s = sub.add_parser("check", help="compare fresh renders with stored baselines")
     s.add_argument("scenes", nargs="*", metavar="SCENE|DIR")
     s.add_argument("--baseline", required=True, metavar="DIR")
     s.add_argument("--update", action="store_true", help="write the baselines instead of checking")
+    _cluster_options(s)
     s.set_defaults(run=cmd_check)
 
     s = sub.add_parser("scenes", help="list the built-in scene suite")
@@ -396,7 +412,7 @@ def main(argv: list[str] | None = None) -> int:
     except SceneError as e:
         print(f"lightgap {args.verb}: {e.message()}", file=sys.stderr)
         return 2
-    except (UsageError, RuntimeSetupError) as e:
+    except (UsageError, RuntimeSetupError, ClusterError) as e:
         print(f"lightgap {args.verb}: {e}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # `lightgap scenes | head`
