@@ -124,13 +124,14 @@ def speed_accuracy(points: list, path: Path, *, floor: float | None = None, metr
     fig, ax = plt.subplots(figsize=(6.0, 3.6))
     loc = [p for p in points if p.kind == "local"]
     ref = sorted((p for p in points if p.kind == "reference"), key=lambda p: p.params.get("spp") or 0)
-    marker = {"flat": "s", "smooth": "^", "phong": "o", "program": "*"}  # program: a user's GLSL (reports.program)
+    marker = {"flat": "s", "smooth": "^", "phong": "o", "program": "*",  # program: a user's GLSL (reports.program)
+              None: "P"}  # None: as the scene shades it (objects with a shading of their own)
 
     def xerr(ps):
         return np.array([[max(0.0, p.time_s - p.time_spread[0]) for p in ps],
                          [max(0.0, p.time_spread[1] - p.time_s) for p in ps]])
 
-    for shading in ("flat", "smooth", "phong", "program"):
+    for shading in ("flat", "smooth", "phong", "program", None):
         ps = [p for p in loc if p.params.get("shading") == shading]
         if ps:
             ax.errorbar([p.time_s for p in ps], [p.error for p in ps], xerr=xerr(ps), fmt="none",
@@ -138,7 +139,7 @@ def speed_accuracy(points: list, path: Path, *, floor: float | None = None, metr
             ax.scatter([p.time_s for p in ps], [p.error for p in ps], marker=marker[shading], s=26,
                        color=LOCAL, edgecolor="white", linewidth=0.5, zorder=3,
                        label={"flat": "local flat", "smooth": "local Gouraud", "phong": "local per-pixel",
-                              "program": "GLSL program (OpenGL)"}[shading])
+                              "program": "GLSL program (OpenGL)", None: "local, as the scene shades it"}[shading])
     if ref:
         t = [p.time_s for p in ref]
         e = [p.error for p in ref]

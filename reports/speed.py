@@ -11,7 +11,9 @@ Every configuration is warmed before it is timed, each variant scene on its own
 (it is a new scene object); a point is the median of the warm runs with their
 spread. The local configurations are timed in turns (one run of each, round and
 round), so a burst of other work lands on all of them; the ladder's sample counts
-one after the other, since where it stops depends on each count's error. A ladder point's error is the mean over its timed runs' seeds (band:
+one after the other, since where it stops depends on each count's error, and
+always rendered (`Renderers.timed_reference`), never read from the reference
+cache. A ladder point's error is the mean over its timed runs' seeds (band:
 min–max); its FLIP is that of the first timed run's image. The best local
 configuration gets a FLIP too, so the headline judges "reaches" on the error and
 on FLIP: a noisy image of the right RMSE is not called a match.
@@ -88,13 +90,18 @@ def with_tessellation(scene: Scene, factor: float) -> Scene:
 
 def local_configurations(scene: Scene, plan) -> list:
     """(label, scene variant, shading, params) of every local point, in order. Each
-    variant scene is made once, so its configurations share its warm state."""
+    variant scene is made once, so its configurations share its warm state. A scene
+    whose objects choose their own shading gets that configuration too (shading
+    None: "as the scene shades it"), so its first frame has a point to belong to."""
     has_builtin = any(o.shape != "mesh" for o in scene.objects)
     factors = plan.tess_factors if has_builtin else (1.0,)
     shadow_map = scene.render.shadows == "map"
     sizes = sorted({int(min(16384, max(64, scene.render.shadow_map_size * f))) for f in plan.shadow_map_factors}) \
         if shadow_map else [None]
     out = []
+    if any(o.shading for o in scene.objects):
+        own_size = scene.render.shadow_map_size if shadow_map else None
+        out.append(("as the scene shades it", scene, None, {"shading": None, "tessellation": 1.0, "shadow_map": own_size}))
     for f in factors:
         s_t = with_tessellation(scene, f) if f != 1.0 else scene
         for size in sizes:
@@ -122,7 +129,7 @@ def sweep(scene: Scene, plan, R, measure: Callable, *, flip: Callable | None = N
     average before and after the timing."""
     context = {"load_before": timing.load_average()}
     points: list[Point] = []
-    own = None if any(o.shading for o in scene.objects) else scene.render.shading
+    own = None if any(o.shading for o in scene.objects) else scene.render.shading  # its first frame's
     best_rgb = None  # the best local configuration's image, for its FLIP
     configs = local_configurations(scene, plan)
     timed = timing.time_configs([lambda k, s=variant, sh=shading: R.local(s, shading=sh).rgb

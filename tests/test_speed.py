@@ -296,6 +296,20 @@ def test_the_ladder_is_rendered_never_read_from_the_reference_cache(tmp_path, mo
     assert analysis.Renderers.default().timed_reference is reference.render
 
 
+def test_a_scene_whose_objects_choose_their_shading_has_that_configuration_too():
+    """So its first frame (cold) has a point: shading None, the scene object itself."""
+    import scenes
+    from reports.analysis import Plan
+
+    scene = scenes.load(next(p for p in scenes.builtin_scenes() if p.stem == "shading-modes"))
+    assert any(o.shading for o in scene.objects)
+    configs = speed.local_configurations(scene, Plan.make(scene))
+    label, variant, shading, params = configs[0]
+    assert (label, shading, params["tessellation"]) == ("as the scene shades it", None, 1.0) and variant is scene
+    assert [c[2] for c in configs[1:]].count(None) == 0 and len(configs) == 1 + 3 * 3
+    assert len({id(c[1]) for c in configs}) == 3  # one scene object per tessellation factor, shared by its shadings
+
+
 def test_a_point_is_flagged_from_its_spread_however_it_was_made():
     assert _local("a", 0.01, 0.1, time_spread=(0.004, 0.0081)).flagged
     assert not _local("a", 0.01, 0.1, time_spread=(0.004, 0.008)).flagged
