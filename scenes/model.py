@@ -168,7 +168,7 @@ DEFAULT_MATERIAL = Material()
 # is emissive, this one light (directional, from the upper right behind the camera).
 OBJ_FOV = 40.0
 OBJ_MARGIN = 1.1
-OBJ_RESOLUTION = (160, 120)
+OBJ_RESOLUTION = (128, 96)  # modest: the suite's cornell-box.obj renders in every report
 
 
 @dataclass(frozen=True)

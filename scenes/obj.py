@@ -41,6 +41,7 @@ import numpy as np
 from .errors import SceneError
 
 CONVEXITY_CHUNK = 1 << 15  # polygons whose convexity is tested at once
+MAX_INDEX = 2**31 - 2  # a face index: the vertex arrays are indexed in int32
 BLOCK_BYTES = 1 << 20  # lines are read and parsed in blocks of about this many bytes (peak memory)
 
 MTL_TABLE = (
@@ -254,6 +255,9 @@ class _Reader:
         if i == 0:
             raise _error(self.path, line, f"face corner {tok!r}: {what} index 0 (OBJ counts from 1)",
                          f"1 .. N, or -1 .. -N relative to the {what}s defined before the face")
+        if abs(i) > MAX_INDEX:
+            raise _error(self.path, line, f"face corner {tok!r}: {what} index {i} is too large",
+                         f"indices of at most {MAX_INDEX:,} in size")
         r = i - 1 if i > 0 else n + i
         if r < 0:
             raise _error(self.path, line, f"face corner {tok!r}: {what} index {i} reaches before the first "
@@ -391,7 +395,7 @@ class _Reader:
                     continue
                 col = idx[:, {"v": [0], "v/vt": [0, 1], "v//vn": [0, -1, 1], "v/vt/vn": [0, 1, 2]}[form][c]]
                 r = np.where(col > 0, col - 1, before[per_corner_line] + col)
-                bad = (col == 0) | (r < 0)
+                bad = (col == 0) | (r < 0) | (np.abs(col) > MAX_INDEX)
                 if bad.any():
                     j = int(np.argmax(bad))
                     ln = int(line_no[rows[per_corner_line[j]]])
@@ -649,7 +653,9 @@ def _lines_of(f, size: int):
     """Blocks of whole lines (a line continued with `\\` stays in one block), each with
     the number of its first line."""
     line = 1
-    rest = b""
+    rest = f.read(3)
+    if rest == b"\xef\xbb\xbf":  # a UTF-8 byte-order mark: spaces, so that offsets stay
+        rest = b"   "
     while True:
         chunk = f.read(size)
         data = rest + chunk

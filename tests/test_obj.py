@@ -127,6 +127,17 @@ def test_comments_tabs_trailing_spaces_crlf_and_continuations_read_as_the_plain_
         assert np.array_equal(triangles(m), triangles(plain))
 
 
+def test_a_byte_order_mark_and_a_missing_last_newline_are_read(tmp_path):
+    p = tmp_path / "bom.obj"
+    p.write_bytes(b"\xef\xbb\xbf" + SQUARE_V.encode() + b"f 1 2 3")
+    assert np.array_equal(O.read_obj(p).positions[O.read_obj(p).faces[0]], [[0, 0, 0], [1, 0, 0], [1, 1, 0]])
+
+
+def test_faces_may_name_vertices_defined_after_them(tmp_path):
+    m = mesh(tmp_path, "f 1 2 3\n" + SQUARE_V)
+    assert np.array_equal(triangles(m), [[[0, 0, 0], [1, 0, 0], [1, 1, 0]]])
+
+
 def test_a_continued_line_keeps_the_line_numbers_of_the_errors(tmp_path):
     p = write(tmp_path, "m.obj", "v 0 0 \\\n 0\nv 1 0 0\nv 1 1 0\n\nf 1 2 9\n")
     with pytest.raises(scenes.SceneError) as e:
@@ -134,12 +145,26 @@ def test_a_continued_line_keeps_the_line_numbers_of_the_errors(tmp_path):
     assert e.value.line == 6 and e.value.file == p
 
 
-def test_the_fast_and_the_slow_path_agree_on_a_bigger_file(tmp_path):
-    rng = np.random.default_rng(1)
+@pytest.mark.parametrize("form", ["v", "v/vt", "v//vn", "v/vt/vn"])
+def test_the_fast_and_the_slow_path_agree_on_a_bigger_file(tmp_path, form):
+    """Random polygons (3–6 corners, relative and absolute indices, smoothing groups),
+    read by the block-wise fast path, and again with a comment on every line, which
+    sends every line down the line-by-line path."""
+    rng = np.random.default_rng(len(form))
     p = rng.random((300, 3))
-    f = rng.integers(1, 301, (500, 3))
-    clean = "".join(f"v {x} {y} {z}\n" for x, y, z in p.tolist()) + "".join(f"f {a} {b} {c}\n" for a, b, c in f)
-    odd = clean.replace("\nv", "  # a comment on every line\nv").replace("\nf", " # and here\nf")
+    lines = [f"v {x} {y} {z}" for x, y, z in p.tolist()]
+    lines += ["vt 0.5 0.5"] * 10 + ["vn 0 0 1", "vn 0 1 0", "vn 1 0 0"]
+    for i in range(400):
+        if i % 97 == 0:
+            lines.append(f"s {i % 3}")
+        corners = []
+        for v in rng.integers(1, 301, rng.integers(3, 7)):
+            v = int(v) - 301 if rng.random() < 0.3 else int(v)  # -1 is the last vertex (300)
+            vt, vn = int(rng.integers(1, 11)), int(rng.integers(1, 4))
+            corners.append({"v": f"{v}", "v/vt": f"{v}/{vt}", "v//vn": f"{v}//{vn}", "v/vt/vn": f"{v}/{vt}/{vn}"}[form])
+        lines.append("f " + " ".join(corners))
+    clean = "\n".join(lines) + "\n"
+    odd = "\n".join(line + "  # a comment" for line in lines) + "\n"
     O_block = O.BLOCK_BYTES
     try:
         O.BLOCK_BYTES = 1000  # many blocks, lines cut across them
@@ -147,8 +172,12 @@ def test_the_fast_and_the_slow_path_agree_on_a_bigger_file(tmp_path):
         b = mesh(tmp_path, odd, "odd.obj")
     finally:
         O.BLOCK_BYTES = O_block
-    assert np.array_equal(a.positions, p) and np.array_equal(a.faces, f - 1)
-    assert np.array_equal(b.positions, a.positions) and np.array_equal(b.faces, a.faces)
+    assert len(a.faces) > 400
+    assert np.array_equal(a.positions, b.positions) and np.array_equal(a.faces, b.faces)
+    assert (a.normals is None) == (b.normals is None)
+    if a.normals is not None:
+        assert np.array_equal(a.normals, b.normals)
+    assert np.isin(a.positions, p).all()
 
 
 def test_unsupported_statements_are_noted_once_never_dropped_silently(tmp_path):
@@ -235,6 +264,9 @@ def test_the_mtl_table_is_in_the_scene_format_document():
     ("v 0 0 0\nv 1 inf 0\nv 0 1 0\nf 1 2 3\n", None, "bad.obj:2", "not finite"),
     ("v 0 0 0\nv 1 x 0\nv 0 1 0\nf 1 2 3\n", None, "bad.obj:2", "expected numbers"),
     (SQUARE_V + "f 1 2\n", None, "bad.obj:5", "a face with 2 corners"),
+    (SQUARE_V + "f 1 2 99999999999\n", None, "bad.obj:5", "vertex index 99999999999 is too large"),
+    ("f 1 2 3 # c\nf 1 2 99999999999\n" + SQUARE_V, None, "bad.obj:2", "vertex index 99999999999 is too large"),
+    ("", None, "bad.obj", "has no faces"),
     (SQUARE_V + "f 1/1 2//1 3\n", None, "bad.obj:5", "does not match the corners before it"),
     ("mtllib m.mtl\n" + SQUARE_V + "usemtl red\nf 1 2 3\n", "newmtl red\nKd 0.5 nan 0.5\n", "m.mtl:2", "Kd: nan is not a finite number"),
     ("mtllib m.mtl\n" + SQUARE_V + "usemtl red\nf 1 2 3\n", "newmtl red\nKd 0.5 -1 0.5\n", "m.mtl:2", "Kd -1 is negative"),
@@ -244,7 +276,7 @@ def test_bad_input_is_exit_2_with_file_and_line(tmp_path, obj, mtl, where, words
     p = write(tmp_path, "bad.obj", obj)
     if mtl is not None:
         write(tmp_path, "m.mtl", mtl)
-    where = f"{tmp_path}/{where}:"
+    where = f"{tmp_path}/{where}" + (":" if ":" in where else ": ")
     for verb in (["validate", p], ["render", p, "-o", tmp_path / "x.exr"]):
         code, err = cli(*verb)
         assert code == 2, err
@@ -379,4 +411,26 @@ def test_the_suite_has_the_cornell_box_obj_and_the_package_ships_it():
     pyproject = (Path(__file__).parents[1] / "pyproject.toml").read_text()
     assert '"suite/*.obj"' in pyproject and '"suite/*.mtl"' in pyproject
     s = scenes.load(Path(scenes.__file__).parent / "suite" / "cornell-box.obj")
-    assert s.camera.width * s.camera.height <= 160 * 120  # the report stays fast
+    assert s.camera.width * s.camera.height <= 128 * 128  # no more than foley-room: the report stays fast
+
+
+def test_a_report_page_keeps_the_obj_and_its_mtl_beside_its_scene_file(tmp_path):
+    from reports.html import _copy_mesh_files
+
+    (tmp_path / "model").mkdir()
+    scene = scenes.load(_two_group_obj(tmp_path / "model"))
+    page = tmp_path / "page"
+    page.mkdir()
+    (page / "scene.toml").write_text(scene.source)  # what the page writes
+    notes: list = []
+    _copy_mesh_files(scene, page, notes)
+    assert not notes and (page / "m.obj").is_file() and (page / "m.mtl").is_file()
+    again = scenes.load(page / "scene.toml")
+    assert again.materials == scene.materials and len(again.objects) == len(scene.objects)
+
+
+def test_check_takes_an_obj(tmp_path):
+    obj = _two_group_obj(tmp_path)
+    code, err = cli("check", obj, "--baseline", tmp_path / "base", "--update")
+    assert code == 0, err
+    assert (tmp_path / "base" / "m.phong.exr").is_file() and (tmp_path / "base" / "m.reference.exr").is_file()
