@@ -350,7 +350,8 @@ def render(scene: Scene, *, shading: str | None = None, supersampling: int | Non
     if use_maps:
         casters = [m for m in geom.meshes if scene.objects[m.index].cast_shadows]
         maps = glsl.shadow_maps(scene, geom, lambda mesh: _draw(*ranges[mesh.index]), casters)
-    ctx.framebuffer(width, height)
+    with budget.driver_refusal(scene, f"a {width}×{height} RGBA32F framebuffer ({width * height * 20 / 1e9:.2g} GB)"):
+        ctx.framebuffer(width, height)
     _set_common_state(scene, cull)
     for prog in {id(p): p for p in programs if p is not None}.values():
         if prog.user:

@@ -15,6 +15,7 @@ up; tests/test_hostile.py checks that they stay estimates from above.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 from dataclasses import dataclass
@@ -230,6 +231,21 @@ def check(scene, renderer: str, *, supersampling: int | None = None, shadows: st
     return est
 
 
+@contextlib.contextmanager
+def driver_refusal(scene, what: str):
+    """An OpenGL driver that cannot allocate what the budget let through (Mesa's
+    llvmpipe refuses a colour buffer over 2 GiB: "framebuffer incomplete") is a
+    BudgetError saying what to lower, not a RuntimeError."""
+    try:
+        yield
+    except RuntimeError as e:
+        if "incomplete" not in str(e) and "out of memory" not in str(e).lower():
+            raise
+        raise BudgetError(f"opengl: the driver could not allocate {what} ({e})", file=scene.path,
+                          key="camera.resolution",
+                          allowed="a smaller framebuffer: lower camera.resolution or render.supersampling") from None
+
+
 def pass_spp(scene) -> int:
     """The most samples per pixel one reference pass may take: under Mitsuba's 2³²
     samples a pass and under the memory left once the film is allocated (≥ 1)."""
@@ -259,5 +275,5 @@ def check_reference(scene, spp: int | None = None) -> int:
     return pass_spp(scene)
 
 
-__all__ = ["BudgetError", "MAX_TRIANGLES", "check", "check_reference", "estimate", "memory_limit",
+__all__ = ["BudgetError", "MAX_TRIANGLES", "check", "driver_refusal", "check_reference", "estimate", "memory_limit",
            "parse_size", "pass_spp", "pass_sizes", "check_triangles"]

@@ -468,6 +468,15 @@ def test_opengl_past_the_drivers_framebuffer_limit():
     assert "lower camera.resolution or render.supersampling" in info.value.message()
 
 
+def test_opengl_at_16384_squared_is_a_clear_error(tmp_path):
+    """Within GL_MAX_RENDERBUFFER_SIZE, but more than llvmpipe allocates (its colour
+    buffers stop at 2 GiB): "framebuffer incomplete" becomes a one-line exit 2."""
+    path = scene_file(tmp_path, MINIMAL.replace("[camera]\n", "[camera]\nresolution = [16384, 16384]\n"))
+    out = lightgap("render", path, "--renderer", "opengl", "-o", tmp_path / "x.exr", timeout=300)
+    refused(out, "camera.resolution", "lower camera.resolution or render.supersampling")
+    assert not (tmp_path / "x.exr").exists()
+
+
 # -- the terminal ------------------------------------------------------------------
 
 
