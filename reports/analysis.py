@@ -422,8 +422,11 @@ def reference_problems(ref: Frame, scene: Scene) -> list[str]:
     elif eps is None:
         out.append("its relative error is unknown (too few samples to estimate it)")
     if md.get("converged") is False:
-        why = [str(n) for n in (md.get("convergence_notes") or [])]
-        out.append("the renderer says it did not converge" + (": " + "; ".join(why) if why else ""))
+        # a half's own target error is judged above on the whole reference (both halves,
+        # every round); the renderer's other reasons (fireflies, no estimate) stand
+        why = [str(n) for n in (md.get("convergence_notes") or []) if "relative error" not in str(n)]
+        if why or not md.get("convergence_notes"):
+            out.append("the renderer says it did not converge" + (": " + "; ".join(why) if why else ""))
     return out
 
 
@@ -673,7 +676,8 @@ def _energy_factor(scene: Scene, ref: Frame) -> str:
         return ""
     what = "; ".join(f"{name} reflects {t:.0%} of what it receives" for name, t in gain.items()) or str(scaled)
     if scaled:
-        return f"{what}; the reference scales it to 100% (part of the BRDF step)"
+        return (f"{what}; the reference scales it to 100% (diffuse and specular divided by their sum in each "
+                "channel above 1), part of the BRDF step")
     return f"{what}; this reference does not scale it, so its physical BSDF creates energy at every bounce"
 
 

@@ -230,3 +230,22 @@ def test_docs_hold_the_schemas_the_code_writes():
     assert blocks == [RS.SCENE_SCHEMA, RS.REPORT_SCHEMA]
     jsonschema.Draft202012Validator.check_schema(RS.SCENE_SCHEMA)
     jsonschema.Draft202012Validator.check_schema(RS.REPORT_SCHEMA)
+
+
+def test_ssim_within_noise_is_not_granted_by_a_noisy_reference():
+    """The issue's symptom: on an 8-light scene at few samples, SSIM between the two
+    halves is so low that the local model, far off, scored "within noise". Against
+    half-vs-whole it does not."""
+    from reports import metrics as M
+    from scenes.model import replace
+
+    s = scenes.load(Path(__file__).parent / "conformance" / "eight_lights.toml")
+    s = s.replace(camera=replace(s.camera, resolution=(64, 48)), reference=replace(s.reference, spp=8))
+    r = Renderers.default()
+    r.opengl = None
+    a = analyze(s, Plan.make(s, quick=True), renderers=r, sections=())
+    ha, hb = a.halves
+    halves_floor = M.ssim(ha.rgb, hb.rgb).value
+    # (here the local SSIM, about 0.31, is above the halves' 0.29: the old floor said "within noise")
+    assert not a.within_noise("ssim") and a.floor["ssim"] > halves_floor + 0.2
+    assert not any(a.within_noise(k) for k in ("rmse", "flip", "ciede2000"))
