@@ -299,6 +299,13 @@ class JitOps:
             self._consts[key] = self.dr.opaque(self.Float, key[1])
         return self._consts[key]
 
+    def constant(self, T, x):
+        """An opaque constant of type T (Float64, UInt32, …), made once per value."""
+        key = (T.__name__, x)
+        if key not in self._consts:
+            self._consts[key] = self.dr.opaque(T, x)
+        return self._consts[key]
+
     def zeros3(self, n: int):
         return self.dr.zeros(self.Vector3f, n)
 

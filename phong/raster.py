@@ -94,14 +94,18 @@ class RayScene:
         import drjit as dr
 
         mi = mitsuba()
-        if self._face_ids_jit is None:
-            self._face_ids_jit = mi.UInt32(self.face_ids.astype(np.uint32))
         ray = mi.Ray3f(o, d)
         ray.maxt = mi.Float(float(maxt))
         pi = self.scene.ray_intersect_preliminary(ray, coherent=True)
         hit = pi.is_valid()
-        face = dr.gather(mi.UInt32, self._face_ids_jit, pi.prim_index, hit)
+        face = dr.gather(mi.UInt32, self.face_ids_jit(), pi.prim_index, hit)
         return face, pi.prim_uv.x, pi.prim_uv.y, hit, pi.t
+
+    def face_ids_jit(self):
+        """`face_ids` as a Dr.Jit UInt32 (made once)."""
+        if self._face_ids_jit is None:
+            self._face_ids_jit = mitsuba().UInt32(self.face_ids.astype(np.uint32))
+        return self._face_ids_jit
 
 
 _cache: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()

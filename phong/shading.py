@@ -80,6 +80,41 @@ class SceneState:
     shadow_maps: dict = field(default_factory=dict)
     sample_sets: dict = field(default_factory=dict)  # (n, cull) → traced sample indices (NumPy, Dr.Jit) | None
     _jit: dict = field(default_factory=dict)
+    _constants: dict = field(default_factory=dict)  # small per-scene Dr.Jit arrays made from NumPy
+    _frozen: dict = field(default_factory=dict)  # key → None (traced once), a frozen function, or False
+
+    def constant_array(self, values: np.ndarray):
+        """`values` (small non-negative integers) as a Dr.Jit UInt32, made once."""
+        key = tuple(np.asarray(values).tolist())
+        if key not in self._constants:
+            self._constants[key] = jit_ops().UInt32(np.asarray(values, np.uint32))
+        return self._constants[key]
+
+    def replayed(self, key, body, opaque, subset) -> dict:
+        """`body()` — a dict of evaluated Dr.Jit arrays — traced and run as it is on its
+        first call with `key`; recorded by `dr.freeze` on the second (every constant,
+        kernel and BVH it uses exists by then) and replayed, kernels only, after that.
+        Everything it reads that exists before it runs goes in as the frozen
+        function's input: this scene's arrays, the material table, the constants, the
+        ray scene. Where Dr.Jit cannot record it, `body` keeps running as it is."""
+        entry = self._frozen.get(key, ())
+        if entry == ():
+            self._frozen[key] = None
+            return body()
+        if entry is False:
+            return body()
+        xp = jit_ops()
+        if entry is None:
+            consts = dict(xp._consts)  # a snapshot: the frozen function's inputs keep one layout
+            inputs = dict(j=self.jit(), table=self.table.jit(xp), consts=consts, mine=dict(self._constants),
+                          faces=opaque.face_ids_jit(), scene=opaque.scene, subset=subset[1:] if subset else None)
+            entry = (xp.dr.freeze(lambda _inputs: body(), warn_after=0), inputs)
+            self._frozen[key] = entry
+        try:
+            return entry[0](entry[1])
+        except RuntimeError:  # something in it Dr.Jit cannot record: trace it every frame
+            self._frozen[key] = False
+            return body()
 
     def primary_rays(self, n: int):
         """The camera's rays for n × n supersampling as NumPy arrays (o_world, d_world),
@@ -364,7 +399,7 @@ def shade(st: SceneState, fr: Fragments, mode_of_object: np.ndarray, shadow: lis
     out = None
     if len(present) > 1:
         obj = _object_rows(st, fr.face, fr.active)[0]
-        mode = dr.gather(xp.UInt32, xp.UInt32(mode_of_object.astype(np.uint32)), obj, fr.active)
+        mode = dr.gather(xp.UInt32, st.constant_array(mode_of_object), obj, fr.active)
     for code in present:
         sh = STAGES[SHADINGS[code]](st, fr, shadow, model, terms)
         out = sh if out is None else out.select(mode == code, sh)
@@ -442,6 +477,14 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
     subset = st.samples(n, r.cull) if opaque is not None and transparent is None else None
     if subset is not None and not len(subset[0]):
         opaque = None
+    if opaque is not None and transparent is None and not use_shadows:
+        # -- the whole frame in Dr.Jit (two or three kernels, replayed from the third frame), to NumPy once --
+        def frame_jit():
+            return _opaque_frame(st, opaque, n, t_far, subset, mode_of_object, wanted, S)
+
+        a = {k: v.numpy() for k, v in st.replayed(("frame", n, r.cull, tuple(mode_of_object.tolist()), wanted),
+                                                    frame_jit, opaque, subset).items()}
+        return _frame_of(st, r, a, wanted, S, t_start)
     if opaque is not None:
         o, d = _camera_rays(cam, n, None if subset is None else subset[1])
         face_j, b1_j, b2_j, hit_j, t = opaque.trace_jit(o, d, t_far)
@@ -465,16 +508,8 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
         if opaque is None:
             return _assemble_numpy(st, r, S, np.full(S, -1, np.int32), np.zeros((S, 3), F32),
                                    np.full(S, np.inf, F32), None, mode_of_object, use_shadows, wanted, t_start)
-        a = _frame_arrays(st, fr, frag, t, wanted, n, S, None if subset is None else subset[2])
-        if n == 1:  # the samples are the pixels
-            H, W = cam.height, cam.width
-            layers = {k: a[k].reshape(H, W, -1) if k in ("emission", "ambient", "diffuse", "specular", "normal")
-                      else a[k].reshape(H, W) for k in wanted}
-            return Frame(a["rgba"].reshape(H, W, 4), layers, _metadata(st, r, t_start))
-        rgba = a.pop("rgba").reshape(S, 4)
-        samples = {k: (v.reshape(S, 3) if k in ("emission", "ambient", "diffuse", "specular", "normal") else v)
-                   for k, v in a.items()}
-        return _resolve(st, r, rgba[:, :3], rgba[:, 3], samples, wanted, t_start)
+        flat = _frame_arrays(st, fr, frag, t, wanted, n, S, None if subset is None else subset[2])
+        return _frame_of(st, r, {k: v.numpy() for k, v in flat.items()}, wanted, S, t_start)
 
     # -- with transparency: the opaque image in NumPy, then the transparent layers --------------
     if opaque is not None:
@@ -487,6 +522,28 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
     else:
         face, bary, t_np, frag = np.full(S, -1, np.int32), np.zeros((S, 3), F32), np.full(S, np.inf, F32), None
     return _assemble_numpy(st, r, S, face, bary, t_np, frag, mode_of_object, use_shadows, wanted, t_start)
+
+
+def _opaque_frame(st, opaque, n: int, t_far, subset, mode_of_object, wanted, S: int) -> dict:
+    """Opaque surfaces without shadow maps: trace, shade, the frame's flat arrays (Dr.Jit)."""
+    o, d = _camera_rays(st.scene.camera, n, None if subset is None else subset[1])
+    face_j, b1_j, b2_j, hit_j, t = opaque.trace_jit(o, d, t_far)
+    fr = Fragments(face_j, b1_j, b2_j, hit_j)
+    frag = shade(st, fr, mode_of_object, None, any(k in TERMS for k in wanted))
+    return _frame_arrays(st, fr, frag, t, wanted, n, S, None if subset is None else subset[2])
+
+
+def _frame_of(st, r, a: dict, wanted, S: int, t_start) -> Frame:
+    """The Frame of the flat per-sample arrays `a` (RGBA and the wanted layers)."""
+    cam = st.scene.camera
+    vectors = ("emission", "ambient", "diffuse", "specular", "normal")
+    if r.supersampling == 1:  # the samples are the pixels
+        H, W = cam.height, cam.width
+        layers = {k: a[k].reshape(H, W, -1) if k in vectors else a[k].reshape(H, W) for k in wanted}
+        return Frame(a["rgba"].reshape(H, W, 4), layers, _metadata(st, r, t_start))
+    rgba = a.pop("rgba").reshape(S, 4)
+    samples = {k: (v.reshape(S, 3) if k in vectors else v) for k, v in a.items()}
+    return _resolve(st, r, rgba[:, :3], rgba[:, 3], samples, wanted, t_start)
 
 
 def _wanted_layers(layers) -> tuple[str, ...]:
@@ -509,10 +566,10 @@ def _camera_rays(cam, n: int, idx):
     dr, F64, mi = xp.dr, xp.Float64, mitsuba()
     W, H = cam.width * n, cam.height * n
     i = dr.arange(xp.UInt32, W * H) if idx is None else idx
-    width = dr.opaque(xp.UInt32, W)
+    width = xp.constant(xp.UInt32, W)
     row = i // width
     col = i - row * width
-    op64 = lambda v: dr.opaque(F64, float(v))  # noqa: E731
+    op64 = lambda v: xp.constant(F64, float(v))  # noqa: E731
     x = xp.Float((F64(col) + op64(0.5 + raster.EDGE_NUDGE[0])) * op64(2.0 / W) - 1.0)
     y = xp.Float(1.0 - (F64(row) + op64(0.5 + raster.EDGE_NUDGE[1])) * op64(2.0 / H))
     tan_half = np.tan(np.radians(cam.fov) / 2.0)
@@ -524,7 +581,7 @@ def _camera_rays(cam, n: int, idx):
 
 
 def _frame_arrays(st, fr: Fragments, frag: Shaded, t, wanted, n: int, S: int, slot) -> dict:
-    """The RGBA and the `wanted` layers of the S samples as flat NumPy arrays, from
+    """The RGBA and the `wanted` layers of the S samples as flat Dr.Jit arrays (evaluated), from
     one kernel. `fr` covers all samples in order (`slot` None) or a subset of them;
     then `slot` (UInt32, per sample) is each one's place in it, 0xFFFFFFFF for those
     left out, which are background."""
@@ -561,7 +618,7 @@ def _frame_arrays(st, fr: Fragments, frag: Shaded, t, wanted, n: int, S: int, sl
                 flat[k] = type(flat[k])(*(dr.select(traced, g[c], f) for c, f in enumerate(fill)))
     flat = {k: (v if len(out[k][1]) == 1 else dr.ravel(v, order="F")) for k, v in flat.items()}
     dr.eval(*flat.values())
-    return {k: v.numpy() for k, v in flat.items()}
+    return flat
 
 
 def _shade_numpy(st, face: np.ndarray, bary: np.ndarray, mode_of_object, use_shadows) -> dict:

@@ -461,6 +461,31 @@ def test_layers_option_makes_only_the_layers_asked_for():
             phong.render(sc, layers=bad)
 
 
+def test_frames_replayed_from_the_third_on_are_the_same_frames():
+    """From its third frame on a scene's kernels are replayed (dr.freeze) without
+    tracing; the frames equal the first, another scene rendered in between changes
+    nothing, and a frame already returned is not written over by later ones."""
+    from phong import shading
+
+    a = scene(SPHERE_LAMBERT + "[[lights]]\nposition = [-1.0, 0.5, 2.0, 1.0]\n")
+    b = scene(SPHERE_LAMBERT.replace("0.8, 0.8, 0.8", "0.2, 0.9, 0.4"), res=(48, 40))
+    for kw in (dict(shading="flat"), dict(shading="smooth", layers=()), dict(shading="phong", supersampling=2)):
+        first = phong.render(a, **kw)
+        kept = first.rgba.copy()
+        frames = []
+        for _ in range(3):
+            frames.append(phong.render(a, **kw))
+            other = phong.render(b, **kw)
+        assert not np.array_equal(other.rgba[:40, :48], frames[-1].rgba[:40, :48])
+        np.testing.assert_array_equal(first.rgba, kept)
+        for f in frames:
+            np.testing.assert_array_equal(f.rgba, kept)
+            for k in first.layers:
+                np.testing.assert_array_equal(f.layers[k], first.layers[k])
+        st = shading.scene_state(a)
+        assert any(isinstance(e, tuple) for e in st._frozen.values())  # a frozen function, replayed
+
+
 def _whole_and_subset(sc, monkeypatch, **kw):
     """The frame with every sample traced, and as rendered (a subset where it may)."""
     import dataclasses
