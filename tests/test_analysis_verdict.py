@@ -249,3 +249,19 @@ def test_ssim_within_noise_is_not_granted_by_a_noisy_reference():
     # (here the local SSIM, about 0.31, is above the halves' 0.29: the old floor said "within noise")
     assert not a.within_noise("ssim") and a.floor["ssim"] > halves_floor + 0.2
     assert not any(a.within_noise(k) for k in ("rmse", "flip", "ciede2000"))
+
+
+def test_a_second_analysis_takes_the_same_rounds_from_the_cache(tmp_path, monkeypatch):
+    """The budget counts recorded render time, so a run served by the reference cache
+    makes the same decisions: the same rounds, every render a cache hit, the same steps."""
+    monkeypatch.setenv("LIGHTGAP_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv("LIGHTGAP_NO_CACHE", raising=False)
+    s = scenes.load(HERE / "tube-one-sided.toml")
+    r = Renderers.default()
+    r.opengl = None
+    plan = Plan.make(s, quick=True, time_budget=3.0)
+    first, second = (analyze(s, plan, renderers=r, sections=("chain",)) for _ in range(2))
+    assert len(first.rounds) >= 2  # the budget bought more samples than the first round
+    assert [x["reference_spp"] for x in second.rounds] == [x["reference_spp"] for x in first.rounds]
+    assert not first.reference.metadata.get("cached") and second.reference.metadata.get("cached") is True
+    assert [(t.cause, t.delta, t.noise) for t in second.steps] == [(t.cause, t.delta, t.noise) for t in first.steps]
