@@ -20,8 +20,8 @@ line, in file order, so that it applies to the faces after it.
 | `mtllib a.mtl b.mtl`    | material libraries, relative to the OBJ's folder; several allowed     |
 | `s off` / `s 0`, `s N`  | faceted / smooth within group N, for faces without `vn`; a file that  |
 |                         | never says `s` and has no `vn` gets the format's smooth normals       |
-| `g`, `o`                | accepted (names only)                                                  |
-| `#`, `\\` continuation, | comments, continued lines, tabs, trailing spaces, CRLF                 |
+| `g`, `o`                | accepted (names only)                                                 |
+| `#`, `\\`, tabs, CRLF    | comments, continued lines, tabs, trailing spaces, CRLF, a BOM         |
 | anything else           | `l`, `p`, curves and surfaces, `usemap` …: listed once in a note      |
 
 `MTL_TABLE` says how each MTL statement becomes the OpenGL material
@@ -60,11 +60,9 @@ MTL_TABLE = (
     ("map_*, bump, disp, decal, refl, P*", "nothing, with a note", "textures and PBR extensions are not read"),
 )
 
-_KINDS = {"v ": 1, "vn": 2, "vt": 3, "f ": 4}
-V, VN, VT, F, OTHER = 1, 2, 3, 4, 0
+V, VN, VT, F, OTHER = 1, 2, 3, 4, 0  # a line's kind, by its first token
 _FACE_FORMATS = {(0, 0): ("v", 1), (1, 0): ("v/vt", 2), (2, 0): ("v/vt/vn", 3), (2, 1): ("v//vn", 2)}
-_IGNORED = {  # statements read and not needed: nothing to say
-    "g", "o"}
+_IGNORED = {"g", "o"}  # group and object names: accepted, not needed (usemtl makes the groups)
 _UNSUPPORTED = {
     "l": "line elements", "p": "point elements", "vp": "parameter-space vertices",
     "cstype": "curves and surfaces", "deg": "curves and surfaces", "bmat": "curves and surfaces",
@@ -94,7 +92,7 @@ class ObjMesh:
     groups: tuple[str, ...]  # usemtl names in order of first use; "" = faces before any usemtl
     mtllibs: tuple[tuple[Path, int], ...]  # (library, line of its mtllib)
     usemtl_lines: dict = field(default_factory=dict)  # name → first line that uses it
-    notes: tuple[str, ...] = ()  # what the file says that is not read: warned
+    notes: tuple[str, ...] = ()  # what the file says that is not read: warnings (scene_notes)
     said: tuple[str, ...] = ()  # choices made for it (triangulation): in the scene's comments
 
     @property
@@ -112,7 +110,7 @@ class MtlMaterial:
     file: Path
     line: int
     said: tuple[str, ...] = ()  # how the statements were mapped: the scene's comments
-    notes: tuple[str, ...] = ()  # what the model cannot follow (clamped, approximated, not read): warned
+    notes: tuple[str, ...] = ()  # what the model cannot follow (clamped, approximated): warnings
 
 
 # -- small helpers ---------------------------------------------------------------
