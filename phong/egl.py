@@ -87,11 +87,20 @@ _CONTEXT: Context | None = None
 
 
 def context() -> Context:
-    """The process's context, made on first use (current from then on)."""
+    """The process's context, made on first use, and current: made current again
+    when another library (VTK's scene view, say) has made its own current since."""
     global _CONTEXT
     if _CONTEXT is None:
         _CONTEXT = Context()
+    elif _address(EGL.eglGetCurrentContext()) != _address(_CONTEXT.context):
+        if not EGL.eglMakeCurrent(_CONTEXT.display, _CONTEXT.surface, _CONTEXT.surface, _CONTEXT.context):
+            raise RuntimeError(f"EGL: eglMakeCurrent failed (error {hex(EGL.eglGetError())})")
     return _CONTEXT
+
+
+def _address(handle) -> int | None:
+    """An EGL handle's value (ctypes pointers compare by identity, not by value)."""
+    return ctypes.cast(handle, ctypes.c_void_p).value if handle else None
 
 
 def context_info() -> dict[str, str]:

@@ -266,3 +266,48 @@ def test_render_cli_draws_the_program(tmp_path, capsys):
     code, _ = run_cli(capsys, "render", str(path), "--renderer", "opengl", "--shader", str(BLINN[0]),
                       str(BLINN[1]), "-o", str(tmp_path / "x.exr"))
     assert code == 0 and (tmp_path / "x.exr").exists() and (tmp_path / "x.png").exists()
+
+
+# -- the grading view: compare and report -----------------------------------------------------
+
+
+def test_compare_grades_a_program(tmp_path, capsys, monkeypatch):
+    """compare --shader: the program's image, its grade against phong at the scene's
+    shading, its metrics against the reference and its point on the chart."""
+    from reports import program
+
+    monkeypatch.delenv(program.SHADER_ENV, raising=False)  # restored after the test
+    path = tmp_path / "scene.toml"
+    path.write_text(SCENE.replace("resolution = [128, 96]", "resolution = [64, 48]"))
+    out = tmp_path / "page"
+    code = cli.main(["compare", str(path), "--quick", "--shader", str(BLINN[0]), str(BLINN[1]), "-o", str(out)])
+    printed = capsys.readouterr().out
+    assert code == 0
+    assert "GLSL blinn_phong.vert + blinn_phong.frag against phong (per-pixel): 100.00% of" in printed
+    page = (out / "index.html").read_text()
+    assert 'id="program"' in page and "program.png" in page and "program_diff.png" in page
+    assert (out / "program.png").exists() and (out / "program" / "blinn_phong.frag").exists()
+    assert '<tr class="local"><td>GLSL blinn_phong.vert + blinn_phong.frag</td>' in page  # a speed–accuracy point
+
+
+def test_report_shows_the_suite_shader_scene(tmp_path, capsys, monkeypatch):
+    """The suite's lecture scene in a report: its own [render] shader graded on its
+    page, a column in the index, the pair copied beside the page's scene.toml so it
+    renders again from the report."""
+    from reports import program
+
+    monkeypatch.delenv(program.SHADER_ENV, raising=False)
+    out = tmp_path / "report"
+    assert cli.main(["report", "glsl-lecture-diffuse", "--quick", "-o", str(out)]) == 0
+    capsys.readouterr()
+    index = (out / "index.html").read_text()
+    assert "GLSL program" in index and "#program" in index
+    pages = [p for p in out.iterdir() if (p / "scene.toml").exists()]
+    assert len(pages) == 1
+    page = pages[0]
+    html = (page / "index.html").read_text()
+    assert 'id="program"' in html and "graded against phong (Gouraud)" in html
+    assert "within 2/255 of the model" in html and (page / "program.png").exists()
+    again = scenes.load(page / "scene.toml")
+    assert again.render.shader.vertex == page / "shaders" / "lecture-diffuse.vert"
+    assert opengl.render(again).metadata["programs"][0].startswith("user ")
