@@ -1,6 +1,7 @@
 """The physically based reference: the same scene, path traced with Mitsuba 3.
 
 `reference.render(scene, ...)` → `scenes.Frame` (layers direct, indirect, variance);
+`reference.cache.render(scene, ...)` → the same Frame, from the reference cache by content;
 `reference.export.export_mitsuba(scene, out_xml, portable=False)` → notes; after
 `import reference`, `mi.load_file` reads the exported XML (its plugins are registered).
 See lighting-model.md §2 for how OpenGL's terms map to physical ones.
