@@ -30,6 +30,7 @@ line, in file order, so that it applies to the faces after it.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import os
@@ -94,6 +95,7 @@ class ObjMesh:
     usemtl_lines: dict = field(default_factory=dict)  # name → first line that uses it
     notes: tuple[str, ...] = ()  # what the file says that is not read: warnings (scene_notes)
     said: tuple[str, ...] = ()  # choices made for it (triangulation): in the scene's comments
+    header: str = ""  # the comment lines the file opens with, joined: the scene's description
 
     @property
     def arrays_nbytes(self) -> int:
@@ -693,7 +695,20 @@ def _read_cached(path: str, mtime_ns: int, size: int) -> ObjMesh:
                 r.block(data, line)
     except OSError as e:
         raise _error(path, None, f"cannot be read: {e.strerror}", "a readable .obj file") from None
-    return r.finish()
+    return dataclasses.replace(r.finish(), header=_header(Path(path)))
+
+
+def _header(path: Path, most: int = 4096) -> str:
+    """The comment lines at the top of the file (its first `most` bytes), as one paragraph."""
+    with open(path, "rb") as f:
+        head = f.read(most).decode("utf-8", "replace").lstrip("\ufeff")
+    lines = []
+    for line in head.splitlines()[:-1] if len(head) == most else head.splitlines():
+        line = line.strip()
+        if not line.startswith("#"):
+            break
+        lines.append(line.lstrip("#").strip())
+    return " ".join(" ".join(lines).split())
 
 
 # -- MTL -----------------------------------------------------------------------------------
@@ -966,7 +981,8 @@ def scene_toml(obj_path: Path, toml_path: Path | None = None) -> str:
     for n in said:
         add(f"# {n}")
     add(f"name = {_toml_string(obj_path.stem)}")
-    add(f"description = {_toml_string(obj_path.name + ' as written, with the camera and lights lightgap infers for a bare OBJ.')}")
+    about = f"{mesh.header} " if mesh.header else ""
+    add(f"description = {_toml_string(about + f'({obj_path.name} as written, with the camera and lights lightgap infers for a bare OBJ.)')}")
     add("")
     add(f"[camera]  # on the +z side of the bounding box {_vec(lo)} .. {_vec(hi)}, looking along −z, +y up,")
     add(f"#           framing the box's front (x, y) with a margin of {OBJ_MARGIN:g} at fov {OBJ_FOV:g}°;")

@@ -324,6 +324,11 @@ def test_the_camera_frames_the_bounding_box_from_plus_z(tmp_path):
     assert np.abs(ndc[:, :2]).max() > 0.8  # and framed, not lost in the middle
 
 
+def test_the_opening_comment_is_the_description(tmp_path):
+    p = write(tmp_path, "m.obj", "# A red square,\n#  made by hand.\n" + SQUARE_V + "# not this\nf 1 2 3\n")
+    assert scenes.load(p).description.startswith("A red square, made by hand. (m.obj as written")
+
+
 def test_a_file_without_emitters_gets_the_documented_default_light(tmp_path):
     from scenes.model import OBJ_DEFAULT_LIGHT
 

@@ -65,9 +65,11 @@ def main() -> None:
     area = float(np.linalg.norm(np.cross(q[1] - q[0], q[2] - q[0])))  # a rectangle
     ke = math.pi * STAND_IN_DIFFUSE / area
 
-    obj = ["# The Cornell box (Cornell University Program of Computer Graphics), written by",
-           "# tools/cornell_obj.py from scenes/data/cornell_box.json: metres, turned 180° about y",
-           "# (the open side faces +z), the lamp 0.1 mm below the ceiling.",
+    obj = ["# The Cornell box read straight from an OBJ + MTL pair: foley-room's walls, blocks,",
+           "# albedos and lamp, lit and framed as lightgap does any bare OBJ. Written by",
+           "# tools/cornell_obj.py from scenes/data/cornell_box.json (Cornell University Program of",
+           "# Computer Graphics): metres, turned 180° about y (the open side faces +z), the lamp",
+           "# 0.1 mm below the ceiling.",
            "mtllib cornell-box.mtl",
            "s off  # every wall and block face flat (no vn): faceted normals"]
     n = 0
