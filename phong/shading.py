@@ -81,7 +81,7 @@ class SceneState:
     sample_sets: dict = field(default_factory=dict)  # (n, cull) → traced sample indices (NumPy, Dr.Jit) | None
     _jit: dict = field(default_factory=dict)
     _constants: dict = field(default_factory=dict)  # small per-scene Dr.Jit arrays made from NumPy
-    _frozen: dict = field(default_factory=dict)  # key → None (traced once), a frozen function, or False
+    _frozen: dict = field(default_factory=dict)  # key → (frozen function, its inputs), or False
 
     def constant_array(self, values: np.ndarray):
         """`values` (small non-negative integers) as a Dr.Jit UInt32, made once."""
@@ -91,20 +91,20 @@ class SceneState:
         return self._constants[key]
 
     def replayed(self, key, body, opaque, subset) -> dict:
-        """`body()` — a dict of evaluated Dr.Jit arrays — traced and run as it is on its
-        first call with `key`; recorded by `dr.freeze` on the second (every constant,
-        kernel and BVH it uses exists by then) and replayed, kernels only, after that.
-        Everything it reads that exists before it runs goes in as the frozen
-        function's input: this scene's arrays, the material table, the constants, the
-        ray scene. Where Dr.Jit cannot record it, `body` keeps running as it is."""
-        entry = self._frozen.get(key, ())
-        if entry == ():
-            self._frozen[key] = None
-            return body()
+        """`body()` — a dict of evaluated Dr.Jit arrays — recorded by `dr.freeze` on the
+        first call with `key` and replayed, kernels only, without tracing, after that.
+        To record it, it first runs as it is once (its result dropped), so that every
+        constant, kernel and BVH it uses exists; then everything it reads that exists
+        before it runs goes in as the frozen function's input: this scene's arrays,
+        the material table, the constants, the ray scene. The first frame pays one
+        warm frame more; every later one is a replay. Where Dr.Jit cannot record it,
+        `body` runs as it is every time."""
+        entry = self._frozen.get(key)
         if entry is False:
             return body()
         xp = jit_ops()
         if entry is None:
+            body()
             consts = dict(xp._consts)  # a snapshot: the frozen function's inputs keep one layout
             inputs = dict(j=self.jit(), table=self.table.jit(xp), consts=consts, mine=dict(self._constants),
                           faces=opaque.face_ids_jit(), scene=opaque.scene, subset=subset[1:] if subset else None)

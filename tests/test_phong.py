@@ -461,8 +461,8 @@ def test_layers_option_makes_only_the_layers_asked_for():
             phong.render(sc, layers=bad)
 
 
-def test_frames_replayed_from_the_third_on_are_the_same_frames():
-    """From its third frame on a scene's kernels are replayed (dr.freeze) without
+def test_replayed_frames_are_the_same_frames():
+    """From its second frame on a scene's kernels are replayed (dr.freeze) without
     tracing; the frames equal the first, another scene rendered in between changes
     nothing, and a frame already returned is not written over by later ones."""
     from phong import shading
