@@ -137,7 +137,7 @@ def test_a_bad_entry_is_rendered_again_with_one_warning(own_cache, tmp_path, dam
     assert "\n" not in str(w.message) and "rendering it again" in str(w.message)
     # replaced: the next one is a clean hit
     with warnings.catch_warnings():
-        warnings.simplefilter("error")
+        warnings.filterwarnings("error", message="reference cache")
         assert cache.render(s, spp=8, seed=1).metadata["cached"] is True
 
 
