@@ -153,6 +153,11 @@ def _set_lighting(scene: Scene) -> None:
         GL.glDisable(GL.GL_LIGHT0 + i)
     for i, light in enumerate(scene.lights):
         _set_light(i, light, eye_from_world)
+    for i in range(len(scene.lights), 8):  # GL's defaults: a program reads no earlier scene's lights
+        _set_light(i, Light(position=(0.0, 0.0, 1.0, 0.0), space="camera", ambient=(0.0, 0.0, 0.0),
+                            diffuse=(1.0, 1.0, 1.0) if i == 0 else (0.0, 0.0, 0.0),
+                            specular=(1.0, 1.0, 1.0) if i == 0 else (0.0, 0.0, 0.0)), eye_from_world)
+        GL.glDisable(GL.GL_LIGHT0 + i)
     GL.glMatrixMode(GL.GL_MODELVIEW)
     GL.glLoadMatrixd(_column_major(eye_from_world))  # geometry is in world space
 

@@ -169,6 +169,18 @@ def test_program_reads_the_fixed_function_state(tmp_path, expression, expected):
     np.testing.assert_allclose(frame.rgb[covered], np.broadcast_to(want, (covered.sum(), 3)), atol=2e-6)
 
 
+def test_lights_the_scene_lacks_hold_gl_defaults(tmp_path):
+    """After an eight-light scene, a one-light scene's program reads GL's defaults
+    for lights 1–7 (black, at (0, 0, 1, 0)), not the earlier scene's."""
+    opengl.render(scenes.load(Path(__file__).parent / "conformance" / "eight_lights.toml"))
+    (tmp_path / "p.vert").write_text(PROBE_VERT)
+    (tmp_path / "p.frag").write_text("#version 120\nvoid main() { gl_FragColor = vec4(gl_LightSource[5].diffuse.rgb"
+                                     " + gl_LightSource[5].position.xyz * 0.5 + gl_LightSource[7].specular.rgb, 1.0); }\n")
+    frame = opengl.render(scene(), shader=(tmp_path / "p.vert", tmp_path / "p.frag"))
+    covered = frame.alpha > 0.5
+    np.testing.assert_allclose(frame.rgb[covered], np.broadcast_to([0.0, 0.0, 0.5], (covered.sum(), 3)))
+
+
 def test_program_sees_the_matrices_and_facing(tmp_path):
     """gl_ModelViewMatrix·gl_Vertex is eye space (its −z is the depth layer),
     ftransform() covers what fixed function covers, gl_FrontFacing is the
