@@ -403,6 +403,7 @@ def load(scene: Scene, *, spp: int, max_depth: int | None = None, bsdf: str | No
     from .translate import translate
 
     seed = scene.reference.seed if seed is None else int(seed)
+    budget.check_reference(scene, spp)  # before anything is allocated
     tr = translate(scene, bsdf=bsdf, max_depth=max_depth, spp=sampler_count(spp), seed=seed)
     return loaded(tr), _facts(tr)
 

@@ -269,10 +269,23 @@ def pass_sizes(n: int, cap: int, valid_floor) -> list[int]:
     return sizes
 
 
+MAX_PASSES = 1000  # a render's passes take seeds seed·1024 + k: they must not reach seed + 1's
+
+
 def check_reference(scene, spp: int | None = None) -> int:
-    """`check` for the reference; the most samples per pixel a pass may take."""
+    """`check` for the reference; the most samples per pixel a pass may take (BudgetError
+    when the passes that leaves would be more than MAX_PASSES)."""
     check(scene, "reference", spp=spp)
-    return pass_spp(scene)
+    cap = pass_spp(scene)
+    spp = scene.reference.spp if spp is None else int(spp)
+    if -(-spp // cap) > MAX_PASSES:
+        limit = memory_limit()
+        raise BudgetError(f"reference: the {fmt(limit.bytes)} of {limit.source} leave room for {cap} samples a "
+                          f"pixel a pass; {spp} spp would take {-(-spp // cap):,} passes, more than "
+                          f"{MAX_PASSES}", file=scene.path, key="reference.spp",
+                          allowed=f"at most {cap * MAX_PASSES:,} spp at this resolution and limit: lower "
+                                  f"reference.spp or camera.resolution")
+    return cap
 
 
 __all__ = ["BudgetError", "MAX_TRIANGLES", "check", "driver_refusal", "check_reference", "estimate", "memory_limit",

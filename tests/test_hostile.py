@@ -456,6 +456,17 @@ def test_reference_passes_stay_under_mitsubas_limit_and_the_memory_left(monkeypa
     assert frame.metadata["passes"] >= 4 and np.isfinite(frame.rgb).all()
 
 
+def test_more_passes_than_seeds_is_refused(monkeypatch):
+    import reference
+
+    s = scenes.parse(MINIMAL.replace("[camera]\n", "[camera]\nresolution = [40, 30]\n"))
+    est = budget.estimate(s, "reference")
+    monkeypatch.setenv(budget.ENV, str(int(est.total + 100)))  # room for one sample a pixel a pass
+    with pytest.raises(BudgetError, match="4,096 passes") as info:
+        reference.render(s, spp=4096)
+    assert info.value.key == "reference.spp" and "at most 1,000 spp" in info.value.allowed
+
+
 def test_opengl_past_the_drivers_framebuffer_limit():
     from phong import opengl
     from phong.egl import context
