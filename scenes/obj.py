@@ -133,6 +133,17 @@ def _floats(tokens, file, line, what, allowed):
     return xs
 
 
+def _three_per_line(text: bytes) -> bool:
+    """Every line of `text` holds exactly three tokens (the total alone could hide a
+    line of four beside a line of two)."""
+    b = np.frombuffer(text, np.uint8)
+    sep = b <= 32
+    start = ~sep
+    start[1:] &= sep[:-1]
+    line_start = np.flatnonzero(np.r_[True, b[:-1] == 10])
+    return bool((np.add.reduceat(start, line_start, dtype=np.int32) == 3).all())
+
+
 class _Reader:
     """The state of one pass over an OBJ file."""
 
@@ -343,7 +354,7 @@ class _Reader:
                 vals = np.fromstring(text, sep=" ")
             except ValueError:
                 vals = None
-            if vals is not None and len(vals) == 3 * len(rows):
+            if vals is not None and len(vals) == 3 * len(rows) and _three_per_line(text):
                 out = vals.reshape(-1, 3)
         if out is None:  # line by line: extra components, comments, bad tokens
             out = np.empty((len(rows), 3))

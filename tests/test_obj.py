@@ -127,6 +127,13 @@ def test_comments_tabs_trailing_spaces_crlf_and_continuations_read_as_the_plain_
         assert np.array_equal(triangles(m), triangles(plain))
 
 
+def test_a_vertex_line_short_of_a_number_is_not_made_up_by_its_neighbour(tmp_path):
+    p = write(tmp_path, "m.obj", "v 0 0 0 1\nv 1 0\nv 0 1 0\nf 1 2 3\n")  # 4 + 2 numbers: still 2 lines of 3
+    with pytest.raises(scenes.SceneError) as e:
+        O.read_obj(p)
+    assert e.value.line == 2 and "a vertex has 2 numbers" in e.value.problem
+
+
 def test_a_byte_order_mark_and_a_missing_last_newline_are_read(tmp_path):
     p = tmp_path / "bom.obj"
     p.write_bytes(b"\xef\xbb\xbf" + SQUARE_V.encode() + b"f 1 2 3")
