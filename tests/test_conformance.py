@@ -135,6 +135,17 @@ def test_phong_matches_opengl(name, shading, tmp_path):
         f"{result}; worst (row, col, phong, opengl): {result.worst}; images in {tmp_path}")
 
 
+def assert_agree(ours, gl, minimum: float, label: str, tmp_path) -> None:
+    """The built-in programs' measure: coverage IoU and agreement ≥ `minimum`
+    (images written to `tmp_path` when not)."""
+    result = agreement(ours, gl)
+    print(f"{label}: {result}")
+    if result.iou < MIN_IOU or result.agreement < minimum:
+        _write_evidence(tmp_path, ours, gl)
+    assert result.iou >= MIN_IOU, f"coverage: {result}; images in {tmp_path}"
+    assert result.agreement >= minimum, f"{result}; worst (row, col, phong, opengl): {result.worst}; images in {tmp_path}"
+
+
 @pytest.mark.parametrize("name", SCENE_NAMES)
 def test_per_pixel_matches_the_builtin_program(name, tmp_path):
     """phong per-pixel = OpenGL's built-in per-pixel program (every feature above)."""
@@ -143,12 +154,7 @@ def test_per_pixel_matches_the_builtin_program(name, tmp_path):
     scene = load(name)
     ours, gl = phong.render(scene, shading="phong"), opengl.render(scene, shading="phong", strict=True)
     assert all(p.startswith("built-in perpixel") for p in gl.metadata["programs"])
-    result = agreement(ours, gl)
-    print(f"{name}-perpixel: {result}")
-    if result.agreement < MIN_AGREEMENT_PER_PIXEL:
-        _write_evidence(tmp_path, ours, gl)
-    assert result.iou >= MIN_IOU, f"coverage: {result}"
-    assert result.agreement >= MIN_AGREEMENT_PER_PIXEL, f"{result}; worst: {result.worst}; images in {tmp_path}"
+    assert_agree(ours, gl, MIN_AGREEMENT_PER_PIXEL, f"{name}-perpixel", tmp_path)
 
 
 @pytest.mark.parametrize("path", SHADOW_SCENES, ids=[Path(p).stem for p in SHADOW_SCENES])
@@ -164,12 +170,7 @@ def test_shadow_maps_match_opengl(path, shading, tmp_path):
     unshadowed = phong.render(scene, shading=shading, shadows="none")
     shadowed = (to_8bit(unshadowed.rgb) - to_8bit(ours.rgb)).max(axis=2) > 8
     assert shadowed.mean() > 0.02, "the scene must have shadows to test"
-    result = agreement(ours, gl)
-    print(f"{Path(path).stem}-{shading or 'own'}: {result}")
-    if result.agreement < MIN_AGREEMENT_SHADOWS:
-        _write_evidence(tmp_path, ours, gl)
-    assert result.iou >= MIN_IOU, f"coverage: {result}"
-    assert result.agreement >= MIN_AGREEMENT_SHADOWS, f"{result}; worst: {result.worst}; images in {tmp_path}"
+    assert_agree(ours, gl, MIN_AGREEMENT_SHADOWS, f"{Path(path).stem}-{shading or 'own'}", tmp_path)
 
 
 @pytest.mark.parametrize("name, shading", [("local_viewer", "phong"), ("local_viewer", "smooth"),
