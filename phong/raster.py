@@ -177,8 +177,9 @@ def covered_samples(p_eye: np.ndarray, faces: np.ndarray, clip_from_eye: np.ndar
     if (reach & ~ahead).any():  # through the eye plane: anywhere
         return np.arange(width * height, dtype=np.uint32)
     P = np.asarray(clip_from_eye, np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):  # vertices at the eye belong to no kept triangle
-        # sample i's centre is at NDC 2(i + ½ + nudge)/W − 1 (see `sample_grid`); row j's at 1 − 2(j + ½ + nudge)/H
+    # Sample i's centre is at NDC 2(i + ½ + nudge)/W − 1 (see `sample_grid`), row j's at
+    # 1 − 2(j + ½ + nudge)/H. A vertex at the eye (w = 0) belongs to no triangle kept here.
+    with np.errstate(divide="ignore", invalid="ignore"):
         u_v = ((p @ P[0, :3]) / w_v + 1.0) * (width / 2.0) - 0.5 - EDGE_NUDGE[0]
         v_v = (1.0 - (p @ P[1, :3]) / w_v) * (height / 2.0) - 0.5 - EDGE_NUDGE[1]
     u, v = u_v[faces[ahead]], v_v[faces[ahead]]

@@ -108,7 +108,8 @@ class SceneState:
             consts = dict(xp._consts)  # a snapshot: the frozen function's inputs keep one layout
             inputs = dict(j=self.jit(), table=self.table.jit(xp), consts=consts, mine=dict(self._constants),
                           faces=opaque.face_ids_jit(), scene=opaque.scene, subset=subset[1:] if subset else None)
-            entry = (xp.dr.freeze(lambda _inputs: body(), warn_after=0), inputs)
+            # no warning when Dr.Jit records again (a dry run that fails): that is only slower
+            entry = (xp.dr.freeze(lambda _inputs: body(), limit=2, warn_after=1 << 30), inputs)
             self._frozen[key] = entry
         try:
             return entry[0](entry[1])
