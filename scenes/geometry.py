@@ -246,7 +246,13 @@ def read_mesh_file(path: Path, *, key: str = "", scene_file: Path | None = None)
         if path.suffix.lower() == ".obj":  # scenes.obj: errors name the OBJ's own file and line
             from .obj import read_obj
 
-            m = read_obj(path)
+            try:
+                m = read_obj(path)
+            except SceneError as e:  # a bare OBJ says it as is; a scene file at its key, with the OBJ's line
+                if scene_file is None or Path(scene_file).resolve() == path.resolve():
+                    raise
+                where = f"{e.file}:{e.line}: " if e.line is not None else f"{e.file}: "
+                raise SceneError(where + e.problem, file=scene_file, key=key, allowed=e.allowed) from None
             p, f, n = m.positions, m.faces, m.normals
         elif path.suffix.lower() in (".ply", ".stl"):
             try:

@@ -483,7 +483,7 @@ class _Reader:
         vn = np.concatenate(self.vn) if self.vn else np.zeros((0, 3))
         self.vn = []
         if not self.face_k:
-            raise _error(path, None, "has no faces (f lines)", "an OBJ file with at least one face")
+            raise _error(path, None, "has no triangles (no f lines)", "an OBJ mesh with at least one face")
         cv = np.concatenate(self.corner_v)
         self.corner_v = []
         cvn = None
@@ -505,7 +505,7 @@ class _Reader:
             if not isinstance(col, int):
                 col = int(col[0])
             plural = {"vertex": "vertices", "texture": "texture coordinates", "normal": "normals"}[what]
-            raise _error(path, line, f"face {what} index {col + 1} is past the {n} {plural} of the file",
+            raise _error(path, line, f"face {what} index {col + 1} is outside the {n} {plural} of the file",
                          f"{what} indices 1 .. {n}, or -1 .. -N relative to the face" if n
                          else f"no {what} index: the file defines no {what}s")
 

@@ -262,10 +262,10 @@ def test_the_mtl_table_is_in_the_scene_format_document():
 @pytest.mark.parametrize("obj, mtl, where, words", [
     ("mtllib m.mtl\n" + SQUARE_V + "usemtl green\nf 1 2 3\n", "newmtl red\n", "bad.obj:6", 'usemtl "green": no such material'),
     ("mtllib nowhere.mtl\n" + SQUARE_V + "f 1 2 3\n", None, "bad.obj:1", 'mtllib file "nowhere.mtl" not found'),
-    (SQUARE_V + "f 1 2 5\n", None, "bad.obj:5", "vertex index 5 is past the 4 vertices"),
+    (SQUARE_V + "f 1 2 5\n", None, "bad.obj:5", "vertex index 5 is outside the 4 vertices"),
     (SQUARE_V + "f 1 0 3\n", None, "bad.obj:5", "vertex index 0 (OBJ counts from 1)"),
     (SQUARE_V + "f 1 2 -5\n", None, "bad.obj:5", "vertex index -5 reaches before the first vertex"),
-    (SQUARE_V + "vn 0 0 1\nf 1//1 2//2 3//1\n", None, "bad.obj:6", "normal index 2 is past the 1 normals"),
+    (SQUARE_V + "vn 0 0 1\nf 1//1 2//2 3//1\n", None, "bad.obj:6", "normal index 2 is outside the 1 normals"),
     (SQUARE_V + "f 1/1 2/1 3/1\n", None, "bad.obj:5", "no texture index: the file defines no textures"),
     ("v 0 0 0\nv 1 nan 0\nv 0 1 0\nf 1 2 3\n", None, "bad.obj:2", "not finite"),
     ("v 0 0 0\nv 1 inf 0\nv 0 1 0\nf 1 2 3\n", None, "bad.obj:2", "not finite"),
@@ -273,7 +273,7 @@ def test_the_mtl_table_is_in_the_scene_format_document():
     (SQUARE_V + "f 1 2\n", None, "bad.obj:5", "a face with 2 corners"),
     (SQUARE_V + "f 1 2 99999999999\n", None, "bad.obj:5", "vertex index 99999999999 is too large"),
     ("f 1 2 3 # c\nf 1 2 99999999999\n" + SQUARE_V, None, "bad.obj:2", "vertex index 99999999999 is too large"),
-    ("", None, "bad.obj", "has no faces"),
+    ("", None, "bad.obj", "has no triangles"),
     (SQUARE_V + "f 1/1 2//1 3\n", None, "bad.obj:5", "does not match the corners before it"),
     ("mtllib m.mtl\n" + SQUARE_V + "usemtl red\nf 1 2 3\n", "newmtl red\nKd 0.5 nan 0.5\n", "m.mtl:2", "Kd: nan is not a finite number"),
     ("mtllib m.mtl\n" + SQUARE_V + "usemtl red\nf 1 2 3\n", "newmtl red\nKd 0.5 -1 0.5\n", "m.mtl:2", "Kd -1 is negative"),
@@ -296,7 +296,7 @@ def test_a_toml_scene_with_a_bad_obj_is_exit_2_with_the_obj_line(tmp_path):
     write(tmp_path, "bad.obj", SQUARE_V + "f 1 2 7\n")
     write(tmp_path, "s.toml", '[camera]\neye = [0, 0, 3]\ntarget = [0, 0, 0]\n[[objects]]\nshape = "mesh"\nfile = "bad.obj"\n')
     code, err = cli("validate", tmp_path / "s.toml")
-    assert code == 2 and f"{tmp_path / 'bad.obj'}:5:" in err
+    assert code == 2 and f"{tmp_path / 's.toml'}: objects[0].file: {tmp_path / 'bad.obj'}:5: face vertex index 7" in err
 
 
 def test_materials_file_only_with_an_obj(tmp_path):
