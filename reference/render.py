@@ -253,10 +253,11 @@ def fireflies(mean: np.ndarray, var: np.ndarray, n: int, mask: np.ndarray) -> di
     object beside it, is not one). Returns the count of such pixels, their excess
     over that neighbour as a share of the image's light, and their share of its
     variance."""
-    m2 = var * max(n - 1, 1) + mean * mean
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ess = np.where(m2 > 0.0, n * mean * mean / m2, float(n))
-    ys, xs, cs = np.nonzero((ess <= FIREFLY_SAMPLES) & (mean > 0.0) & mask[..., None])
+    # N_eff ≤ k ⇔ N·L̂² ≤ k·((N − 1)·Var + L̂²) ⇔ (N − k)·L̂² ≤ k·(N − 1)·Var (no division)
+    few = (n - FIREFLY_SAMPLES) * np.square(mean) <= FIREFLY_SAMPLES * max(n - 1, 1) * var
+    few &= mean > 0.0
+    few &= mask[..., None]
+    ys, xs, cs = np.nonzero(few)
     out = {"pixels": 0, "light_share": 0.0, "variance_share": 0.0}
     total = float(mean[mask].sum())
     if len(ys) == 0 or not total > 0.0:
@@ -284,7 +285,9 @@ def convergence(mean: np.ndarray, alpha: np.ndarray, var: np.ndarray, n: int, er
     the target error was not reached; or fireflies (`fireflies`) hold more than
     FIREFLY_SHARE of the image's light. Each reason is one plain sentence."""
     notes: list[str] = []
-    bad = int((~np.isfinite(mean).all(axis=-1) | ~np.isfinite(var).all(axis=-1)).sum())
+    bad = 0
+    if not (math.isfinite(float(mean.sum(dtype=np.float64))) and math.isfinite(float(var.sum(dtype=np.float64)))):
+        bad = int((~np.isfinite(mean).all(axis=-1) | ~np.isfinite(var).all(axis=-1)).sum())
     if bad:
         notes.append(f"{bad} pixels are not finite (NaN or infinite)")
     if error is None:
@@ -332,13 +335,18 @@ class _Accumulator:
     def split(self):
         """rgb, alpha, direct, Var[mean], all composited over the background."""
         c = self.channels()
-        rgb, alpha, direct, m2 = c[..., 0:3], c[..., 3], c[..., 4:7], c[..., 7:10]
+        # contiguous copies once (the frame keeps them as they are)
+        rgb, alpha, direct, m2 = (np.ascontiguousarray(c[..., 0:3]), np.ascontiguousarray(c[..., 3]),
+                                  np.ascontiguousarray(c[..., 4:7]), np.ascontiguousarray(c[..., 7:10]))
         if self.bg.any():
             miss = (1.0 - np.clip(alpha, 0.0, 1.0))[..., None]
             rgb, direct, m2 = rgb + miss * self.bg, direct + miss * self.bg, m2 + miss * self.bg ** 2
         # Var[x̄] = (E[L²] − E[L]²)/(N − 1): N − 1 degrees of freedom per pixel, and an
         # upper bound for a stratified sampler's.
-        var = np.maximum(m2 - rgb * rgb, 0.0) / max(self.n - 1, 1)
+        var = m2
+        var -= rgb * rgb
+        np.maximum(var, 0.0, out=var)
+        var *= np.float32(1.0 / max(self.n - 1, 1))
         return rgb, alpha, direct, var
 
     def error(self) -> float:
