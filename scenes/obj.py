@@ -567,11 +567,7 @@ def _triangulate(p: np.ndarray, cv: np.ndarray, k: np.ndarray, offsets: np.ndarr
             part = lines[s:s + CONVEXITY_CHUNK]
             corners = offsets[part][:, None] + np.arange(n)  # (G, n)
             P = p[cv[corners]]  # (G, n, 3)
-            e_out = np.roll(P, -1, axis=1) - P
-            normal = np.cross(P, e_out).sum(axis=1)  # Newell's normal (Σ pᵢ × pᵢ₊₁), (G, 3)
-            turn = np.einsum("gik,gk->gi", np.cross(np.roll(e_out, 1, axis=1), e_out), normal)
-            scale = np.linalg.norm(normal, axis=1)[:, None] * np.linalg.norm(e_out, axis=2) * 1e-9
-            convex = (turn >= -scale).all(axis=1)
+            convex, normal = _convex(P)
             tris.append(corners[convex][:, fan].reshape(-1, 3).astype(np.int32))
             owner.append(np.repeat(part[convex], n - 2).astype(np.int32))
             fanned += int(convex.sum())
@@ -590,6 +586,24 @@ def _triangulate(p: np.ndarray, cv: np.ndarray, k: np.ndarray, offsets: np.ndarr
         order_ = np.argsort(tri_owner, kind="stable")
         tri, tri_owner = tri[order_], tri_owner[order_]
     return tri, tri_owner, notes
+
+
+def _convex(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(G,) whether each polygon (G, n, 3) turns the same way at every corner, about
+    its Newell normal Σ pᵢ × pᵢ₊₁ (G, 3), and that normal. Written out per component:
+    np.cross on these shapes costs more than the rest of the reader."""
+    n = P.shape[1]
+    nxt = np.r_[1:n, 0]
+    e = P[:, nxt] - P  # eᵢ = pᵢ₊₁ − pᵢ, (G, n, 3)
+    px, py, pz = P[..., 0], P[..., 1], P[..., 2]
+    ex, ey, ez = e[..., 0], e[..., 1], e[..., 2]
+    normal = np.stack([(py * ez - pz * ey).sum(1), (pz * ex - px * ez).sum(1), (px * ey - py * ex).sum(1)], 1)
+    prv = np.r_[n - 1, 0:n - 1]
+    ax, ay, az = ex[:, prv], ey[:, prv], ez[:, prv]  # eᵢ₋₁
+    nx, ny, nz = normal[:, 0:1], normal[:, 1:2], normal[:, 2:3]
+    turn = (ay * ez - az * ey) * nx + (az * ex - ax * ez) * ny + (ax * ey - ay * ex) * nz  # (eᵢ₋₁ × eᵢ)·N
+    scale = np.sqrt((normal * normal).sum(1))[:, None] * np.sqrt(ex * ex + ey * ey + ez * ez) * 1e-9
+    return (turn >= -scale).all(axis=1), normal
 
 
 def _ear_clip(P: np.ndarray, normal: np.ndarray) -> np.ndarray:
