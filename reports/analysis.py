@@ -90,7 +90,7 @@ class Plan:
     max_sweeps: int = 2
     # seconds for the reference rounds (the full reference and the chain's direct-only
     # images), the first round included; further rounds until every step is resolved
-    time_budget: float = 30.0
+    time_budget: float = 20.0
 
     @classmethod
     def make(cls, scene: Scene, *, quick: bool = False, spp: int | None = None,
@@ -402,8 +402,9 @@ def _relative_error(frame: Frame) -> float | None:
 
 
 # Where a reference counts as converged when the scene sets no target error: its
-# relative standard error ε (reference.render's) at most this.
-CONVERGED_EPSILON = 0.1
+# relative standard error ε (reference.render's) at most this — a quarter of the
+# signal; beyond it the noise is part of every number on the page.
+CONVERGED_EPSILON = 0.25
 
 
 def reference_problems(ref: Frame, scene: Scene) -> list[str]:

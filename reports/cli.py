@@ -290,7 +290,8 @@ def _cluster_options(s) -> None:
 
 
 TIME_BUDGET_HELP = ("seconds for the reference per scene: samples are added until every step of the chain is "
-                    "resolved (its noise at most a third of it) or this is spent; default 30 (--quick: 0, one round)")
+                    "resolved (its noise at most a third of it) or this much rendering is spent; default 20 (--quick: 0, "
+                    "one round)")
 
 
 SHADER_HELP = ("grade this GLSL program against the local model and the reference: one more local "

@@ -31,7 +31,7 @@ tessellation = 10
 shape = "plane"
 scale = 2.0
 [reference]
-spp = 16  # enough for its relative error to be below the verdict's 0.1 (8 gives 0.1003: warn)
+spp = 16
 [[sweeps]]
 key = "objects[0].tessellation"
 values = [6, 12]
