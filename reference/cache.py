@@ -136,7 +136,12 @@ def _encode(frame: Frame, key_: str) -> bytes:
     payload = buf.getvalue()
     header = {"key": key_, "sha256": hashlib.sha256(payload).hexdigest(), "bytes": len(payload),
               "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "metadata": frame.metadata}
-    return MAGIC + json.dumps(header).encode() + b"\n" + payload
+    return MAGIC + json.dumps(header, default=_plain).encode() + b"\n" + payload
+
+
+def _plain(value):
+    """A metadata value JSON does not take: a NumPy scalar or array as its Python value, else its text."""
+    return value.tolist() if hasattr(value, "tolist") else str(value)
 
 
 def _decode(data: bytes, key_: str) -> Frame:
