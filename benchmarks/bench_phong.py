@@ -19,6 +19,12 @@ ratios. Then, each in a fresh process: the first frame (100k triangles, 512²) a
 the peak memory (VmHWM) at 2048², with all layers and RGBA only, as bytes per pixel
 (the growth from 256² to 2048², over the pixels added).
 
+Then the local model against OpenGL's GLSL programs (issue 12), the same way at
+its best (`StaticGLSL`: static buffers, the built-in programs of `phong.opengl`, shadow
+maps rendered by OpenGL once per scene as `phong` keeps its own): per-pixel lighting,
+and Gouraud and per-pixel shading with shadow maps (the sphere over a floor, a cube
+map per point light), 1 and 8 lights, 512².
+
 Goals (issue 10): RGBA-only ≤ 1.0× the baseline at 1k triangles, ≤ 0.5× at 100k,
 ≤ 0.3× at 1M, every row. Issue 16: bytes per pixel down to what the layers need
 (RGBA 16, every layer 84).
@@ -148,8 +154,9 @@ class StaticGL:
             first += 3 * len(m.faces)
         self.pixels = np.empty((self.h, self.w, 4), np.uint8)
 
-    def frame(self, shading: str):
-        """One frame: lit pass, 8-bit colour read back (bottom row first, as GL has it)."""
+    def frame(self, shading: str, programs: list | None = None):
+        """One frame: lit pass, 8-bit colour read back (bottom row first, as GL has it).
+        `programs`: per object a built-in GLSL program (`StaticGLSL`), None: fixed function."""
         GL, gl, c = self.gl, self.opengl, self.ctypes
         sc = self.scene
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self.fbo)
@@ -171,10 +178,12 @@ class StaticGL:
         gl._set_lighting(sc)
         mode = GL.GL_FLAT if shading == "flat" else GL.GL_SMOOTH  # per-pixel: smooth, its fallback
         for m, first, count in self.meshes:
+            GL.glUseProgram(programs[m.index].id if programs and programs[m.index] else 0)
             GL.glShadeModel(mode)
             gl._set_material(GL.GL_FRONT, m.material)
             gl._set_material(GL.GL_BACK, m.back_material)
             GL.glDrawElements(GL.GL_TRIANGLES, count, GL.GL_UNSIGNED_INT, c.c_void_p(4 * first))
+        GL.glUseProgram(0)
         GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
         GL.glReadPixels(0, 0, self.w, self.h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, self.pixels)
         return self.pixels
@@ -185,6 +194,46 @@ class StaticGL:
         GL.glDeleteBuffers(2, [self.vbo, self.ibo])
         GL.glDeleteRenderbuffers(2, [self.color, self.depth])
         GL.glDeleteFramebuffers(1, [self.fbo])
+
+
+class StaticGLSL(StaticGL):
+    """The same baseline drawing with `phong.opengl`'s built-in GLSL programs: per-pixel
+    lighting, and shadow maps rendered by OpenGL once (as `phong` keeps its own per
+    scene) and tested per fragment."""
+
+    def __init__(self, scene):
+        super().__init__(scene)
+        from phong import glsl
+
+        self.glsl = glsl
+        self.maps = None
+        if scene.render.shadows == "map":
+            GL, c = self.gl, self.ctypes
+            GL.glBindBuffer(GL.GL_ARRAY_BUFFER, self.vbo)
+            GL.glBindBuffer(GL.GL_ELEMENT_ARRAY_BUFFER, self.ibo)
+            GL.glEnableClientState(GL.GL_VERTEX_ARRAY)
+            GL.glVertexPointer(3, GL.GL_FLOAT, 24, c.c_void_p(0))
+            ranges = {m.index: (first, count) for m, first, count in self.meshes}
+            draw = lambda m: GL.glDrawElements(GL.GL_TRIANGLES, ranges[m.index][1], GL.GL_UNSIGNED_INT,  # noqa: E731
+                                               c.c_void_p(4 * ranges[m.index][0]))
+            from scenes import geometry
+
+            g = geometry.build(scene)
+            self.maps = glsl.shadow_maps(scene, g, draw, [m for m in g.meshes if scene.objects[m.index].cast_shadows])
+
+    def frame(self, shading: str, programs=None):
+        sc = self.scene
+        programs, _ = self.opengl._programs(sc, [shading] * len(sc.objects), self.maps is not None, None)
+        for prog in {id(p): p for p in programs if p is not None}.values():
+            self.glsl.set_builtin_uniforms(prog, sc, self.maps)
+        if self.maps is not None:
+            self.glsl.bind_maps(self.maps)
+        return super().frame(shading, programs)
+
+    def close(self):
+        if self.maps is not None:
+            self.glsl.delete_maps(self.maps)
+        super().close()
 
 
 # -- timing ---------------------------------------------------------------------------------
@@ -251,6 +300,53 @@ def table(sizes, resolutions, repeat: int) -> list[dict]:
                         print(_row(row), flush=True)
                     if gl:
                         gl.close()
+    return rows
+
+
+SHADOW_FLOOR = """
+[[objects]]
+shape = "plane"
+material = "m"
+translate = [0.0, -1.05, 0.0]
+scale = 3.0
+[render]
+shadows = "map"
+shadow_map_size = 512
+"""
+
+
+def glsl_table(sizes, res: int, repeat: int) -> list[dict]:
+    """The local model (RGBA only) against OpenGL's built-in GLSL programs at their best
+    (`StaticGLSL`): per-pixel lighting, and shadow maps (the sphere over a floor; a
+    cube map per point light), side by side."""
+    import phong
+    from scenes import geometry, parse
+
+    print(f"\n| triangles | lights | configuration | phong, RGBA only | OpenGL GLSL | ratio |  ({res}²)")
+    print("|---:|---:|---|---:|---:|---:|", flush=True)
+    rows = []
+    for size in sizes:
+        for lights in (1, 8):
+            for shadows in (False, True):
+                sc = parse(scene_text(TESSELLATION[size], lights, res, res) + (SHADOW_FLOOR if shadows else ""))
+                tris = geometry.build(sc).triangle_count
+                try:
+                    gl = StaticGLSL(sc)
+                except Exception as e:  # no driver, no EGL
+                    print(f"# OpenGL GLSL baseline unavailable: {type(e).__name__}: {e}", file=sys.stderr)
+                    gl = None
+                for shading in (("smooth", "phong") if shadows else ("phong",)):
+                    ms_p = best_ms(lambda: phong.render(sc, shading=shading, layers=()), repeat)
+                    ms_g = best_ms(lambda: gl.frame(shading), repeat) if gl else None
+                    label = {"smooth": "Gouraud", "phong": "per-pixel"}[shading] + (" + shadow maps" if shadows else "")
+                    row = dict(triangles=tris, size=size, lights=lights, configuration=label, phong_rgba_ms=ms_p,
+                               opengl_glsl_ms=ms_g, ratio=ms_p / ms_g if ms_g else None)
+                    rows.append(row)
+                    f = lambda x: "n/a" if x is None else f"{x:.1f}"  # noqa: E731
+                    ratio = "n/a" if row["ratio"] is None else f"{row['ratio']:.2f}×"
+                    print(f"| {tris} | {lights} | {label} | {f(ms_p)} | {f(ms_g)} | {ratio} |", flush=True)
+                if gl:
+                    gl.close()
     return rows
 
 
@@ -352,6 +448,7 @@ def main(argv=None):
     print()
     for line in verdicts(rows):
         print(line)
+    glsl_rows = glsl_table(("1k", "100k") if a.quick else ("1k", "100k", "1M"), 512, a.repeat)
     first = min((fresh("100k", 512) for _ in range(a.fresh_repeat)), key=lambda d: d.get("first_frame_s", 1e9))
     print(f"fresh process, 100k triangles, 512² (best of {a.fresh_repeat}): {_fmt_fresh(first)}")
     mem = memory()
@@ -362,7 +459,8 @@ def main(argv=None):
     busy = max(float(x) for x in (load0 + " " + load1).split()[::3]) > 1.0
     print(f"load average at the end {load1}" + (" — the machine was busy: timings are noisy" if busy else ""))
     if a.json:
-        a.json.write_text(json.dumps(dict(rows=rows, first=first, memory=mem, load=[load0, load1]), indent=1))
+        a.json.write_text(json.dumps(dict(rows=rows, glsl_rows=glsl_rows, first=first, memory=mem, load=[load0, load1]),
+                                     indent=1))
 
 
 if __name__ == "__main__":
