@@ -95,6 +95,20 @@ def test_per_pixel_blinn_phong_program_matches_phong():
     assert frame.metadata["nonfinite_pixels"] == 0
 
 
+@pytest.mark.parametrize("version", ["110", "130", "140", "150 compatibility", "330 compatibility",
+                                     "450 compatibility"])
+def test_every_compatibility_version_reads_the_same_state(tmp_path, version):
+    """The same per-pixel Blinn-Phong under each GLSL version with the fixed-function
+    built-ins: the same grade."""
+    pair = []
+    for path in BLINN:
+        text = path.read_text().replace("#version 120", f"#version {version}")
+        (tmp_path / path.name).write_text(text)
+        pair.append(tmp_path / path.name)
+    result, _, _ = grade(scene(), tuple(pair))
+    assert result.agreement >= 0.999, f"#version {version}: {result}"
+
+
 def test_core_profile_program_reads_the_lightgap_uniforms():
     """The same Blinn-Phong as #version 330 core, from lightgap_* attributes and
     uniforms only: the same image."""
@@ -270,6 +284,11 @@ def test_shader_option_belongs_to_opengl(tmp_path, capsys):
     code, err = run_cli(capsys, "render", "shading-modes", "--shader", str(BLINN[0]), str(BLINN[1]),
                         "-o", str(tmp_path / "x.exr"))
     assert code == 2 and "--renderer opengl" in err
+
+
+def test_a_scene_shader_is_said_to_be_ignored_by_phong(tmp_path, capsys):
+    code, err = run_cli(capsys, "render", "glsl-lecture-diffuse", "-o", str(tmp_path / "x.exr"))
+    assert code == 0 and "[render] shader is drawn by --renderer opengl only" in err
 
 
 def test_render_cli_draws_the_program(tmp_path, capsys):
