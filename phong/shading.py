@@ -81,6 +81,7 @@ class SceneState:
     sample_sets: dict = field(default_factory=dict)  # (n, cull) → traced sample indices (NumPy, Dr.Jit) | None
     _jit: dict = field(default_factory=dict)
     _constants: dict = field(default_factory=dict)  # small per-scene Dr.Jit arrays made from NumPy
+    _ray_scenes: dict = field(default_factory=dict)  # rays()' answers
     _frozen: dict = field(default_factory=dict)  # key → (frozen function, its inputs), or False
 
     def constant_array(self, values: np.ndarray):
@@ -135,9 +136,12 @@ class SceneState:
         return np.flatnonzero(kept & (self.transparent[fo] if key == "transparent" else ~self.transparent[fo]))
 
     def rays(self, key: str, cull: str | None = None) -> raster.RayScene | None:
-        """The cached Mitsuba scene of the triangles `face_ids(key, cull)`."""
+        """The Mitsuba scene of the triangles `face_ids(key, cull)` (made once)."""
         cull = self.scene.render.cull if cull is None else cull
-        return raster.ray_scene(self.geom, self.face_ids(key, cull), key if key == "casters" else (key, cull))
+        k = key if key == "casters" else (key, cull)
+        if k not in self._ray_scenes:
+            self._ray_scenes[k] = raster.ray_scene(self.geom, self.face_ids(key, cull), k)
+        return self._ray_scenes[k]
 
     def samples(self, n: int, cull: str):
         """The samples worth tracing against the opaque triangles: (indices as NumPy
