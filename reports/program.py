@@ -99,14 +99,37 @@ def measure(scene, shader, local, ref_rgb, exposures) -> ProgramResult:
     res.metrics = {k: v.value for k, v in M.evaluate(_masked(frame.rgb), _masked(ref_rgb),
                                                      flip_exposure_from=ref_rgb).items()}
     res.grade = agreement(local, frame)
-    res.where = where_it_differs(res.grade, local, scene)
+    res.where = where_it_differs(res.grade, local, scene, frame)
     if frame.metadata.get("layers_not_given"):
         res.warnings.append("not given by a program (the local model's are): "
                             + ", ".join(frame.metadata["layers_not_given"]) + " layers")
     return res
 
 
-def where_it_differs(g, local, scene) -> list[str]:
+def _left_out(g, local, frame) -> tuple[list, float] | None:
+    """The set of the model's terms whose sum best explains the differing pixels as
+    program = model − terms (within the tolerance), and the share it explains
+    (None when no set explains half of them)."""
+    from itertools import combinations
+
+    from phong.grade import TOLERANCE_8BIT
+
+    off = g.off
+    present = [t for t in TERMS if t in local.layers]
+    if frame is None or not off.any() or not present:
+        return None
+    gap = (local.rgb[off] - frame.rgb[off]).astype(np.float64)
+    best = None
+    for k in range(1, len(present) + 1):
+        for terms in combinations(present, k):
+            rest = gap - sum(local.layers[t][off] for t in terms)
+            share = float((np.abs(rest).max(axis=1) * 255 <= TOLERANCE_8BIT + 0.5).mean())
+            if share >= 0.5 and (best is None or share > best[1] + 1e-9):
+                best = (list(terms), share)
+    return best
+
+
+def where_it_differs(g, local, scene, frame=None) -> list[str]:
     """Sentences for the grading view: which objects, which terms, which way."""
     from phong.grade import TOLERANCE_8BIT, to_8bit
 
@@ -119,13 +142,19 @@ def where_it_differs(g, local, scene) -> list[str]:
     names = [scene.objects[i].name if 0 <= i < len(scene.objects) else "background" for i in ids]
     counts = sorted(((names.count(n), n) for n in set(names)), reverse=True)
     out.append("on " + ", ".join(f"{n} ({c / n_off:.0%})" for c, n in counts) + " of the differing pixels")
+    best = _left_out(g, local, frame)
+    if best is not None:
+        terms, share = best
+        out.append(f"on {share:.0%} of them the program is the model without its {' + '.join(terms)} "
+                   f"term{'s' if len(terms) > 1 else ''} (within {TOLERANCE_8BIT}/255): it leaves "
+                   f"{'them' if len(terms) > 1 else 'it'} out there")
     compared = g.diff >= 0
     for term in TERMS:
         if term not in local.layers:
             continue
         present = to_8bit(local.layers[term]).max(axis=2) > TOLERANCE_8BIT
         share_off, share_all = present[off].mean(), present[compared].mean()
-        if share_off > 0:
+        if share_off > share_all + 0.1:  # where the term is, more than elsewhere: telling
             out.append(f"the model's {term} term is there on {share_off:.0%} of them "
                        f"(on {share_all:.0%} of all interior pixels)")
     return out

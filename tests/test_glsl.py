@@ -144,6 +144,20 @@ def test_wrong_program_fails():
     assert (result.off & highlight).sum() > 0.5 * result.off.sum(), "it differs on the highlight"
 
 
+def test_grading_says_what_a_program_leaves_out():
+    """The grading view's words: the lecture pair on the full scene is the model
+    without its emission, ambient and specular terms; a right program differs nowhere."""
+    from reports.program import where_it_differs
+
+    s = scene(shading="smooth")
+    result, exact, drawn = grade(s, LECTURE)
+    words = where_it_differs(result, exact, s, drawn)
+    assert any("without its emission + ambient + specular terms" in w for w in words), words
+    s = scene()
+    result, exact, drawn = grade(s, BLINN)
+    assert where_it_differs(result, exact, s, drawn)[0].startswith("nowhere")
+
+
 PROBE_VERT = """#version 120
 void main() { gl_Position = ftransform(); }
 """
