@@ -95,7 +95,9 @@ def scene_page(what: str, folder: str, quick: bool, analyse=None, machine_: dict
     return summary
 
 
-TIME_BUDGET_ENV = "LIGHTGAP_TIME_BUDGET"  # `report --time-budget`, to every worker (local or on a cluster)
+# `report --time-budget`, to the worker processes started here, which inherit it (the
+# workers of a remote cluster read their own environment)
+TIME_BUDGET_ENV = "LIGHTGAP_TIME_BUDGET"
 
 
 def _time_budget() -> float | None:
