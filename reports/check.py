@@ -210,9 +210,13 @@ COMPARE = {"phong": compare_local, "reference": compare_reference}
 # -- rendering and baselines ------------------------------------------------------------
 
 
-def render(scene: Scene, renderer: str, *, seed_offset: int = 0, spp: int | None = None) -> Frame:
+def render(scene: Scene, renderer: str, *, seed_offset: int = 0, spp: int | None = None, session=None) -> Frame:
     """The frame a baseline holds: the local model at the scene's own settings, or
-    the reference at the scene's seed + `seed_offset` (and `spp` if given)."""
+    the reference at the scene's seed + `seed_offset` (and `spp` if given); on the
+    dask cluster of `session` (`reports.cluster`) when given."""
+    if session is not None and renderer in ("phong", "reference"):
+        return (session.local(scene) if renderer == "phong" else
+                session.reference(scene, spp=spp, seed=scene.reference.seed + seed_offset))
     if renderer == "phong":
         import phong
 
@@ -335,7 +339,15 @@ def _remove_if_empty(directory: Path) -> None:
 
 def run_check(args) -> int:
     """`lightgap check`: args.scenes (paths, folders or built-in names; none: the
-    suite), args.baseline (folder), args.update (write instead of compare)."""
+    suite), args.baseline (folder), args.update (write instead of compare); the
+    renders on a dask cluster with --scheduler, --scheduler-file or --workers."""
+    from .cluster import opened
+
+    with opened(args) as session:
+        return _run_check(args, session)
+
+
+def _run_check(args, session) -> int:
     import scenes
     from scenes.geometry import build
 
@@ -358,7 +370,7 @@ def run_check(args) -> int:
         for name, s in loaded:
             for r in RENDERERS:
                 t = time.perf_counter()
-                path = write_baseline(render(s, r), baseline, name, r)
+                path = write_baseline(render(s, r, session=session), baseline, name, r)
                 _clear(artifacts, name, r)  # drift images of the old baseline are stale now
                 print(f"wrote {path}  ({time.perf_counter() - t:.1f} s)")
         _remove_if_empty(artifacts)
@@ -377,7 +389,7 @@ def run_check(args) -> int:
                 missing += 1
                 continue
             stored = Frame.read_exr(path)
-            result = check_frame(name, r, render(s, r, seed_offset=1), stored, artifacts=artifacts)
+            result = check_frame(name, r, render(s, r, seed_offset=1, session=session), stored, artifacts=artifacts)
             drifted += not result.passed
             rows.append((name, r, result.status, result.summary))
     _remove_if_empty(artifacts)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import itertools
 import os
 import sys
 import tempfile
@@ -142,12 +143,12 @@ _LOADED: dict = {}  # this worker's last loaded Mitsuba scene: key → (mi_scene
 
 
 def _loaded(payload: dict, opts: dict):
-    """The Mitsuba scene for these options, kept while the worker renders its chunks.
-    Only the last one is kept: Mitsuba traces every live scene's Python BSDFs into
-    each kernel."""
+    """The Mitsuba scene for these options, kept while the worker renders its chunks
+    (of any spp and seed: `mi.render` sets them per call). Only the last one is kept:
+    Mitsuba traces every live scene's Python BSDFs into each kernel."""
     from reference.render import load
 
-    key = (payload["key"], tuple(sorted(opts.items())))
+    key = (payload["key"], opts.get("max_depth"), opts.get("bsdf"))
     if key not in _LOADED:
         _LOADED.clear()
         _LOADED[key] = load(unpack(payload), **opts)
@@ -231,6 +232,10 @@ class Gate:
             self._closed = True
             self._c.notify_all()
 
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
     def _enter(self, ok):
         self._c.wait_for(lambda: self._closed or ok())
         if self._closed:
@@ -274,6 +279,7 @@ class Session:
     gate: Gate = field(default_factory=Gate)
     futures: set = field(default_factory=set)
     ran: set = field(default_factory=set)  # the workers that ran something
+    _order: object = field(default_factory=itertools.count)  # renders in the order asked
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     # -- where ----------------------------------------------------------------------
@@ -296,8 +302,10 @@ class Session:
         the scheduler can make it again (it keeps the task, payload and all)."""
         return self.client.submit(_payload, pack(scene), retries=RETRIES, pure=False)
 
-    def _submit(self, fn, *args, counted=True):
-        fut = self.client.submit(fn, *args, retries=RETRIES, pure=False)
+    def _submit(self, fn, *args, counted=True, priority=0):
+        if self.gate.closed:  # cancelled: a scene between two renders asks for no more
+            raise Gate.Cancelled()
+        fut = self.client.submit(fn, *args, retries=RETRIES, pure=False, priority=priority)
         with self._lock:
             self.futures.add(fut)
         if counted and self.bar is not None:
@@ -347,7 +355,10 @@ class Session:
         payload = self._scatter(scene)
         opts = dict(spp=spp, seed=seed, max_depth=max_depth, bsdf=bsdf)
         plan = chunks.plan(spp)
-        futs = [self._submit(chunk_task, payload, opts, c.k, c.spp, version()) for c in plan]
+        # the renders asked for first go first: a worker then renders one scene's chunks
+        # one after another and loads each scene once, not once a chunk
+        first = -next(self._order)
+        futs = [self._submit(chunk_task, payload, opts, c.k, c.spp, version(), priority=first) for c in plan]
         out = self._wait(futs)
         self.ran.update(o[4] for o in out)
         load_s = sum(o[2] for o in out)
@@ -378,6 +389,14 @@ class Session:
                                        counted=False)])[0]
         self.ran.add(out[-1]["worker"])
         return out
+
+    def progress(self) -> None:
+        """One bar over the reference chunks done of those submitted so far, with the number of workers."""
+        from tqdm import tqdm
+
+        n = len(self.workers())
+        self.bar = tqdm(total=0, unit="chunk", desc=f"reference chunks, {n} worker{'s' if n != 1 else ''}",
+                        file=sys.stderr, dynamic_ncols=True)
 
     def renderers(self):
         import dataclasses
@@ -425,6 +444,25 @@ def connect(*, scheduler: str | None = None, scheduler_file: str | None = None, 
         session.close()
         raise
     return session
+
+
+@contextlib.contextmanager
+def opened(args):
+    """A session on the cluster the command line names, with the chunks' progress
+    bar, closed at the end; None when it names none (the work runs in this process).
+    Ctrl-C or an error inside cancels the cluster's work."""
+    if not wanted(args):
+        yield None
+        return
+    session = connect(**options(args))
+    try:
+        session.progress()
+        yield session
+    except BaseException:
+        session.cancel()
+        raise
+    finally:
+        session.close()
 
 
 def check_versions(client, expected: str) -> None:
@@ -475,13 +513,10 @@ def report_scenes(session: Session, targets: list[tuple[str, str]], tmp: Path, q
     cancels the cluster's work and waits for the scenes to let go before raising."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from tqdm import tqdm
-
     from .batch import linked, scene_page
 
     n = len(session.workers())
-    session.bar = tqdm(total=0, unit="chunk", desc=f"reference chunks, {n} worker{'s' if n != 1 else ''}",
-                       file=sys.stderr, dynamic_ncols=True)
+    session.progress()
     footer = {"cluster": session.describe()}
     analyse = analyse_on(session)
     pool = ThreadPoolExecutor(max_workers=max(2, min(len(targets), 2 * n)), thread_name_prefix="lightgap-scene")

@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+from . import cluster
 from . import metrics as M
 
 
@@ -153,11 +154,16 @@ def run_compare(args) -> int:
     warn_lint("compare", scene)
     plan = Plan.make(scene, quick=args.quick, spp=args.spp, time_budget=getattr(args, "time_budget", None))
     t0 = time.perf_counter()
-    a = analyze(scene, plan, progress=lambda s: print(f"  {scene.name}: {s} …", file=sys.stderr))
+    with cluster.opened(args) as session:  # --scheduler, --workers: the renders on a dask cluster
+        a, timed_on = (cluster.analyse_on(session)(scene, plan) if session else
+                       (analyze(scene, plan, progress=lambda s: print(f"  {scene.name}: {s} …", file=sys.stderr)),
+                        None))
+        footer = {"cluster": session.describe()} if session else {}
     tmp = temp_dir_for(out)
     try:
         copy_assets(tmp)
-        write_scene(a, tmp, assets="assets", quick=plan.quick, took_s=time.perf_counter() - t0, machine_=machine())
+        write_scene(a, tmp, assets="assets", quick=plan.quick, took_s=time.perf_counter() - t0,
+                    machine_=dict(timed_on or machine(), **footer))
         replace_dir(tmp, out)
     except OutputRefused as e:  # something appeared at `out` while we rendered
         shutil.rmtree(tmp, ignore_errors=True)

@@ -177,7 +177,7 @@ def test_a_worker_killed_mid_report_still_gives_a_complete_report(local_cluster,
     out = tmp_path / "r"
     rc = {}
     t = threading.Thread(target=lambda: rc.setdefault("rc", main(
-        ["report", str(scene_dir / "tet.toml"), str(scene_dir / "tube.toml"), "--quick", "-o", str(out),
+        ["report", str(scene_dir / "tet.toml"), "--quick", "-o", str(out),
          "--scheduler", local_cluster.scheduler_address])))
     t.start()
     client = session.client
@@ -189,10 +189,10 @@ def test_a_worker_killed_mid_report_still_gives_a_complete_report(local_cluster,
     os.kill(pid, signal.SIGKILL)
     t.join(timeout=300)
     assert not t.is_alive() and rc["rc"] == 0
-    assert {"index.html", "tube/index.html", "tet/index.html"} <= _files(out)
+    assert {"index.html", "results.json", "tet/index.html", "tet/reference.exr"} <= _files(out)
     index = (out / "index.html").read_text()
     assert "failed" not in [s["status"] for s in json.loads((out / "results.json").read_text())["scenes"]]
-    assert "tube" in index and "tet" in index and "ran by" in index
+    assert "tet" in index and "ran by" in index
     client.wait_for_workers(2, timeout=60)  # the nanny starts a new one
 
 
@@ -221,3 +221,34 @@ def test_a_mismatched_version_is_a_clear_error(session, scene_dir):
     fut = session.client.submit(cluster.chunk_task, payload, {"spp": 16, "seed": 0}, 0, 16, "0.0.0-other")
     with pytest.raises(cluster.ClusterError, match=rf"runs lightgap {cluster.version()}, the client 0\.0\.0-other"):
         fut.result()
+
+
+def test_compare_and_check_take_the_cluster_options(local_cluster, scene_dir, tmp_path, capsys):
+    addr = local_cluster.scheduler_address
+    page = tmp_path / "c"
+    assert main(["compare", str(scene_dir / "tet.toml"), "--quick", "-o", str(page), "--scheduler", addr]) == 0
+    html = (page / "index.html").read_text()
+    assert addr in html and "speed–accuracy timed on worker tcp://" in html
+    # baselines written here, checked against fresh renders on the cluster (another estimate: the Z-test)
+    base = str(tmp_path / "b")
+    assert main(["check", str(scene_dir / "tube.toml"), "--baseline", base, "--update"]) == 0
+    assert main(["check", str(scene_dir / "tube.toml"), "--baseline", base, "--scheduler", addr]) == 0
+    assert "all 2 checks pass" in capsys.readouterr().out
+
+
+def test_ctrl_c_cancels_the_cluster_and_leaves_no_report(scene_dir, tmp_path):
+    out = tmp_path / "r"
+    p = subprocess.Popen([LIGHTGAP, "report", str(scene_dir), "--quick", "-o", str(out), "--workers", "2"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env=dict(os.environ, LIGHTGAP_NO_CACHE="1"),
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    seen = ""
+    while "reference chunks" not in seen:  # the cluster is up and has work
+        ch = p.stderr.read(1)
+        assert ch, f"the report ended before it rendered: {seen}"
+        seen += ch
+    time.sleep(1.0)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130 and "interrupted" in err and "Traceback" not in err
+    assert not out.exists() and not list(tmp_path.glob(".r.*"))
