@@ -345,7 +345,7 @@ def render(scene: Scene, *, shading: str | None = None, supersampling: int | Non
         warnings.warn("opengl: " + "; ".join(unsupported), RuntimeWarning, stacklevel=2)
 
     ctx = _context()
-    budget.check(scene, "opengl", supersampling=n, max_size=ctx.max_size)  # before any allocation
+    budget.check(scene, "opengl", supersampling=n, shadows=shadows, max_size=ctx.max_size)  # before any allocation
     geom = geometry.build(scene)
     width, height = scene.camera.width * n, scene.camera.height * n
     ranges = _upload(geom)

@@ -29,6 +29,7 @@ FIXED_BYTES = 96 << 20  # a render's working set whatever its size (Mitsuba's sc
 PHONG_BYTES_PER_SAMPLE = 160  # phong.shading at its peak, per sample (84 measured at 2048², 133 at 1024² × 2²)
 SHADOW_BYTES_PER_TEXEL = 180  # phong.shadowmap: one view being cast (4096² → 2.7–3.2 GB)
 SHADOW_STORED_BYTES_PER_TEXEL = 8  # each finished view kept: depth + slope
+GL_SHADOW_BYTES_PER_TEXEL = 8  # phong.opengl's shadow maps: a depth texture per view and its framebuffer
 OPENGL_BYTES_PER_SAMPLE = 64  # RGBA32F + depth renderbuffers and the float read-backs of each pass
 REFERENCE_BYTES_PER_PIXEL = 320  # film, accumulator and layers (measured 242 at 1024², 1 spp)
 REFERENCE_BYTES_PER_SAMPLE = 8  # one pass, per sample: Dr.Jit's loops keep little per sample (2–6 measured)
@@ -180,12 +181,12 @@ def estimate(scene, renderer: str, *, supersampling: int | None = None, shadows:
         samples = w * h * n * n
         per = PHONG_BYTES_PER_SAMPLE if renderer == "phong" else OPENGL_BYTES_PER_SAMPLE
         parts.append((f"frame {w}×{h} × {n}² samples", samples * per, "camera.resolution"))
-        if renderer == "phong" and (scene.render.shadows if shadows is None else shadows) == "map":
+        if (scene.render.shadows if shadows is None else shadows) == "map" and scene.lights:
             s = scene.render.shadow_map_size
             views = _shadow_views(scene)
-            parts.append((f"shadow maps {s}² × {views} views",
-                          s * s * (SHADOW_BYTES_PER_TEXEL + views * SHADOW_STORED_BYTES_PER_TEXEL),
-                          "render.shadow_map_size"))
+            per_texel = (SHADOW_BYTES_PER_TEXEL + views * SHADOW_STORED_BYTES_PER_TEXEL if renderer == "phong"
+                         else views * GL_SHADOW_BYTES_PER_TEXEL)
+            parts.append((f"shadow maps {s}² × {views} views", s * s * per_texel, "render.shadow_map_size"))
     else:
         parts.append((f"film {w}×{h}", w * h * REFERENCE_BYTES_PER_PIXEL, "camera.resolution"))
         parts.append(("one sample pass (1 spp)", w * h * REFERENCE_BYTES_PER_SAMPLE, "camera.resolution"))

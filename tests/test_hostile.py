@@ -380,8 +380,9 @@ from scenes import budget
 kind, text, spp = sys.argv[1], sys.argv[2], int(sys.argv[3])
 scene = scenes.parse(text)
 small = scenes.parse(text.replace("resolution = [", "resolution = [16, 12] #"))
-render = (lambda s: phong.render(s, shading="phong")) if kind == "phong" else \
-    (lambda s: reference.render(s, spp=spp, max_depth=2))
+render = {"phong": lambda s: phong.render(s, shading="phong"),
+          "opengl": lambda s: phong.render(s, backend="opengl"),
+          "reference": lambda s: reference.render(s, spp=spp, max_depth=2)}[kind]
 render(small)  # imports, compiled kernels: not the frame's
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 render(scene)
@@ -391,7 +392,8 @@ print(peak - base, budget.estimate(scene, kind).total)
 
 
 @pytest.mark.parametrize("kind, size, extra, spp", [
-    ("phong", 1024, "", 1), ("phong", 512, "[render]\nsupersampling = 2\n", 1), ("reference", 512, "", 16)])
+    ("phong", 1024, "", 1), ("phong", 512, "[render]\nsupersampling = 2\n", 1), ("reference", 512, "", 16),
+    ("opengl", 256, '[render]\nshadows = "map"\nshadow_map_size = 2048\n', 1)])
 def test_the_estimates_bound_the_measured_peaks(kind, size, extra, spp):
     text = (MINIMAL.replace("[camera]\n", f"[camera]\nresolution = [{size}, {size}]\n")
             + "[[lights]]\nposition = [1, 2, 3, 1]\n" + extra)
