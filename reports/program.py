@@ -139,7 +139,8 @@ def where_it_differs(g, local, scene, frame=None) -> list[str]:
         return [f"nowhere: every interior pixel is within {TOLERANCE_8BIT}/255 of the local model"]
     out = []
     ids = np.rint(local.layers["object"][off]).astype(int)
-    names = [scene.objects[i].name if 0 <= i < len(scene.objects) else "background" for i in ids]
+    names = [f"{scene.objects[i].name} ({scene.objects[i].shape})" if 0 <= i < len(scene.objects) else "background"
+             for i in ids]
     counts = sorted(((names.count(n), n) for n in set(names)), reverse=True)
     out.append("on " + ", ".join(f"{n} ({c / n_off:.0%})" for c, n in counts) + " of the differing pixels")
     best = _left_out(g, local, frame)
@@ -208,7 +209,7 @@ _SECTION = """
       <figcaption>{{ r.label }} · <a href="program.exr" download>EXR</a></figcaption></figure>
     <figure><img src="local.png" alt="the local model"><figcaption>{{ r.exact }}: the exact local model</figcaption></figure>
     <figure><img src="program_diff.png" alt="where the program differs">
-      <figcaption>|program − model| in 8-bit steps (white: ≥ 32; dark blue: within {{ tol }}/255; grey: not compared)</figcaption></figure>
+      <figcaption>|program − model| in 8-bit steps (inferno, 3–32+; blue: within {{ tol }}/255; black: not compared)</figcaption></figure>
   </div>
   <table class="grid compact">
     <tbody>
@@ -233,16 +234,20 @@ _SECTION = """
 
 
 def _write_images(res: ProgramResult, folder: Path) -> None:
-    """program.png/.exr and program_diff.png: the 8-bit difference from the model ×8
-    (blue-white), grey where not compared."""
+    """program.png/.exr and program_diff.png: the 8-bit difference from the model
+    (inferno up to 32/255), blue within the tolerance, black where not compared."""
     from PIL import Image
 
     res.frame.write(folder / "program")
+    from matplotlib import colormaps
+
+    from phong.grade import TOLERANCE_8BIT
+
     d = res.grade.diff
-    img = np.full((*d.shape, 3), 128, np.uint8)
-    shown = d >= 0
-    level = np.clip(d * 8, 0, 255).astype(np.uint8)
-    img[shown] = np.stack([level, level, np.maximum(level, 60)], axis=-1)[shown]
+    img = np.zeros((*d.shape, 3), np.uint8)  # black: not compared
+    rgb = (colormaps["inferno"](np.clip(d / 32.0, 0.0, 1.0))[..., :3] * 255).astype(np.uint8)
+    img[d > TOLERANCE_8BIT] = rgb[d > TOLERANCE_8BIT]
+    img[(d >= 0) & (d <= TOLERANCE_8BIT)] = (40, 60, 140)  # within the tolerance
     Image.fromarray(img).save(folder / "program_diff.png")
 
 
