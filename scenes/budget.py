@@ -99,8 +99,9 @@ def memory_limit() -> Limit:
     if text:
         try:
             limits.append(Limit(parse_size(text), f"{ENV}={text}", True))
-        except ValueError as e:
-            raise SceneError(f"{ENV}: {e}", allowed="a size such as 4G, 512M or a number of bytes") from None
+        except ValueError:  # said for the variable, where a file would be named
+            raise SceneError("is not a size", file=f"{ENV}={text}",
+                             allowed="a size such as 4G, 512M or a number of bytes") from None
     if (avail := _meminfo_available()) is not None:
         limits.append(Limit(avail, "the memory available (MemAvailable)", False))
     if (left := _address_space_left()) is not None:

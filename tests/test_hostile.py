@@ -369,6 +369,8 @@ def test_max_memory_on_the_command_line(tmp_path):
                    "phong would need about", "105 MB", "--max-memory")
     assert "camera.resolution" in line
     refused(lightgap("render", path, "-o", tmp_path / "x.exr", env={budget.ENV: "100M"}), "LIGHTGAP_MAX_MEMORY")
+    refused(lightgap("render", path, "-o", tmp_path / "x.exr", env={budget.ENV: "lots"}),
+            "LIGHTGAP_MAX_MEMORY=lots: is not a size", "4G")
     assert not (tmp_path / "x.exr").exists()
 
 
