@@ -123,6 +123,10 @@ def shape_triangles(shape: str, n: int) -> int:
 def object_triangles(obj) -> int:
     if obj.shape != "mesh":
         return shape_triangles(obj.shape, obj.tessellation)
+    if obj.file is not None and getattr(obj, "group", None) is not None:  # one usemtl group of an OBJ
+        from .obj import group_faces, read_obj
+
+        return len(group_faces(read_obj(obj.file), obj.group))
     if obj.file is not None:
         from .geometry import read_mesh_file
 
