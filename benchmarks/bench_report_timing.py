@@ -161,7 +161,8 @@ def main(argv=None):
     print(f"\n{len(rows)} timings in {len(paths)} scenes ({time.perf_counter() - t0:.0f} s): ratio median "
           f"{statistics.median(ratios):.2f}, range {min(ratios):.2f}–{max(ratios):.2f}; "
           f"{len(rows) - len(out)} within {LO}–{HI}×, {len(out)} outside"
-          + (": " + ", ".join(f"{r['scene']}/{r['label']} {r['ratio']:.2f}" for r in out) if out else ""))
+          + (": " + ", ".join(f"{r['scene']}/{r['label']} {r['ratio']:.2f}{' ⚠' if r['flagged'] else ''}" for r in out)
+             + f" ({sum(r['flagged'] for r in out)} of them flagged on the page: runs > 2× apart)" if out else ""))
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
     return 0
