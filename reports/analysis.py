@@ -126,13 +126,15 @@ class Renderers:
     @classmethod
     def default(cls) -> "Renderers":
         import phong
-        import reference
+        from reference import cache  # reference.render through the reference cache (--no-cache: off)
 
         def opengl(scene):
             from phong import opengl as gl
 
             return gl.render(scene, shader=False)  # a user's program is graded on its own (reports.program)
-        return cls(phong.render, reference.render, opengl, reference.render)  # the speed axis times it uncached
+        import reference
+
+        return cls(phong.render, cache.render, opengl, reference.render)  # the speed axis times it uncached
 
 
 # -- results ------------------------------------------------------------------
