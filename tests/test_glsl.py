@@ -227,6 +227,14 @@ def test_program_sees_the_matrices_and_facing(tmp_path):
     assert (frame.rgb[covered, 1] == 1.0).mean() > 0.99  # closed sphere and the floor's top: front faces
 
 
+def test_a_program_is_given_no_shadow_maps_and_says_so():
+    with pytest.warns(RuntimeWarning, match="given no shadow maps"):
+        frame = opengl.render(scene(shadows="map"), shader=BLINN)
+    assert frame.metadata["shadows"] == "none" and frame.metadata["unsupported"]
+    with pytest.raises(opengl.Unsupported, match="shadow"):
+        opengl.render(scene(shadows="map"), shader=BLINN, strict=True)
+
+
 def test_nan_is_said_not_drawn():
     with pytest.warns(RuntimeWarning, match="NaN or infinity on"):
         frame = opengl.render(scene(), shader=(BLINN[0], SHADERS / "nan.frag"))
