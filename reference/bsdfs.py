@@ -95,16 +95,27 @@ def _pow(x, s, *, zero_to_zero: float):
 
 
 class _Side:
-    """One side's material: d_m, s_m (tuples and arrays), s, the lobe-choice probability."""
+    """One side's material: d_m, s_m (tuples and arrays), s, the lobe-choice probability.
+    In a spectral variant d_m and s_m are also textures (`diffuse_spectrum`, else the RGB
+    upsampled), evaluated at each path's wavelengths (`colours`)."""
 
-    def __init__(self, d, s_m, shininess):
+    def __init__(self, d, s_m, shininess, textures=None):
         self.rgb = (tuple(d), tuple(s_m), float(shininess))
+        self.textures = textures  # (d_m, s_m) as mi.Texture in a spectral variant, else None
+        self.key = (self.rgb, None if textures is None else tuple(id(t) for t in textures))
         self.d = mi.Color3f(*d)
         self.s = mi.Color3f(*s_m)
         self.shininess = float(shininess)
         wd, ws = sum(d) / 3.0, sum(s_m) / 3.0
         self.p_diffuse = 1.0 if wd + ws == 0.0 else wd / (wd + ws)
         self.glossy = ws > 0.0
+
+    def colours(self, si):
+        """(d_m, s_m) at the interaction: the RGB constants, or in a spectral variant the
+        textures at si.wavelengths."""
+        if self.textures is None:
+            return self.d, self.s
+        return self.textures[0].eval(si), self.textures[1].eval(si)
 
 
 def _read(props, prefix: str, fallback: _Side | None) -> _Side:
@@ -119,7 +130,17 @@ def _read(props, prefix: str, fallback: _Side | None) -> _Side:
     n = float(get("shininess", n0))
     if not 0.0 <= n <= 128.0:
         raise ValueError(f"{prefix}shininess = {n:g}: allowed: a number in [0, 128]")
-    return _Side(d, s, n)
+    textures = None
+    if mi.is_spectral:  # a measured spectrum where translate gives one, else the RGB upsampled
+        def texture(key, i):
+            for name in (prefix + key + "_spectrum", prefix + key):
+                if name in props:
+                    return props.get_texture(name)
+            if fallback is not None and fallback.textures is not None:
+                return fallback.textures[i]
+            return mi.load_dict({"type": "srgb", "color": (d, s)[i]})
+        textures = (texture("diffuse", 0), texture("specular", 1))
+    return _Side(d, s, n, textures)
 
 
 class _PhongFamily(mi.BSDF):
@@ -191,7 +212,7 @@ class PhysicalBSDF(_PhongFamily):
         n = dr.select(dr.dot(si.wi, n_s) > 0.0, n_s, n_g)
         return back, n_g, n
 
-    def _lobes(self, side: _Side, wi, wo):
+    def _lobes(self, side: _Side, wi, wo, si):
         """f·cosθ_o and the sampling pdf of one side's material, scalars folded in
         (wi, wo in the frame of the lobes' normal)."""
         cos_o = mi.Frame3f.cos_theta(wo)
@@ -206,7 +227,8 @@ class PhysicalBSDF(_PhongFamily):
             spec = blinn_normalization(n) * _pow(cos_h, n, zero_to_zero=0.0)
             pdf_h = (n + 1.0) * INV_TWO_PI * _pow(cos_h, n, zero_to_zero=0.0)
             pdf_spec = pdf_h / (4.0 * dr.abs(dr.dot(wo, h)))
-        value = (side.d * INV_PI + side.s * spec) * cos_o
+        d_m, s_m = side.colours(si)
+        value = (d_m * INV_PI + s_m * spec) * cos_o
         pdf = side.p_diffuse * cos_o * INV_PI + (1.0 - side.p_diffuse) * pdf_spec
         return value, pdf
 
@@ -218,9 +240,9 @@ class PhysicalBSDF(_PhongFamily):
         # (no light through the surface) and of the lobes' normal
         active = (active & (mi.Frame3f.cos_theta(wi_n) > 0.0) & (mi.Frame3f.cos_theta(wo_n) > 0.0)
                   & (dr.dot(wo, n_g) > 0.0))
-        value, pdf = self._lobes(self.front, wi_n, wo_n)
+        value, pdf = self._lobes(self.front, wi_n, wo_n, si)
         if not _same(self.front, self.back):
-            value_b, pdf_b = self._lobes(self.back, wi_n, wo_n)
+            value_b, pdf_b = self._lobes(self.back, wi_n, wo_n, si)
             value, pdf = dr.select(back, value_b, value), dr.select(back, pdf_b, pdf)
         return dr.select(active, value, 0.0), dr.select(active, pdf, 0.0)
 
@@ -262,7 +284,7 @@ class PhysicalBSDF(_PhongFamily):
 
 
 def _same(a: _Side, b: _Side) -> bool:
-    return a is b or a.rgb == b.rgb
+    return a is b or a.key == b.key
 
 
 # -----------------------------------------------------------------------------
@@ -293,7 +315,7 @@ class GLBSDF(_PhongFamily):
         v = wi if self.viewer == "local" else si.to_local(self.z_eye_world) * flip
         return back, wi, v, (None if wo is None else wo * flip), flip
 
-    def _value(self, side: _Side, l, v):
+    def _value(self, side: _Side, l, v, si):
         """f·cosθ_o = d_m·(n·l)/π + s_m·f_i·max(n·h, 0)^s/π  (OpenGL 2.1 eq. 2.1, ÷π)."""
         n_dot_l = mi.Frame3f.cos_theta(l)
         lit = n_dot_l > 0.0                                          # f_i
@@ -302,7 +324,8 @@ class GLBSDF(_PhongFamily):
         else:
             spec_base = mi.Frame3f.cos_theta(dr.normalize(l + v))    # n·h
         spec = _pow(spec_base, side.shininess, zero_to_zero=1.0)
-        value = (side.d * dr.maximum(n_dot_l, 0.0) + side.s * spec) * INV_PI
+        d_m, s_m = side.colours(si)
+        value = (d_m * dr.maximum(n_dot_l, 0.0) + s_m * spec) * INV_PI
         return dr.select(lit, value, 0.0)
 
     def _pdf(self, side_p_diffuse, l):
@@ -313,10 +336,10 @@ class GLBSDF(_PhongFamily):
 
     def _eval_pdf(self, ctx, si, wo, active):
         back, wi, v, l, _ = self._setup(si, wo)
-        value = self._value(self.front, l, v)
+        value = self._value(self.front, l, v, si)
         pd = self.front.p_diffuse
         if not _same(self.front, self.back) and self.two_sided:
-            value = dr.select(back, self._value(self.back, l, v), value)
+            value = dr.select(back, self._value(self.back, l, v, si), value)
             pd = dr.select(back, self.back.p_diffuse, pd)
         return dr.select(active, value, 0.0), dr.select(active, self._pdf(pd, l), 0.0)
 

@@ -91,14 +91,20 @@ def code_version() -> str:
 
 
 def settings(scene: Scene, *, spp=None, max_depth=None, bsdf=None, seed=None, target_error=None,
-             time_budget=None, progress=False) -> dict:
-    """The render's settings as `reference.render` resolves them (scene's table + arguments)."""
+             time_budget=None, progress=False, spectral=None) -> dict:
+    """The render's settings as `reference.render` resolves them (scene's table + arguments);
+    "spectral": True only for a spectral render (an RGB one's key is as before spectra)."""
+    from scenes.spectra import spectral_reference
+
     from .render import _settings
 
     spp, max_depth, bsdf, seed, target_error, time_budget = _settings(
         scene, spp, max_depth, bsdf, seed, target_error, time_budget)
-    return {"spp": spp, "max_depth": max_depth, "bsdf": bsdf, "seed": seed, "target_error": target_error,
-            "time_budget": time_budget}
+    out = {"spp": spp, "max_depth": max_depth, "bsdf": bsdf, "seed": seed, "target_error": target_error,
+           "time_budget": time_budget}
+    if spectral_reference(scene, spectral):
+        out["spectral"] = True
+    return out
 
 
 def _translation(scene: Scene, s: dict):
@@ -106,7 +112,7 @@ def _translation(scene: Scene, s: dict):
     from .translate import translate
 
     return translate(scene, bsdf=s["bsdf"], max_depth=s["max_depth"], spp=sampler_count(s["spp"]),
-                     seed=s["seed"])
+                     seed=s["seed"], spectral=s.get("spectral", False))
 
 
 def key(scene: Scene, **render_kwargs) -> str:

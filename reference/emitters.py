@@ -50,6 +50,9 @@ class SpotGL(mi.Emitter):
             raise ValueError(f"lightgap_spot: cutoff = {self.cutoff:g}: allowed: a number in [0, 90]")
         self.cos_cutoff = math.cos(math.radians(self.cutoff))
         self.I = mi.Color3f(*self.intensity_rgb)
+        # a spectral variant: the intensity's spectrum (`intensity_spectrum`, else the RGB upsampled)
+        self.I_texture = None if not mi.is_spectral else props.get_unbounded_texture(
+            "intensity_spectrum" if "intensity_spectrum" in props else "intensity")
         self.p = mi.Point3f(*self.position_rgb)
         self.axis = mi.Vector3f(*self.direction_rgb)
         self.m_flags = mi.EmitterFlags.DeltaPosition
@@ -76,7 +79,7 @@ class SpotGL(mi.Emitter):
         dist2 = dr.squared_norm(to_light)
         ds.dist = dr.sqrt(dist2)
         ds.d = to_light / ds.dist
-        weight = self.I * self.spot(-ds.d) / dist2
+        weight = self._intensity(it) * self.spot(-ds.d) / dist2
         return ds, dr.select(active, weight, 0.0)
 
     def pdf_direction(self, it, ds, active=True):
@@ -85,7 +88,15 @@ class SpotGL(mi.Emitter):
     def eval_direction(self, it, ds, active=True):
         d = ds.p - it.p
         dist2 = dr.squared_norm(d)
-        return dr.select(active, self.I * self.spot(-d / dr.sqrt(dist2)) / dist2, 0.0)
+        return dr.select(active, self._intensity(it) * self.spot(-d / dr.sqrt(dist2)) / dist2, 0.0)
+
+    def _intensity(self, it):
+        """I₀: the RGB constant, or in a spectral variant its spectrum at it.wavelengths."""
+        if self.I_texture is None:
+            return self.I
+        si = dr.zeros(mi.SurfaceInteraction3f)
+        si.wavelengths = it.wavelengths
+        return self.I_texture.eval(si)
 
     def eval(self, si, active=True):
         return mi.Color3f(0.0)

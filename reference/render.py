@@ -128,6 +128,7 @@ class SplitPathIntegrator(mi.SamplingIntegrator):
         prev_pdf = mi.Float(1.0)               # BSDF pdf of the last scattering
         prev_delta = mi.Bool(True)
         masks = self.masks
+        wavelengths = ray.wavelengths          # a spectral variant's (the AOVs are converted below)
         si = scene.ray_intersect(ray, mi.RayFlags.All, True, active)   # coherent primary rays
 
         while dr.hint(active, label="lightgap_path"):
@@ -185,10 +186,19 @@ class SplitPathIntegrator(mi.SamplingIntegrator):
             active = active_next
 
         # the second moment L² per channel: the per-sample variance of each pixel
+        if dr.hint(mi.is_spectral, mode="scalar"):  # the AOVs in linear sRGB, as the film converts L
+            rgb, rgb_direct = spectral_to_srgb(L, wavelengths), spectral_to_srgb(L_direct, wavelengths)
+            return L, valid, [rgb_direct.x, rgb_direct.y, rgb_direct.z, rgb.x * rgb.x, rgb.y * rgb.y, rgb.z * rgb.z]
         return L, valid, [L_direct.x, L_direct.y, L_direct.z, L.x * L.x, L.y * L.y, L.z * L.z]
 
     def to_string(self):
         return f"SplitPathIntegrator[max_depth={self.max_depth_requested}, rr_depth={self.rr_depth}, masks={self.masks}]"
+
+
+def spectral_to_srgb(L, wavelengths):
+    """A path's radiance at its sampled wavelengths → linear sRGB, as the film does it: the
+    sensor's wavelength weight 1/pdf (Mitsuba's `sample_rgb_spectrum`) and `spectrum_to_srgb`."""
+    return mi.spectrum_to_srgb(L * dr.rcp(mi.pdf_rgb_spectrum(wavelengths)), wavelengths)
 
 
 def register() -> None:
@@ -476,7 +486,7 @@ def _frame(scene: Scene, acc: _Accumulator, tr: dict, *, spp, seed, target_error
 
 def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None, bsdf: str | None = None,
            seed: int | None = None, target_error: float | None = None, time_budget: float | None = None,
-           progress: bool = False) -> Frame:
+           progress: bool = False, spectral: bool | str | None = None) -> Frame:
     """Path trace `scene` (arguments override its [reference] table).
 
     spp : samples per pixel in all, rounded up to the sampler's grid (a cap when
@@ -488,14 +498,28 @@ def render(scene: Scene, *, spp: int | None = None, max_depth: int | None = None
     target_error : stop when the relative standard error ε (module docstring) ≤ this.
     time_budget : seconds; stop before a pass would overrun it.
     progress : show a tqdm bar over the samples (on renders longer than ~2 s).
+    spectral : True / "on", False / "off", "auto" (when the scene gives a spectrum); None:
+        $LIGHTGAP_SPECTRAL, else the scene's [reference] spectral (`scenes.spectra`). A
+        spectral render runs in the spectral worker process (`reference.spectral`).
     """
+    from scenes.spectra import spectral_reference
+
     from .translate import translate
+
+    if spectral_reference(scene, spectral) != bool(mi.is_spectral):
+        if mi.is_spectral:
+            raise RuntimeError("the spectral worker renders spectral references only")
+        from . import spectral as _spectral
+
+        return _spectral.render(scene, spp=spp, max_depth=max_depth, bsdf=bsdf, seed=seed,
+                                target_error=target_error, time_budget=time_budget, progress=progress)
 
     spp, max_depth, bsdf, seed, target_error, time_budget = _settings(
         scene, spp, max_depth, bsdf, seed, target_error, time_budget)
     pass_cap = budget.check_reference(scene, spp)  # before anything is allocated; spp a pass may take
     t0 = time.perf_counter()
-    tr = translate(scene, bsdf=bsdf, max_depth=max_depth, spp=sampler_count(spp), seed=seed)
+    tr = translate(scene, bsdf=bsdf, max_depth=max_depth, spp=sampler_count(spp), seed=seed,
+                   spectral=bool(mi.is_spectral))
     mi_scene = loaded(tr)
     t_load = time.perf_counter() - t0
 

@@ -20,6 +20,13 @@ XML export), the notes on what has no counterpart, and whether direct light alon
 is exact for this scene (`direct_light_is_exact`), and the materials whose energy
 the physical BSDF scales (`energy_scaled`: the frame's metadata["energy_scaled"]).
 `Translation.digest()` is a hash of everything in it that determines the pixels.
+
+Spectral (`translate(..., spectral=True)`, for a `*_spectral` variant): a colour the
+scene gives as a spectrum (`scenes.spectra`) goes to Mitsuba as that spectrum, an
+irregular `spectrum` of its samples over 360–830 nm — `diffuse_spectrum` /
+`specular_spectrum` beside the RGB of the BSDFs, the `intensity` / `irradiance` /
+`radiance` of the emitters (π·S(λ) for a light of spectrum S at luminance Y = its scale,
+as π·d_l in RGB); every other colour stays RGB, which Mitsuba upsamples.
 """
 
 from __future__ import annotations
@@ -53,6 +60,7 @@ class MeshData:
     faces: np.ndarray  # (M, 3) uint32
     bsdf_key: str  # key into Translation.bsdfs
     emission: tuple[float, float, float] | None
+    emission_spectrum: dict | None = None  # spectral: the emission's `spectrum` dictionary
 
 
 @dataclass
@@ -71,6 +79,7 @@ class Translation:
     bsdf: str = "physical"
     energy_scaled: list[dict] = field(default_factory=list)  # `energy_conserving`, per material scaled
     background: tuple = (0.0, 0.0, 0.0)  # composited by reference.render
+    spectral: bool = False  # for a spectral variant: the scene's spectra as Mitsuba spectra
     _digests: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -103,6 +112,8 @@ class Translation:
         plain = {"sensor": sensor, "integrator": self.integrator, "bsdfs": self.bsdfs, "emitters": self.emitters,
                  "meshes": [(md.id, md.bsdf_key, md.emission) for md in self.meshes],
                  "background": self.background, "bsdf": self.bsdf}
+        if self.spectral:  # (an RGB translation's digest is what it was before spectra)
+            plain.update(spectral=True, emission_spectra=[md.emission_spectrum for md in self.meshes])
         h.update(repr(_canonical(plain)).encode())
         return h.hexdigest()
 
@@ -148,6 +159,19 @@ def _rgb(c) -> dict:
     return {"type": "rgb", "value": [float(x) for x in c]}
 
 
+def spectrum_of(record, name: str):
+    """The spectrum the scene gave for colour `name` of a light or material, while the
+    field still holds its RGB (a copy whose colour was changed, as an emission the
+    chain turns off, has none); None otherwise."""
+    sp = record.spectrum(name)
+    return sp if sp is not None and tuple(sp.rgb) == tuple(getattr(record, name)) else None
+
+
+def _spectrum(sp, k: float = 1.0) -> dict:
+    """A `scenes.spectra.Spectrum` × k as Mitsuba's irregular spectrum (linear between samples)."""
+    return {"type": "spectrum", "value": [(w, k * v) for w, v in sp.samples()]}
+
+
 def energy_conserving(m: Material) -> tuple[tuple, tuple, float]:
     """(d_m, s_m, reflects) with d_m + s_m ≤ 1 per channel: the physical BSDF's
     albedo is at most d_m + s_m (reference.bsdfs), so a channel where d_m + s_m > 1
@@ -161,9 +185,10 @@ def energy_conserving(m: Material) -> tuple[tuple, tuple, float]:
     return d, sp, float(max(total))
 
 
-def bsdf_dict(scene: Scene, front: Material, back: Material, mode: str) -> dict:
+def bsdf_dict(scene: Scene, front: Material, back: Material, mode: str, spectral: bool = False) -> dict:
     """A material pair as `lightgap_gl` / `lightgap_physical` (mask for alpha < 1);
-    the physical BSDF gets `energy_conserving` colours."""
+    the physical BSDF gets `energy_conserving` colours (a spectrum scaled by 1/reflects
+    where the material reflects more than it receives)."""
     lm = scene.light_model
 
     def colours(m: Material):
@@ -175,6 +200,12 @@ def bsdf_dict(scene: Scene, front: Material, back: Material, mode: str) -> dict:
     if lm.two_side and back is not front:
         d.update(back_diffuse=_rgb(bd), back_specular=_rgb(bs),
                  back_shininess=float(back.shininess))
+    for prefix, m in (("", front), ("back_", back if lm.two_side and back is not front else None)):
+        reflects = energy_conserving(m)[2] if spectral and m is not None else 1.0
+        for name in ("diffuse", "specular"):
+            sp = spectrum_of(m, name) if spectral and m is not None else None
+            if sp is not None:
+                d[f"{prefix}{name}_spectrum"] = _spectrum(sp, 1.0 / reflects if mode == "physical" and reflects > 1.0 else 1.0)
     if mode == "gl":
         z_eye_world = np.asarray(scene.camera.eye_from_world()[2, :3])  # eye-space +z, in world
         d.update(viewer="local" if lm.local_viewer else "infinite",
@@ -186,8 +217,9 @@ def bsdf_dict(scene: Scene, front: Material, back: Material, mode: str) -> dict:
 
 # -- lights -------------------------------------------------------------------
 
-def emitter_dicts(scene: Scene, notes: list[str]) -> dict[str, dict]:
-    """Every light as a Mitsuba emitter; what has no counterpart goes to `notes`."""
+def emitter_dicts(scene: Scene, notes: list[str], spectral: bool = False) -> dict[str, dict]:
+    """Every light as a Mitsuba emitter; what has no counterpart goes to `notes`.
+    `spectral`: a light whose diffuse colour is a spectrum emits that spectrum."""
     eye_from_world = scene.camera.eye_from_world()
     world_from_eye = np.linalg.inv(eye_from_world)
     out: dict[str, dict] = {}
@@ -211,6 +243,10 @@ def emitter_dicts(scene: Scene, notes: list[str]) -> dict[str, dict]:
         if not d_l.any():
             continue
         p_world = world_from_eye @ light.position_in(eye_from_world)
+        sp = spectrum_of(light, "diffuse") if spectral else None
+
+        def colour(k, d_l=d_l, sp=sp):  # k·d_l: RGB, or k·S(λ) where the scene gives a spectrum
+            return _rgb(k * d_l) if sp is None else _spectrum(sp, k)
         if light.directional:
             to_light = p_world[:3] / np.linalg.norm(p_world[:3])
             scale = 1.0
@@ -224,7 +260,7 @@ def emitter_dicts(scene: Scene, notes: list[str]) -> dict[str, dict]:
             if scale == 0.0:
                 continue
             out[f"light_{i}"] = {"type": "directional", "direction": mi.ScalarVector3f(*map(float, -to_light)),
-                                 "irradiance": _rgb(math.pi * scale * d_l)}
+                                 "irradiance": colour(math.pi * scale)}
             if light.radius > 0:
                 notes.append(f"{key}: radius has no meaning for a directional light; ignored")
             continue
@@ -236,6 +272,7 @@ def emitter_dicts(scene: Scene, notes: list[str]) -> dict[str, dict]:
         if light.spot:
             axis = world_from_eye[:3, :3] @ light.spot_direction_in(eye_from_world)
             out[f"light_{i}"] = {"type": "lightgap_spot", "intensity": _rgb(math.pi * d_l),
+                                 **({"intensity_spectrum": colour(math.pi)} if sp is not None else {}),
                                  "position": mi.ScalarPoint3f(*map(float, position)),
                                  "direction": mi.ScalarVector3f(*map(float, axis)),
                                  "exponent": float(light.spot_exponent), "cutoff": float(light.spot_cutoff)}
@@ -246,13 +283,13 @@ def emitter_dicts(scene: Scene, notes: list[str]) -> dict[str, dict]:
             r = float(light.radius)
             # Same power as the point light: Φ = 4π·I = 4π·π·d_l = L·π·4πr² ⇒ L = d_l/r².
             out[f"light_{i}"] = {"type": "sphere", "center": mi.ScalarPoint3f(*map(float, position)),
-                                 "radius": r, "emitter": {"type": "area", "radiance": _rgb(d_l / r ** 2)},
+                                 "radius": r, "emitter": {"type": "area", "radiance": colour(1.0 / r ** 2)},
                                  "bsdf": {"type": _bsdfs.PLUGINS["physical"][0], "diffuse": _rgb((0, 0, 0))}}
             notes.append(f"{key}: radius {r:g} → a spherical area light of the same power "
                          "(soft shadows; the sphere is visible to the camera)")
         else:
             out[f"light_{i}"] = {"type": "point", "position": mi.ScalarPoint3f(*map(float, position)),
-                                 "intensity": _rgb(math.pi * d_l)}
+                                 "intensity": colour(math.pi)}
     return out
 
 
@@ -324,25 +361,25 @@ RECENT_KEPT = 4
 
 
 def translate(scene: Scene, *, bsdf: str | None = None, max_depth: int | None = None,
-              spp: int = 16, seed: int = 0) -> Translation:
+              spp: int = 16, seed: int = 0, spectral: bool = False) -> Translation:
     """The scene as Mitsuba objects. `max_depth` None takes the scene's; −1 (or any
     depth > 2) becomes 2 when direct light is exact. The last few translations are
     kept for the same scene object (scenes are frozen): repeated renders of one
     scene translate it once."""
     import weakref
 
-    args = (bsdf, max_depth, int(spp), int(seed))
+    args = (bsdf, max_depth, int(spp), int(seed), bool(spectral))
     for ref, a, t in _RECENT:
         if ref() is scene and a == args:
             return t
-    t = _translate(scene, bsdf=bsdf, max_depth=max_depth, spp=spp, seed=seed)
+    t = _translate(scene, bsdf=bsdf, max_depth=max_depth, spp=spp, seed=seed, spectral=bool(spectral))
     for _, _, old in _RECENT:  # a built dictionary holds Python BSDFs: Dr.Jit traces every live one
         old._scene_dict = None
     _RECENT[:] = [r for r in _RECENT if r[0]() is not None][-(RECENT_KEPT - 1):] + [(weakref.ref(scene), args, t)]
     return t
 
 
-def _translate(scene: Scene, *, bsdf, max_depth, spp, seed) -> Translation:
+def _translate(scene: Scene, *, bsdf, max_depth, spp, seed, spectral=False) -> Translation:
     mode = bsdf or scene.reference.bsdf
     if mode not in _bsdfs.PLUGINS:
         raise ValueError(f"bsdf = {mode!r}: allowed: {', '.join(_bsdfs.PLUGINS)}")
@@ -368,7 +405,7 @@ def _translate(scene: Scene, *, bsdf, max_depth, spp, seed) -> Translation:
         back = m.back_material if scene.light_model.two_side else front
         key = f"{front.name}|{back.name}"
         if key not in bsdfs:
-            bsdfs[key] = bsdf_dict(scene, front, back, mode)
+            bsdfs[key] = bsdf_dict(scene, front, back, mode, spectral)
             materials[key] = (front, back)
         has_mask |= front.alpha < 1.0
         if front.emissive:
@@ -380,7 +417,9 @@ def _translate(scene: Scene, *, bsdf, max_depth, spp, seed) -> Translation:
             normals=np.ascontiguousarray(m.normals, np.float32),
             faces=np.ascontiguousarray(m.faces, np.uint32),
             bsdf_key=key,
-            emission=tuple(map(float, front.emission)) if front.emissive else None))
+            emission=tuple(map(float, front.emission)) if front.emissive else None,
+            emission_spectrum=(_spectrum(spectrum_of(front, "emission"))
+                               if spectral and front.emissive and spectrum_of(front, "emission") else None)))
     energy_scaled: list[dict] = []
     seen: set[str] = set()
     for front, back in materials.values():
@@ -402,13 +441,13 @@ def _translate(scene: Scene, *, bsdf, max_depth, spp, seed) -> Translation:
     if scene.light_model.separate_specular:
         notes.append("separate_specular only changes the local model's clamping; the reference does not clamp")
 
-    emitters = emitter_dicts(scene, notes)
+    emitters = emitter_dicts(scene, notes, spectral)
     integrator = {"type": INTEGRATOR, "max_depth": int(depth), "masks": bool(has_mask)}
     sensor = sensor_dict(scene, spp=spp, seed=seed)
     return Translation(_scene_dict=None, meshes=meshes, bsdfs=bsdfs, materials=materials, emitters=emitters,
                        sensor=sensor, integrator=integrator, notes=notes, direct_exact=exact,
                        direct_reason=reason, max_depth=depth, bsdf=mode, energy_scaled=energy_scaled,
-                       background=tuple(map(float, scene.camera.background)))
+                       background=tuple(map(float, scene.camera.background)), spectral=spectral)
 
 
 def build_dict(t: Translation) -> dict:
@@ -427,7 +466,7 @@ def make_mesh(md: MeshData, bsdf) -> "mi.Mesh":
     props = mi.Properties()
     props["bsdf"] = bsdf
     if md.emission is not None:
-        props["emitter"] = mi.load_dict({"type": "area", "radiance": _rgb(md.emission)})
+        props["emitter"] = mi.load_dict({"type": "area", "radiance": md.emission_spectrum or _rgb(md.emission)})
     mesh = mi.Mesh(md.id, len(md.positions), len(md.faces), props=props, has_vertex_normals=True)
     params = mi.traverse(mesh)
     # the buffers' own types: mi.Float in the JIT variants, a dynamic array in scalar ones

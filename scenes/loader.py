@@ -167,6 +167,28 @@ def vector(n: int | tuple[int, ...], *, lo=None, what="numbers") -> Checker:
 
 
 color = vector(3, lo=0.0, what="non-negative numbers (linear RGB)")
+
+
+def spectrum_or(kind: str) -> Checker:
+    """A colour: an RGB triple, or a spectrum table (`scenes.spectra`: a reflectance or
+    a light's) whose RGB `spectra.split` puts in the field."""
+    def check(ctx, key, v):
+        if not isinstance(v, dict):
+            return color(ctx, key, v)
+        from . import spectra
+
+        return spectra.parse(v, kind=kind, key=key, scene_file=ctx.file)
+    return check
+
+
+reflectance = spectrum_or("reflectance")
+radiance = spectrum_or("light")
+
+
+def spectral_setting(ctx, key, v):
+    if isinstance(v, bool) or v == "auto":
+        return v
+    raise ctx.error(key, f"expected true, false or \"auto\", got {show(v)}", 'true, false, "auto" (when the scene gives a spectrum)')
 point = vector(3)
 
 
@@ -300,7 +322,7 @@ SCHEMAS: dict[str, dict[str, Checker]] = {
     },
     "lights": {
         "position": position, "space": choice(LIGHT_SPACES),
-        "ambient": color, "diffuse": color, "specular": color,
+        "ambient": radiance, "diffuse": radiance, "specular": radiance,
         "attenuation": vector(3, lo=0.0, what="numbers (constant, linear, quadratic)"),
         "spot_direction": direction,
         "spot_exponent": number(0.0, 128.0),
@@ -309,7 +331,7 @@ SCHEMAS: dict[str, dict[str, Checker]] = {
         "local_only": boolean,
     },
     "materials": {
-        "ambient": color, "diffuse": color, "specular": color, "emission": color,
+        "ambient": reflectance, "diffuse": reflectance, "specular": reflectance, "emission": radiance,
         "shininess": number(0.0, 128.0),
         "alpha": number(0.0, 1.0),
         "back": one_line,
@@ -338,6 +360,7 @@ SCHEMAS: dict[str, dict[str, Checker]] = {
         "seed": integer(0, MAX_SEED),
         "target_error": number(0.0, 1.0, "a relative error in (0, 1]", lo_open=True),
         "time_budget": number(0.0, None, "a number of seconds > 0", lo_open=True),
+        "spectral": spectral_setting,
     },
 }
 TOP_LEVEL = ("name", "description", "camera", "light_model", "lights", "materials",
@@ -632,6 +655,14 @@ def with_value(scene: Scene, key: str, value: Any) -> Scene:
     return s.replace(name=scene.name, sweeps=())
 
 
+def split_spectra(d: dict) -> dict:
+    """A light's or material's table with spectra: their RGB in the fields, the spectra
+    alongside (`scenes.spectra.split`); a table without spectra as it is."""
+    from .spectra import Spectrum, split
+
+    return split(d) if any(isinstance(v, Spectrum) for v in d.values()) else d
+
+
 def _from_dict(raw: dict, *, file: Path | None, text_: str, name: str | None = None,
                sweeps: bool = True) -> Scene:
     ctx = _Ctx(file)
@@ -656,7 +687,8 @@ def _from_dict(raw: dict, *, file: Path | None, text_: str, name: str | None = N
     lights_raw = _array_of_tables(ctx, "lights", raw.get("lights", []))
     if len(lights_raw) > MAX_LIGHTS:
         raise ctx.error("lights", f"{len(lights_raw)} lights declared", f"at most {MAX_LIGHTS} (GL_LIGHT0 .. GL_LIGHT7)")
-    lights = tuple(Light(**_table(ctx, f"lights[{i}]", t, SCHEMAS["lights"])) for i, t in enumerate(lights_raw))
+    lights = tuple(Light(**split_spectra(_table(ctx, f"lights[{i}]", t, SCHEMAS["lights"])))
+                   for i, t in enumerate(lights_raw))
     for i, light in enumerate(lights):
         if not light.directional and light.attenuation == (0.0, 0.0, 0.0):
             raise ctx.error(f"lights[{i}].attenuation", "(0, 0, 0) divides by zero: the light would be "
@@ -667,7 +699,7 @@ def _from_dict(raw: dict, *, file: Path | None, text_: str, name: str | None = N
         raise ctx.error("materials", f"expected a table of named materials, got {_type_name(mats_raw)}", "[materials.NAME] tables")
     for n in mats_raw:
         one_line(ctx, f"materials.{_key_name(n)}", n)  # a material's name is its key
-    materials = {n: Material(name=n, **_table(ctx, f"materials.{n}", t, SCHEMAS["materials"]))
+    materials = {n: Material(name=n, **split_spectra(_table(ctx, f"materials.{n}", t, SCHEMAS["materials"])))
                  for n, t in mats_raw.items()}
     for n, m in materials.items():
         if m.back is not None and m.back not in materials:

@@ -112,6 +112,11 @@ class Light:
     radius: float = 0.0  # reference only: > 0 is a spherical area light of the same power
     local_only: bool = False  # the local model's stand-in for an emissive object, which is the
     #                           reference's light: the reference leaves this light out
+    spectra: tuple = ()  # (field, scenes.spectra.Spectrum) of colours given as spectra; the field holds its RGB
+
+    def spectrum(self, name: str):
+        """The spectrum the scene gave for colour `name`, or None (then the RGB is all)."""
+        return dict(self.spectra).get(name)
 
     @property
     def directional(self) -> bool:
@@ -150,6 +155,11 @@ class Material:
     emission: Vec3 = (0.0, 0.0, 0.0)
     alpha: float = 1.0
     back: str | None = None  # name of the back-face material; None: itself
+    spectra: tuple = ()  # (field, scenes.spectra.Spectrum) of colours given as spectra; the field holds its RGB
+
+    def spectrum(self, name: str):
+        """The spectrum the scene gave for colour `name`, or None (then the RGB is all)."""
+        return dict(self.spectra).get(name)
 
     @property
     def emissive(self) -> bool:
@@ -258,6 +268,7 @@ class Reference:
     seed: int = 0
     target_error: float | None = None  # relative standard error of the mean; stop when met
     time_budget: float | None = None  # seconds; stop when spent
+    spectral: str | bool = "auto"  # render spectrally: "auto" when the scene gives a spectrum (scenes.spectra)
 
 
 @dataclass(frozen=True)

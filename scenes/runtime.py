@@ -26,6 +26,9 @@ _LLVM_GLOBS = (
     "/opt/homebrew/opt/llvm/lib/libLLVM.dylib",
 )
 VARIANTS = ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb")
+# The spectral reference's (issue 14): a process renders in one variant, so a spectral render
+# runs in a process of its own with LIGHTGAP_VARIANT set to one of these (`reference.spectral`).
+SPECTRAL_VARIANTS = ("cuda_ad_spectral", "llvm_ad_spectral")
 INSTALL_LLVM = "apt-get install libllvm19, or set DRJIT_LIBLLVM_PATH to a libLLVM >= 16"
 
 
@@ -90,10 +93,10 @@ def variant() -> str:
     scalar_rgb with a warning that names what to install."""
     forced = os.environ.get("LIGHTGAP_VARIANT")
     if forced:
-        if forced not in VARIANTS:
+        if forced not in VARIANTS + SPECTRAL_VARIANTS:
             raise RuntimeSetupError(f"LIGHTGAP_VARIANT={forced!r} is not a variant lightgap uses; "
-                                    f"allowed: {', '.join(VARIANTS)}")
-        if forced == "llvm_ad_rgb":
+                                    f"allowed: {', '.join(VARIANTS + SPECTRAL_VARIANTS)}")
+        if forced.startswith("llvm"):
             setup_llvm()
         return forced
     llvm = setup_llvm()
@@ -121,7 +124,7 @@ def mitsuba(vectorized: bool = True):
         import mitsuba as mi  # noqa: E402  (drjit sees DRJIT_LIBLLVM_PATH now)
 
         mi.set_variant(v)
-        if v == "cuda_ad_rgb":
+        if v.startswith("cuda"):
             import drjit as dr
 
             dr.eval(dr.cuda.Float(1.0))  # a CUDA backend that cannot start fails here, clearly
@@ -133,6 +136,12 @@ def mitsuba(vectorized: bool = True):
                                 f"cuda_ad_rgb), and only {v} is available: {INSTALL_LLVM} "
                                 "(the opengl backend runs without Mitsuba)")
     return mi
+
+
+def spectral_variant() -> str:
+    """The spectral counterpart of `variant()`: cuda_ad_spectral or llvm_ad_spectral."""
+    v = variant()
+    return v if v in SPECTRAL_VARIANTS else ("cuda_ad_spectral" if v.startswith("cuda") else "llvm_ad_spectral")
 
 
 def setup_egl() -> None:
