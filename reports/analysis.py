@@ -56,6 +56,7 @@ import numpy as np
 
 from scenes import Frame, Scene
 from scenes.model import replace
+from scenes.spectra import spectral_reference
 
 from . import metrics as M
 from . import speed as _speed_axis
@@ -789,8 +790,13 @@ def _chain(scene, plan, R, local_scene_cfg, notes):
                         "back material"))
     A = _ambient(last)
 
+    # A scene with spectra: every reference step below renders RGB, as the local model
+    # multiplies RGB; the last step, "RGB vs spectral", is the spectral truth (scenes.spectra).
+    rgb_only = {"spectral": False} if spectral_reference(original) else {}
+
     def direct(s, bsdf, plus=A):
-        return dict(render=lambda spp, seed: R.reference(s, bsdf=bsdf, max_depth=2, spp=spp, seed=seed), plus=plus)
+        return dict(render=lambda spp, seed: R.reference(s, bsdf=bsdf, max_depth=2, spp=spp, seed=seed, **rgb_only),
+                    plus=plus)
 
     area = [i for i, l in enumerate(scene.lights) if l.radius > 0]
     stand_ins = [i for i, l in enumerate(scene.lights) if l.local_only]
@@ -841,9 +847,24 @@ def _chain(scene, plan, R, local_scene_cfg, notes):
         "the gl BSDF (not energy conserving) → the normalized physical BSDF" +
         ("; materials reflecting more than they receive are scaled to conserve energy" if energy else ""),
         **direct(original, "physical"))
+    if rgb_only:
+        add("ref_full_rgb", "reference, full global illumination, RGB", None, "indirect vs ambient",
+            "the constant ambient term A → interreflection and colour bleeding",
+            render=lambda spp, seed: R.reference(original, spp=spp, seed=seed, spectral=False))
+        sources.append(_Source("ref_full", "reference, spectral", "RGB vs spectral", SPECTRAL_STEP, reference=True))
+        factors.append(("spectra", "the scene gives spectra: the reference renders spectrally, the truth every "
+                        "step is measured against; the RGB reference before it multiplies RGB triples as the "
+                        "local model does"))
+        return sources, factors
     sources.append(_Source("ref_full", "reference, full global illumination", "indirect vs ambient",
                            "the constant ambient term A → interreflection and colour bleeding", reference=True))
     return sources, factors
+
+
+# The chain's step where a scene gives spectra, said for a student.
+SPECTRAL_STEP = ("light is a spectrum, not three numbers: multiplying the RGB of a lamp by the RGB of a "
+                 "surface (what OpenGL and an RGB path tracer do) is not the colour of the product of their "
+                 "spectra, so the RGB reference → the spectral one (wavelength by wavelength, CIE 1931 observer)")
 
 
 # Sweeps plot the error relative to the reference's brightness, RMSE / RMS(reference):

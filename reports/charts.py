@@ -216,10 +216,11 @@ def sweep(curve, path: Path, *, metric: str = "RMSE") -> Path:
 
 
 def chromaticity(local_linear: np.ndarray, ref_linear: np.ndarray, path: Path, *,
-                 max_points: int = 4000, seed: int = 0) -> Path:
+                 max_points: int = 4000, seed: int = 0, rgb_reference: np.ndarray | None = None) -> Path:
     """Both images' pixels on the CIE 1931 xy diagram with the sRGB gamut
     (colour-science's plotting). Linear sRGB → XYZ → xy; black pixels are left out.
-    Pixels whose linear value exceeds 1 in any channel (clipped on display) are ringed."""
+    Pixels whose linear value exceeds 1 in any channel (clipped on display) are ringed.
+    `rgb_reference`: a scene with spectra's RGB reference, beside the spectral one."""
     import colour
     from colour.plotting import plot_RGB_colourspaces_in_chromaticity_diagram_CIE1931
 
@@ -230,7 +231,11 @@ def chromaticity(local_linear: np.ndarray, ref_linear: np.ndarray, path: Path, *
         legend=False, diagram_opacity=0.28)
     rng = np.random.default_rng(seed)
     space = colour.RGB_COLOURSPACES["sRGB"]
-    for img, colour_, label, m in ((ref_linear, REFERENCE, "reference", "o"), (local_linear, LOCAL, "local", "x")):
+    images = [(ref_linear, REFERENCE, "reference", "o"), (local_linear, LOCAL, "local", "x")]
+    if rgb_reference is not None:
+        images = [(ref_linear, REFERENCE, "spectral reference", "o"), (rgb_reference, "tab:green", "RGB reference", "+"),
+                  (local_linear, LOCAL, "local", "x")]
+    for img, colour_, label, m in images:
         rgb = np.asarray(img, np.float64).reshape(-1, 3)
         rgb = rgb[rgb.sum(axis=1) > 1e-6]
         if len(rgb) > max_points:

@@ -151,7 +151,7 @@ def cmd_render(args) -> int:
 
 
 LOCAL_OPTIONS = ("shading", "shadows", "supersampling")
-REFERENCE_OPTIONS = ("spp", "max_depth", "bsdf", "target_error", "time_budget", "seed", "no_cache")
+REFERENCE_OPTIONS = ("spp", "max_depth", "bsdf", "target_error", "time_budget", "seed", "no_cache", "spectral")
 
 
 def _shader_only_for_opengl(args, scene) -> None:
@@ -381,6 +381,12 @@ def parser() -> argparse.ArgumentParser:
             "--no-cache", action="store_true", default=None,
             help="render the reference again, neither reading nor writing the reference cache "
                  "(also LIGHTGAP_NO_CACHE=1)")
+    for verb in ("render", "compare", "report", "check"):  # the spectral reference (scenes.spectra)
+        sub.choices[verb].add_argument(
+            "--spectral", choices=("auto", "on", "off"), default=None,
+            help="render the reference spectrally (Mitsuba's *_spectral variant): auto (the default) when "
+                 "the scene gives a spectrum, or the scene's [reference] spectral; on; off "
+                 "(also LIGHTGAP_SPECTRAL)")
     for verb in ("render", "compare", "report", "check"):  # the memory budget (scenes.budget)
         sub.choices[verb].add_argument(
             "--max-memory", type=_option(parse_size, lambda v: v > 0, "a size such as 4G or 512M"),
@@ -402,6 +408,8 @@ def main(argv: list[str] | None = None) -> int:
         os.environ[budget.ENV] = str(args.max_memory)  # workers started from here inherit it
     if getattr(args, "no_cache", False):
         os.environ["LIGHTGAP_NO_CACHE"] = "1"  # read by reference.cache, here and in workers
+    if getattr(args, "spectral", None):
+        os.environ["LIGHTGAP_SPECTRAL"] = args.spectral  # read by scenes.spectra, here and in workers
     streams = sys.stdout, sys.stderr
     sys.stdout, sys.stderr = _Escaping(sys.stdout), _Escaping(sys.stderr)
     try:

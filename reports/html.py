@@ -207,7 +207,9 @@ def write_scene(a, folder: Path, *, assets: str = "assets", index_href: str | No
         sweeps.append({"curve": sw, "src": charts.sweep(sw, folder / f"sweep_{i}.png", metric="relative RMSE").name,
                        "rows": list(zip(sw.values, sw.error, sw.lo, sw.hi))})
     try:
-        figs["chromaticity"] = charts.chromaticity(loc_rgb, ref_rgb, folder / "chromaticity.png").name
+        rgb_reference = next((c.rgb for c in a.chain if c.key == "ref_full_rgb"), None)  # a scene with spectra
+        figs["chromaticity"] = charts.chromaticity(loc_rgb, ref_rgb, folder / "chromaticity.png",
+                                                   rgb_reference=rgb_reference).name
     except Exception as e:
         notes.append(f"chromaticity diagram failed: {type(e).__name__}: {e}")
     view = None
