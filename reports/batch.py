@@ -1,12 +1,16 @@
-"""`lightgap report [SCENE|DIR ...] [-o DIR] [--jobs N] [--quick]`: the batch report.
+"""`lightgap report [SCENE|DIR ...] [-o DIR] [--quick] [--scheduler ADDRESS |
+--scheduler-file PATH | --workers N]`: the batch report.
 
 Default: the built-in suite into `out/report`. Each scene runs in its own fresh
 worker process (one scene per process: Mitsuba traces the Python BSDFs of every
 live scene into each kernel, and a crash in one scene cannot take the batch down),
-at most `--jobs` at a time. A scene that fails — a bad file, an exception, a worker
-that dies — gets a page saying why and a row in the index, and the batch goes on;
-the exit status is 1 if any failed. A scene argument that names no file, folder
-with .toml files or built-in scene is a usage error (exit status 2). Everything is
+one at a time. On a dask cluster (`--scheduler`, `--scheduler-file`, or `--workers N`
+for a local one; `--jobs` is an alias of `--workers`) the renders are the cluster's
+tasks and the pages are written here (`reports.cluster`). A scene that fails — a
+bad file, an exception, a worker that dies — gets a page saying why and a row in
+the index, and the batch goes on; the exit status is 1 if any failed. A scene
+argument that names no file, folder with .toml files or built-in scene is a usage
+error (exit status 2). Everything is
 written into a temporary folder beside the output and moved into place at the end,
 so an interrupted or crashed run never leaves a half-written report; only a previous
 report (a folder holding `.lightgap-report`) or an empty folder is replaced, anything
@@ -15,6 +19,7 @@ else at -o is refused (exit status 2).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import multiprocessing as mp
 import shutil
@@ -60,10 +65,12 @@ def shorten(text: str, width: int = 120) -> str:
     return cut.rstrip() + "…"
 
 
-def scene_page(what: str, folder: str, quick: bool, analyse=None, machine_: dict | None = None) -> dict:
+def scene_page(what: str, folder: str, quick: bool, analyse=None, machine_: dict | None = None,
+               writing=contextlib.nullcontext) -> dict:
     """One scene's analysis and page, or a failure page; its summary for the index.
     `analyse(scene, plan)` → (Analysis, the machine that timed it, or None); default:
-    `analysis.analyze` here. `machine_` adds to the footer's machine (a cluster's)."""
+    `analysis.analyze` here. `machine_` adds to the footer's machine (a cluster's);
+    the page is written inside `writing()` (a cluster's gate)."""
     from scenes import SceneError
 
     from . import html
@@ -78,9 +85,10 @@ def scene_page(what: str, folder: str, quick: bool, analyse=None, machine_: dict
         name, source, description = scene.name, scene.source, scene.description
         plan = Plan.make(scene, quick=quick, time_budget=_time_budget())
         a, timed_on = analyse(scene, plan) if analyse else (analyze(scene, plan), None)
-        summary = html.write_scene(a, folder_, assets="../assets", index_href="../index.html", quick=quick,
-                                   took_s=time.perf_counter() - t0,
-                                   machine_=dict(timed_on or html.machine(), **(machine_ or {})))
+        with writing():
+            summary = html.write_scene(a, folder_, assets="../assets", index_href="../index.html", quick=quick,
+                                       took_s=time.perf_counter() - t0,
+                                       machine_=dict(timed_on or html.machine(), **(machine_ or {})))
         summary["stages"] = a.timings
         summary["time_s"] = time.perf_counter() - t0
     except SceneError as e:  # the page and the index give the same time

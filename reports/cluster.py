@@ -18,8 +18,8 @@ plan order, so the image does not depend on how many workers there are; a render
 with a target error or a time budget (sequential by nature) and each local render
 are one task each. Every task has RETRIES retries, and a worker that dies is
 Dask's to replace (its tasks are rescheduled). The speed–accuracy timings run as
-one task on one worker while nothing else runs on the cluster (`Gate`), and the
-page says which worker and machine measured them.
+one task on one worker while nothing else runs on the cluster and no page is
+written here (`Gate`), and the page says which worker and machine measured them.
 """
 
 from __future__ import annotations
@@ -525,7 +525,8 @@ def report_scenes(session: Session, targets: list[tuple[str, str]], tmp: Path, q
         for slug, what in targets:
             folder = tmp / slug
             folder.mkdir(parents=True, exist_ok=True)
-            futures[slug] = pool.submit(scene_page, what, str(folder), quick, analyse, footer)
+            futures[slug] = pool.submit(scene_page, what, str(folder), quick, analyse, footer,
+                                        session.gate.shared)  # no page is written while speed is timed
         out = {slug: linked(slug, f.result()) for slug, f in futures.items()}
     except BaseException:
         session.cancel()
