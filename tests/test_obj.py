@@ -368,8 +368,11 @@ def test_the_cornell_box_stand_in_is_foley_rooms(tmp_path):
     cb = scenes.load(Path(scenes.__file__).parent / "suite" / "cornell-box.obj")
     foley = scenes.load(Path(scenes.__file__).parent / "suite" / "foley-room.toml")
     (a,), (b,) = cb.lights, foley.lights
-    assert np.allclose(a.diffuse, b.diffuse, rtol=1e-4) and a.spot_direction == b.spot_direction
-    assert cb.materials["lamp"].emission == foley.materials["lamp"].emission
+    # the same power: foley-room's lamp is its measured spectrum (warm), the MTL's white, at
+    # the same luminance Y (linear sRGB's Rec. 709 weights)
+    Y = np.array([0.2126, 0.7152, 0.0722])
+    assert np.dot(Y, a.diffuse) == pytest.approx(np.dot(Y, b.diffuse), rel=1e-3) and a.spot_direction == b.spot_direction
+    assert np.dot(Y, cb.materials["lamp"].emission) == pytest.approx(np.dot(Y, foley.materials["lamp"].emission), rel=1e-3)
     assert {o.group for o in cb.objects} == {"white", "green", "red", "lamp"}
 
 
