@@ -88,16 +88,17 @@ class RayScene:
         bary[~hit] = 0.0
         return Hits(face, bary, np.where(hit, t, np.inf).astype(np.float32))
 
-    def trace_jit(self, o, d, maxt: float):
+    def trace_jit(self, o, d, maxt: float, active=True):
         """`trace` without leaving Dr.Jit (lazily: it fuses with what uses it):
-        (global face UInt32, b1, b2, hit Bool, t) of rays o + t·d, 0 ≤ t < maxt."""
+        (global face UInt32, b1, b2, hit Bool, t) of rays o + t·d, 0 ≤ t < maxt;
+        rays not `active` are not traced and hit nothing."""
         import drjit as dr
 
         mi = mitsuba()
         ray = mi.Ray3f(o, d)
         ray.maxt = mi.Float(float(maxt))
-        pi = self.scene.ray_intersect_preliminary(ray, coherent=True)
-        hit = pi.is_valid()
+        pi = self.scene.ray_intersect_preliminary(ray, coherent=True, active=active)
+        hit = pi.is_valid() & active
         face = dr.gather(mi.UInt32, self.face_ids_jit(), pi.prim_index, hit)
         return face, pi.prim_uv.x, pi.prim_uv.y, hit, pi.t
 

@@ -145,8 +145,9 @@ class SceneState:
 
     def samples(self, n: int, cull: str):
         """The samples worth tracing against the opaque triangles: (indices as NumPy
-        uint32, the same as a Dr.Jit UInt32, and per sample its place among them or
-        0xFFFFFFFF as a Dr.Jit UInt32), or None for all of them (most are). Made once."""
+        uint32, the same as a Dr.Jit UInt32, per sample its place among them or
+        0xFFFFFFFF as a Dr.Jit UInt32, and whether it is one as a Dr.Jit Bool), or
+        None for all of them (most are). Made once."""
         key = (n, cull)
         if key not in self.sample_sets:
             cam = self.scene.camera
@@ -159,7 +160,8 @@ class SceneState:
             else:
                 slot = np.full(S, 0xFFFFFFFF, np.uint32)
                 slot[idx] = np.arange(len(idx), dtype=np.uint32)
-                self.sample_sets[key] = (idx, jit_ops().UInt32(idx), jit_ops().UInt32(slot))
+                xp = jit_ops()
+                self.sample_sets[key] = (idx, xp.UInt32(idx), xp.UInt32(slot), xp.Bool(slot != 0xFFFFFFFF))
         return self.sample_sets[key]
 
     def shadow_map(self, i: int):
@@ -530,12 +532,18 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
 
 
 def _opaque_frame(st, opaque, n: int, t_far, subset, mode_of_object, wanted, S: int) -> dict:
-    """Opaque surfaces without shadow maps: trace, shade, the frame's flat arrays (Dr.Jit)."""
-    o, d = _camera_rays(st.scene.camera, n, None if subset is None else subset[1])
-    face_j, b1_j, b2_j, hit_j, t = opaque.trace_jit(o, d, t_far)
+    """Opaque surfaces without shadow maps: trace, shade, the frame's flat arrays (Dr.Jit).
+
+    With a subset of the samples worth tracing, per-pixel shading (costly per
+    sample) runs on that subset alone and a second kernel spreads it over the frame;
+    flat and smooth shading (cheap per sample) run over every sample in one kernel,
+    the samples outside the subset masked out of the trace."""
+    compact = subset is not None and SHADINGS.index("phong") in mode_of_object
+    o, d = _camera_rays(st.scene.camera, n, subset[1] if compact else None)
+    face_j, b1_j, b2_j, hit_j, t = opaque.trace_jit(o, d, t_far, True if subset is None or compact else subset[3])
     fr = Fragments(face_j, b1_j, b2_j, hit_j)
     frag = shade(st, fr, mode_of_object, None, any(k in TERMS for k in wanted))
-    return _frame_arrays(st, fr, frag, t, wanted, n, S, None if subset is None else subset[2])
+    return _frame_arrays(st, fr, frag, t, wanted, n, S, subset[2] if compact else None)
 
 
 def _frame_of(st, r, a: dict, wanted, S: int, t_start) -> Frame:
