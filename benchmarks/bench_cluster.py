@@ -2,22 +2,23 @@
 
     .venv/bin/python benchmarks/bench_cluster.py [--workers 2] [--scenes N] [--width W]
 
-The reference stage is what a report spends most of its time on: each scene's
-converged reference, two halves of Plan.ref_spp / 2 samples (seeds s, s + 1).
-Side by side in one run, with the reference cache off:
+The reference stage is each scene's converged reference, two halves of
+Plan.ref_spp / 2 samples (seeds s, s + 1): the part of a report the chunk plan
+spreads over a cluster. Side by side in one run, with the reference cache off:
 
 - in-process: `reference.render` of each half, one after the other (what a report
   without a cluster does, one scene at a time);
 - in-process, chunked: the same halves as their chunk plan (`reference.chunks`),
   chunk after chunk: what chunking itself costs;
-- cluster: `--workers N` worker processes of a LocalCluster; every scene's halves
-  submitted at once as chunk tasks (`reports.cluster.Session.reference`), merged
-  on the client.
+- cluster: `--workers N` worker processes of a LocalCluster (each renders on its
+  share of the cores); every scene's halves submitted at once as chunk tasks
+  (`reports.cluster.Session.reference`), merged on the client.
 
-Then per worker: chunks run, their render seconds, and the throughput in samples
-(pixels × spp) per second while rendering. Mitsuba loads each scene once per
-worker (the first chunk of a scene on a worker pays it); that load is counted
-apart.
+Every scene is rendered once first, untimed (Dr.Jit's kernel cache on disk is then
+warm for every pass). Then per worker: chunks run, their render seconds, and the
+throughput in samples (pixels × spp) per second while rendering. Mitsuba loads each
+scene once per worker (the first chunk of a scene on a worker pays it); that load
+is counted apart.
 """
 
 from __future__ import annotations
@@ -67,6 +68,8 @@ def main() -> None:
     print(f"{len(todo)} scenes ({pixels} pixels in all), reference stage: two halves each; "
           f"{m['cpu']}, {m['cores']} cores; load average {os.getloadavg()[0]:.1f} at the start")
 
+    for s in todo:  # untimed: Dr.Jit's kernel cache on disk is warm for every pass below
+        reference.render(s, spp=1)
     t0 = time.perf_counter()
     for s in todo:
         for spp, seed in _halves(s):
@@ -79,7 +82,7 @@ def main() -> None:
         for spp, seed in _halves(s):
             chunks.render(s, spp=spp, seed=seed)
     t_chunked = time.perf_counter() - t0
-    print(f"  in-process, chunk plan:               {t_chunked:7.1f} s  ({t_chunked / t_in:.2f}× in-process)")
+    print(f"  in-process, chunk plan:               {t_chunked:7.1f} s  ({t_chunked / t_in:.2f}× the in-process time)")
 
     t0 = time.perf_counter()
     session = cluster.connect(workers=args.workers)
@@ -93,7 +96,7 @@ def main() -> None:
         t_cluster = time.perf_counter() - t0
         # the per-chunk figures: one more pass of every half, chunk by chunk
         for s in todo:
-            payload = session._scatter(s)
+            payload = session._send(s)
             for spp, seed in _halves(s):
                 opts = dict(spp=spp, seed=seed, max_depth=None, bsdf=None)
                 futs = [session._submit(cluster.chunk_task, payload, opts, c.k, c.spp, cluster.version(), counted=False)
@@ -108,11 +111,13 @@ def main() -> None:
         session.close()
     assert len(frames) == 2 * len(todo)
     print(f"  local cluster, {args.workers} workers:           {t_cluster:7.1f} s  "
-          f"({t_in / t_cluster:.2f}× faster than in-process; cluster start-up {t_start:.1f} s more)")
+          f"({t_cluster / t_in:.2f}× the in-process time; cluster start-up {t_start:.1f} s more)")
     print("  chunk throughput per worker (a second pass of every half, chunk by chunk):")
     for worker, (n, render_s, load_s, samples) in sorted(per_worker.items()):
         print(f"    {worker}: {n:3d} chunks, {render_s:6.1f} s rendering ({samples / render_s / 1e6:5.2f} M samples/s), "
               f"{load_s:5.1f} s loading scenes")
+    samples = sum(s.camera.resolution[0] * s.camera.resolution[1] * 2 * h for s in todo for h, _ in _halves(s)[:1])
+    print(f"  in-process renderer: {samples / t_in / 1e6:.2f} M samples/s on all {m['cores']} cores")
     print(f"load average {os.getloadavg()[0]:.1f} at the end")
 
 

@@ -86,7 +86,7 @@ def _files_of(scene) -> list[Path]:
         if p.suffix.lower() == ".obj":
             for line in p.read_text(encoding="utf-8", errors="replace").splitlines():
                 if line.startswith("mtllib"):
-                    lib = p.parent / line.split(None, 1)[1].strip()
+                    lib = (p.parent / line.split(None, 1)[1].strip()).resolve()
                     if lib.is_file():
                         out.append(lib)
     return out
@@ -296,7 +296,7 @@ class Session:
 
     # -- tasks ------------------------------------------------------------------------
 
-    def _scatter(self, scene):
+    def _send(self, scene):
         """The scene's payload (`pack`) on the cluster, once for all its tasks: as a
         task's result, not scattered data, so that when the worker holding it dies
         the scheduler can make it again (it keeps the task, payload and all)."""
@@ -352,7 +352,7 @@ class Session:
         from reference import chunks
 
         t0 = time.perf_counter()
-        payload = self._scatter(scene)
+        payload = self._send(scene)
         opts = dict(spp=spp, seed=seed, max_depth=max_depth, bsdf=bsdf)
         plan = chunks.plan(spp)
         # the renders asked for first go first: a worker then renders one scene's chunks
@@ -371,7 +371,7 @@ class Session:
 
     def _one(self, renderer: str, scene, kwargs: dict, counted=False):
         """One render as one task."""
-        frame, worker = self._wait([self._submit(render_task, self._scatter(scene), renderer, kwargs, version(),
+        frame, worker = self._wait([self._submit(render_task, self._send(scene), renderer, kwargs, version(),
                                                  counted=counted)])[0]
         self.ran.add(worker)
         return frame
@@ -384,7 +384,7 @@ class Session:
 
     def speed(self, scene, plan, ref_rgb, floor, excluded):
         """The speed–accuracy section timed on one worker, alone on the cluster."""
-        payload = self._scatter(scene)
+        payload = self._send(scene)
         out = self._wait([self._submit(speed_task, payload, plan, ref_rgb, floor, excluded, version(),
                                        counted=False)])[0]
         self.ran.add(out[-1]["worker"])
@@ -438,6 +438,8 @@ def connect(*, scheduler: str | None = None, scheduler_file: str | None = None, 
         cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=logging.CRITICAL)
         session = Session(Client(cluster), cluster.scheduler_address, local_cluster=cluster)
+        # N processes on one machine: each renders on its share of the cores, not on all of them
+        session.client.register_plugin(_share_cores(max(1, (os.cpu_count() or 1) // int(workers))))
     try:
         check_versions(session.client, version())
     except BaseException:
@@ -463,6 +465,24 @@ def opened(args):
         raise
     finally:
         session.close()
+
+
+def _share_cores(threads: int):
+    """A worker plugin: Dr.Jit renders on `threads` threads in each worker, the ones
+    the nanny starts again included (the workers of a local cluster share one
+    machine's cores). Defined here so that importing this module needs no dask."""
+    from distributed import WorkerPlugin
+
+    class ShareCores(WorkerPlugin):
+        name = "lightgap-share-cores"
+
+        def setup(self, worker):
+            import reference  # noqa: F401  (sets up Mitsuba and Dr.Jit)
+            import drjit as dr
+
+            dr.set_thread_count(threads)
+
+    return ShareCores()
 
 
 def check_versions(client, expected: str) -> None:
