@@ -252,3 +252,28 @@ def test_ctrl_c_cancels_the_cluster_and_leaves_no_report(scene_dir, tmp_path):
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130 and "interrupted" in err and "Traceback" not in err
     assert not out.exists() and not list(tmp_path.glob(".r.*"))
+
+
+def test_a_scene_failing_on_every_retry_is_a_failed_scene(local_cluster, scene_dir, tmp_path, monkeypatch):
+    """A worker that cannot write a scene's mesh files (a file stands where their
+    folder goes) fails that scene's tasks on every retry: a failed scene, the other written."""
+    import shutil
+    import tempfile
+
+    monkeypatch.setenv("LIGHTGAP_NO_CACHE", "1")
+    tet = scene_dir / "tet.toml"
+    blocker = Path(tempfile.gettempdir()) / "lightgap-worker-files" / cluster.pack(scenes.load(tet))["key"]
+    blocker.parent.mkdir(parents=True, exist_ok=True)
+    shutil.rmtree(blocker, ignore_errors=True)
+    blocker.write_text("not a folder")
+    out = tmp_path / "r"
+    try:
+        rc = main(["report", str(tet), str(scene_dir / "tube.toml"), "--quick", "-o", str(out),
+                   "--scheduler", local_cluster.scheduler_address])
+    finally:
+        blocker.unlink()
+    assert rc == 1
+    status = {s["name"]: s["status"] for s in json.loads((out / "results.json").read_text())["scenes"]}
+    assert status["tet"] == "failed" and status["tube"] != "failed"
+    assert "FileExistsError" in (out / "tet" / "index.html").read_text()
+    assert (out / "tube" / "reference.exr").is_file()
