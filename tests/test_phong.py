@@ -461,6 +461,24 @@ def test_layers_option_makes_only_the_layers_asked_for():
             phong.render(sc, layers=bad)
 
 
+@pytest.mark.parametrize("name", ["teapot-shadow", "transparency"])
+def test_layers_option_with_shadow_maps_and_transparency(name):
+    from pathlib import Path
+
+    import scenes
+
+    sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+    for shading in ("flat", "smooth", "phong"):
+        full = phong.render(sc, shading=shading)
+        alone = phong.render(sc, shading=shading, layers=())
+        some = phong.render(sc, shading=shading, layers=("object", "specular"))
+        assert not alone.layers and sorted(some.layers) == ["object", "specular"]
+        np.testing.assert_array_equal(alone.rgba, full.rgba)
+        np.testing.assert_array_equal(some.rgba, full.rgba)
+        for k in some.layers:
+            np.testing.assert_array_equal(some.layers[k], full.layers[k])
+
+
 def test_replayed_frames_are_the_same_frames():
     """From its second frame on a scene's kernels are replayed (dr.freeze) without
     tracing; the frames equal the first, another scene rendered in between changes
