@@ -330,14 +330,22 @@ class Session:
             self.client.cancel(futs, force=True)
 
     def reference(self, scene, *, spp=None, seed=None, max_depth=None, bsdf=None, target_error=None,
-                  time_budget=None, progress=False):
+                  time_budget=None, progress=False, spectral=None):
         """`reference.render` on the cluster, through the client's reference cache: a
-        fixed budget as its chunk plan, a target error or a time budget as one task."""
+        fixed budget as its chunk plan, a target error or a time budget as one task.
+        A spectral render (`scenes.spectra`) is rendered here, in the spectral worker
+        process (`reference.spectral`): the cluster's workers render RGB."""
+        from scenes.spectra import spectral_reference
+
         from reference import cache, chunks
 
         ref = scene.reference
         params = dict(spp=spp, seed=seed, max_depth=max_depth, bsdf=bsdf, target_error=target_error,
                       time_budget=time_budget)
+        if spectral_reference(scene, spectral):
+            return cache.render(scene, spectral=spectral, **params)
+        if spectral is not None:
+            params["spectral"] = spectral
         if (target_error if target_error is not None else ref.target_error) is not None or \
                 (time_budget if time_budget is not None else ref.time_budget) is not None:
             how, fn = None, lambda sc, **kw: self._one("reference", sc, kw, counted=True)
