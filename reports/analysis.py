@@ -169,7 +169,16 @@ class Step:
     def verdict(self) -> str:
         if self.resolved:
             return ""
-        return f"not resolved by this reference (±{self.noise:.4f})"
+        if self.delta == 0.0 and self.noise == 0.0:
+            return "no change: the step changes no pixel that is measured"
+        return f"not resolved by this reference (±{format_noise(self.noise)})"
+
+
+def format_noise(v: float) -> str:
+    """A step's noise: four decimals like the errors, or two significant digits below them."""
+    if v is None or not math.isfinite(v):
+        return "—"
+    return f"{v:.4f}" if v == 0.0 or v >= 5e-5 else f"{v:.1e}"
 
 
 @dataclass

@@ -57,7 +57,7 @@ def waterfall(data: dict, path: Path) -> Path:
                alpha=1.0 if ok else 0.45, width=0.62)
         if math.isfinite(sd) and sd > 0:
             ax.errorbar(i, level + d, yerr=sd, color="black", lw=0.7, capsize=2)
-        ax.text(i, hi, f"{d:+.4f}" if ok else f"{d:+.4f}\n(±{sd:.4f})", ha="center", va="bottom", fontsize=7,
+        ax.text(i, hi, f"{d:+.4f}" if ok else f"{d:+.4f}\n(±{sd:.2g})", ha="center", va="bottom", fontsize=7,
                 color="black" if ok else GREY)
         if i < len(labels) - 1:
             ax.plot([i - 0.31, i + 1.31], [level + d] * 2, color=GREY, lw=0.6, ls=":")

@@ -102,7 +102,7 @@ def format_tables(a) -> str:
         verdict = "within noise" if M.within_noise(name, v, f) else "diverges"
         lines.append(f"  {m.label:<{w}}  {m.format(v):>10}  {m.format(f):>11}  {verdict}")
     if a.chain:
-        from .analysis import ERROR
+        from .analysis import ERROR, format_noise
 
         label = M.METRICS[ERROR].label
         lines += ["", f"  one cause at a time ({label} against the full reference):"]
@@ -111,7 +111,7 @@ def format_tables(a) -> str:
                      f"{'error':>8}")
         lines.append(f"  {0:>2}  {a.chain[0].label:<{cw}}  {'':>9}  {'':>9}  {'':>8}  {a.chain[0].error:>8.4f}")
         for i, (s, img) in enumerate(zip(a.steps, a.chain[1:]), start=1):
-            lines.append(f"  {i:>2}  {s.cause:<{cw}}  {s.change[ERROR]:>9.4f}  {s.delta:>+9.4f}  {s.noise:>8.4f}  "
+            lines.append(f"  {i:>2}  {s.cause:<{cw}}  {s.change[ERROR]:>9.4f}  {s.delta:>+9.4f}  {format_noise(s.noise):>8}  "
                          f"{img.error:>8.4f}{'  ' + s.verdict if not s.resolved else ''}")
         if a.rounds:
             r = a.rounds[-1]

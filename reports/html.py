@@ -57,6 +57,9 @@ def _env():
     env.filters["ms"] = lambda s: "—" if s is None or not math.isfinite(s) else (
         f"{s * 1e3:.1f} ms" if s < 1 else f"{s:.2f} s")
     env.filters["sortval"] = lambda v: "" if not isinstance(v, (int, float)) or not math.isfinite(v) else repr(float(v))
+    from .analysis import format_noise
+
+    env.filters["noise"] = format_noise
     env.filters["signed"] = lambda v: "—" if v is None or not math.isfinite(v) else f"{v:+.4f}"
     return env
 
