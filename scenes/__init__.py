@@ -20,7 +20,7 @@ def load(path):
     from pathlib import Path
 
     if Path(path).suffix.lower() == ".obj":
-        from .obj import load_obj_scene
+        from .objscene import load_obj_scene
 
         return load_obj_scene(path)
     from .loader import load as load_toml

@@ -21,8 +21,8 @@ import re
 from dataclasses import dataclass
 
 from .errors import SceneError
+from .files import MAX_TRIANGLES  # per scene; the mesh readers check it too
 
-MAX_TRIANGLES = 1 << 22  # per scene (4,194,304): ~1.3 GB of geometry and BVH
 BYTES_PER_TRIANGLE = 320  # scenes.geometry.build (positions, normals, faces, temporaries): 300 measured
 BVH_BYTES_PER_TRIANGLE = 120  # Mitsuba's scene (vertex buffers and BVH) for the ray casts
 FIXED_BYTES = 96 << 20  # a render's working set whatever its size (Mitsuba's scene, kernels, buffers)

@@ -1,5 +1,5 @@
 """Reading the files a scene names (the scene itself, its mesh files): regular files
-only, looked at before they are read, with a size limit.
+only, looked at before they are read, with size limits (bytes; the triangle budget).
 
 A FIFO would block `open` forever, a device (or a link to `/dev/zero`) never ends,
 a folder is no file: each is found by the file's type — taken from the descriptor
@@ -17,6 +17,7 @@ from .errors import SceneError
 
 MAX_SCENE_BYTES = 64 << 20  # a scene file's text; inline meshes larger than this belong in a mesh file
 MAX_MESH_BYTES = 2 << 30  # a mesh file
+MAX_TRIANGLES = 1 << 22  # per scene (4,194,304): ~1.3 GB of geometry and BVH (scenes.budget checks it)
 
 
 def kind(mode: int) -> str:

@@ -8,12 +8,13 @@ identically for both renderers.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .atomic import write_file
+
 
 # Channel names of a layer in the EXR file, by its number of channels.
 _SUFFIXES = {1: ("Y",), 2: ("X", "Y"), 3: ("R", "G", "B"), 4: ("R", "G", "B", "A")}
@@ -79,7 +80,7 @@ class Frame:
                 channels[f"{name}.{s}"] = np.ascontiguousarray(data[..., i])
         header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
                   "lightgap": json.dumps(self.metadata, default=str)}
-        return _atomic(path, lambda tmp: OpenEXR.File(header, channels).write(str(tmp)))
+        return write_file(path, lambda tmp: OpenEXR.File(header, channels).write(str(tmp)))
 
     def write_png(self, path: str | Path, *, exposure: float = 0.0) -> Path:
         """The sRGB preview (8 bit, alpha kept)."""
@@ -88,7 +89,7 @@ class Frame:
         rgb8 = srgb_encode(self.rgb * 2.0 ** exposure)
         a8 = np.round(np.clip(self.alpha, 0, 1) * 255).astype(np.uint8)
         img = Image.fromarray(np.dstack([rgb8, a8]), "RGBA")
-        return _atomic(path, lambda tmp: img.save(tmp, format="PNG"))
+        return write_file(path, lambda tmp: img.save(tmp, format="PNG"))
 
     def write(self, path: str | Path) -> tuple[Path, Path]:
         """OUT.exr and OUT.png beside it."""
@@ -142,26 +143,3 @@ def srgb_decode(srgb8: np.ndarray) -> np.ndarray:
     from colour.models import eotf_sRGB
 
     return eotf_sRGB(np.asarray(srgb8, np.float64) / 255.0).astype(np.float32)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _atomic(path: str | Path, write) -> Path:
-    """Write to a temporary file beside `path`, then rename: nothing half-written."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=path.suffix)
-    os.fchmod(fd, 0o666 & ~_umask())  # mkstemp's 0600 would outlive the rename
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path

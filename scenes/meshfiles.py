@@ -1,7 +1,7 @@
 """PLY and STL mesh files, read with NumPy and never trusting a header.
 
 Every count a header claims is checked against the bytes the file really has, and
-against the triangle budget (`scenes.budget`), before anything is allocated; the
+against the triangle budget (`scenes.files.MAX_TRIANGLES`), before anything is allocated; the
 file is mapped, not copied. A truncated, malformed or oversized file is a
 `SceneError` naming the file — not a segfault in a C reader, not a hang.
 
@@ -19,9 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import budget
 from .errors import SceneError
-from .files import MAX_MESH_BYTES, open_regular
+from .files import MAX_MESH_BYTES, MAX_TRIANGLES, open_regular
 
 PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
@@ -43,8 +42,8 @@ def _mapped(path: Path) -> mmap.mmap | bytes:
 
 
 def _check_triangles(n: int, what: str) -> None:
-    if n > budget.MAX_TRIANGLES:
-        raise MeshFileError(f"{what}: {n:,} triangles, more than the budget of {budget.MAX_TRIANGLES:,}")
+    if n > MAX_TRIANGLES:
+        raise MeshFileError(f"{what}: {n:,} triangles, more than the budget of {MAX_TRIANGLES:,}")
 
 
 # -- PLY -------------------------------------------------------------------------
@@ -297,7 +296,7 @@ def read_ply(path: Path):
     if not {"x", "y", "z"} <= set(props) or not vertex.fixed:
         raise MeshFileError("its vertex element needs properties x, y, z (and no lists)")
     _check_triangles(face.count, f"{face.count:,} faces")
-    if vertex.count > 3 * budget.MAX_TRIANGLES:
+    if vertex.count > 3 * MAX_TRIANGLES:
         raise MeshFileError(f"{vertex.count:,} vertices, more than 3 per triangle of the budget")
     if fmt == "ascii":
         data = _ascii_elements(buf, start, elements)
@@ -370,7 +369,7 @@ def read(path: Path, *, key: str = "", scene_file: Path | None = None):
     except MeshFileError as e:
         raise SceneError(f'"{path.name}" could not be read as a mesh: {e}', file=scene_file or path, key=key,
                          allowed=f"a well-formed {path.suffix[1:].upper()} mesh file within the budget "
-                                 f"({budget.MAX_TRIANGLES:,} triangles)") from None
+                                 f"({MAX_TRIANGLES:,} triangles)") from None
     except SceneError as e:  # from open_regular: said for the mesh file; re-said for the scene
         if scene_file is None:
             raise
