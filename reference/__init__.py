@@ -7,7 +7,7 @@
 See lighting-model.md §2 for how OpenGL's terms map to physical ones.
 """
 
-from . import bsdfs, emitters  # noqa: F401  (importing registers the Python plugins:
+from . import bsdfs, emitters, integrator  # noqa: F401  (importing registers the Python plugins:
 from .render import render    # lightgap_gl, lightgap_physical, lightgap_spot, lightgap_path)
 
 __all__ = ["render"]

@@ -44,6 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
+from scenes.atomic import write_bytes
 from scenes.frame import Frame
 from scenes.model import Scene
 
@@ -108,7 +109,7 @@ def settings(scene: Scene, *, spp=None, max_depth=None, bsdf=None, seed=None, ta
 
 
 def _translation(scene: Scene, s: dict):
-    from .render import sampler_count
+    from .sampling import sampler_count
     from .translate import translate
 
     return translate(scene, bsdf=s["bsdf"], max_depth=s["max_depth"], spp=sampler_count(s["spp"]),
@@ -201,21 +202,10 @@ def write(key_: str, frame: Frame) -> Path | None:
     """Store `frame` under `key_` atomically; a cache that cannot be written is warned
     about (the render is still returned), never an error."""
     folder = _entries_dir()
-    tmp = folder / f".{key_}.{os.getpid()}.tmp"
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "wb") as fh:
-            fh.write(_encode(frame, key_))
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, _path(key_))
-        return _path(key_)
+    try:  # a temporary .tmp file renamed into place (`cache clear` removes strays)
+        return write_bytes(_path(key_), _encode(frame, key_), sync=True, suffix=".tmp")
     except OSError as e:
         warnings.warn(f"reference cache: cannot write to {folder} ({e.strerror}): the render is not kept")
-        try:
-            tmp.unlink(missing_ok=True)
-        except OSError:
-            pass
         return None
 
 

@@ -18,15 +18,16 @@ from __future__ import annotations
 import math
 import os
 import shutil
-import tempfile
 from pathlib import Path
 import xml.etree.ElementTree as ET
 
 import scenes.runtime
+from scenes.atomic import temp_dir
 from scenes.model import Scene
 
 mi = scenes.runtime.mitsuba()
 
+from .sampling import sampler_count  # noqa: E402
 from .translate import Translation, make_mesh, translate  # noqa: E402
 
 CATEGORY = {"bsdf": "bsdf", "front": "bsdf", "back": "bsdf", "emitter": "emitter", "sampler": "sampler",
@@ -126,16 +127,12 @@ def export_mitsuba(scene: Scene, out_xml, portable: bool = False) -> list[str]:
     notes: what the reference cannot represent, and what `portable` changes."""
     out_xml = Path(out_xml)
     ref = scene.reference
-    from .render import sampler_count
-
     # translate first: a scene that fails leaves nothing behind
     t: Translation = translate(scene, spp=sampler_count(ref.spp), seed=ref.seed)
-    out_xml.parent.mkdir(parents=True, exist_ok=True)
     final_mesh_dir = out_xml.with_name(out_xml.stem + "-meshes")
-    staging = Path(tempfile.mkdtemp(dir=out_xml.parent, prefix=f".{out_xml.stem}-export-"))
+    staging = temp_dir(out_xml.parent, f".{out_xml.stem}-export-")
     try:
         notes = _write(scene, t, staging / out_xml.name, staging / final_mesh_dir.name, portable)
-        os.chmod(staging / final_mesh_dir.name, 0o777 & ~_umask())
         if final_mesh_dir.exists():
             shutil.rmtree(final_mesh_dir)
         os.replace(staging / final_mesh_dir.name, final_mesh_dir)
@@ -143,12 +140,6 @@ def export_mitsuba(scene: Scene, out_xml, portable: bool = False) -> list[str]:
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return notes
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def _write(scene: Scene, t: Translation, out_xml: Path, mesh_dir: Path, portable: bool) -> list[str]:

@@ -7,7 +7,8 @@ RGB-only scene) never switches: a spectral render goes to one worker process sta
 with `LIGHTGAP_VARIANT` = the spectral counterpart of the variant here
 (`scenes.runtime.spectral_variant`: llvm_ad_spectral, cuda_ad_spectral on a GPU), which
 imports `reference` there and renders with `reference.render.render` — the same code,
-spectral. The worker lives as long as this process and keeps its loaded scene, so
+spectral (`reference.spectral_worker`, its own module: this one imports nothing of the
+renderer, which calls it). The worker lives as long as this process and keeps its loaded scene, so
 repeated renders (halves, rounds) pay its start-up (≈ 2 s) once.
 
 Messages are pickles with a length prefix on the worker's stdin and stdout; the worker's
@@ -29,13 +30,13 @@ _lock = threading.Lock()
 _worker: subprocess.Popen | None = None
 
 
-def _send(stream, obj) -> None:
+def send_message(stream, obj) -> None:
     data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
     stream.write(struct.pack("<Q", len(data)) + data)
     stream.flush()
 
 
-def _recv(stream):
+def recv_message(stream):
     head = stream.read(8)
     if len(head) < 8:
         return None
@@ -49,7 +50,7 @@ def _start() -> subprocess.Popen:
     env = dict(os.environ, LIGHTGAP_VARIANT=scenes.runtime.spectral_variant())
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
-    return subprocess.Popen([sys.executable, "-m", "reference.spectral"], stdin=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-m", "reference.spectral_worker"], stdin=subprocess.PIPE,
                             stdout=subprocess.PIPE, env=env, cwd=os.getcwd())
 
 
@@ -89,8 +90,8 @@ def render(scene, **kwargs):
         if _worker is None or _worker.poll() is not None:
             _worker = _start()
         try:
-            _send(_worker.stdin, (scene, kwargs))
-            reply = _recv(_worker.stdout)
+            send_message(_worker.stdin, (scene, kwargs))
+            reply = recv_message(_worker.stdout)
         except (BrokenPipeError, OSError):
             reply = None
         if reply is None:
@@ -102,40 +103,3 @@ def render(scene, **kwargs):
     if kind == "error":
         _raise(payload)
     return payload
-
-
-def _serve() -> None:
-    """The worker: render each (scene, kwargs) that arrives, reply with the Frame or the error."""
-    out = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
-    os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # prints and bars go to stderr
-    inp = sys.stdin.buffer
-    import traceback
-
-    import scenes.runtime
-
-    scenes.runtime.mitsuba()
-    import reference  # noqa: F401  (the plugins, registered for the spectral variant)
-    from reference.render import render as render_reference
-
-    while True:
-        msg = _recv(inp)
-        if msg is None:
-            return
-        scene, kwargs = msg
-        try:
-            reply = ("frame", render_reference(scene, spectral=True, **kwargs))
-        except Exception as e:
-            attrs = {k: v for k, v in getattr(e, "__dict__", {}).items()}
-            try:
-                pickle.dumps(attrs)
-            except Exception:
-                attrs = {}
-            if not isinstance(e, ValueError):  # a SceneError is its own message; others get where
-                traceback.print_exc()
-            reply = ("error", {"module": type(e).__module__, "name": type(e).__qualname__, "attrs": attrs,
-                               "text": str(e)})
-        _send(out, reply)
-
-
-if __name__ == "__main__":
-    _serve()

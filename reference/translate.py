@@ -44,6 +44,7 @@ mi = scenes.runtime.mitsuba()
 
 from . import bsdfs as _bsdfs  # noqa: E402,F401  (registers the BSDF plugins)
 from . import emitters as _emitters  # noqa: E402,F401  (registers lightgap_spot)
+from . import integrator as _integrator  # noqa: E402,F401  (registers lightgap_path)
 
 INTEGRATOR = "lightgap_path"
 SAMPLER = "multijitter"
@@ -452,8 +453,6 @@ def _translate(scene: Scene, *, bsdf, max_depth, spp, seed, spectral=False) -> T
 
 def build_dict(t: Translation) -> dict:
     """The `mi.load_dict` dictionary: meshes are built in memory (no files)."""
-    from . import render as _render  # noqa: F401  (registers the integrator)
-
     loaded = {key: mi.load_dict(d) for key, d in t.bsdfs.items()}
     out: dict = {"type": "scene", "integrator": dict(t.integrator), "sensor": t.sensor}
     for md in t.meshes:
