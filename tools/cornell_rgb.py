@@ -1,8 +1,10 @@
-"""Linear sRGB values of the Cornell box's measured spectra, for `scenes/suite/foley-room.toml`.
+"""Linear sRGB values of the Cornell box's measured spectra, white balanced to its lamp.
 
     .venv/bin/python tools/cornell_rgb.py
 
-What the scene uses: each measured reflectance R(λ) (white, green, red; 400–700 nm
+`scenes/suite/foley-room.toml` gives the spectra themselves now (scenes/suite/spectra/,
+tools/spectra_csv.py; their RGB under D65 by `scenes.spectra`); the OBJ version of the box
+(tools/cornell_obj.py) still takes these white-balanced albedos. Each measured reflectance R(λ) (white, green, red; 400–700 nm
 every 4 nm) lit by the box's own light, S(λ) (its emission spectrum, 4 samples):
 
     XYZ_surface = Σ R(λ)·S(λ)·x̄ȳz̄(λ),   XYZ_light = Σ S(λ)·x̄ȳz̄(λ)
