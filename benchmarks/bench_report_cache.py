@@ -35,7 +35,10 @@ def _run(cmd: list[str], env: dict) -> float:
     took = time.perf_counter() - t0
     if done.returncode not in (0, 1):  # 1: some scene failed, which the report records
         sys.exit(f"{' '.join(cmd)} exited with {done.returncode}:\n{done.stderr[-2000:]}")
-    print(done.stdout.strip().splitlines()[-1] if done.stdout.strip() else "(no output)")
+    if done.stdout.strip():
+        print(done.stdout.strip().splitlines()[-1])
+    else:
+        print(f"(no report line; exit status {done.returncode}; stderr ends:)\n{done.stderr[-1500:]}")
     return took
 
 
