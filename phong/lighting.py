@@ -272,7 +272,7 @@ class JitOps:
 
         mi = mitsuba()
         self.dr, self.Float, self.Vector3f, self.UInt32, self.Bool = dr, mi.Float, mi.Vector3f, mi.UInt32, mi.Bool
-        self.Vector4f, self.Float64 = mi.Vector4f, mi.Float64
+        self.Vector4f, self.Float64, self.Int32, self.Array3f64 = mi.Vector4f, mi.Float64, mi.Int32, mi.Array3f64
         self._consts: dict = {}
 
     def vectors(self, x):

@@ -22,8 +22,10 @@ attribute gathers, the interpolation, the lighting and the frame's layers are on
 kernel on the LLVM backend, and the frame comes back to NumPy once. Smooth shading
 adds one kernel before it, the vertex stage (every vertex, each side it can be seen
 from); flat shading a face stage (every triangle's provoking vertex) when there are
-fewer triangles than samples. Shadow-map lookups and transparency (depth peeling)
-stay in NumPy.
+fewer triangles than samples. The shadow-map lookups (light-space projection in
+double, the depth compare, PCF) are part of the same kernel; the maps themselves are
+the scene's, rendered on its first shadowed frame. Transparency (depth peeling) stays
+in NumPy.
 
 Per frame only what the frame needs runs: rays are made inside the kernel from the
 sample index (nothing per pixel is kept between frames), only samples in screen tiles
@@ -108,7 +110,8 @@ class SceneState:
             body()
             consts = dict(xp._consts)  # a snapshot: the frozen function's inputs keep one layout
             inputs = dict(j=self.jit(), table=self.table.jit(xp), consts=consts, mine=dict(self._constants),
-                          faces=opaque.face_ids_jit(), scene=opaque.scene, subset=subset[1:] if subset else None)
+                          faces=opaque.face_ids_jit(), scene=opaque.scene, subset=subset[1:] if subset else None,
+                          maps=[m.jit(xp) for m in self.shadow_maps.values() if m is not None])
             # no warning when Dr.Jit records again (a dry run that fails): that is only slower
             entry = (xp.dr.freeze(lambda _inputs: body(), limit=2, warn_after=1 << 30), inputs)
             self._frozen[key] = entry
@@ -171,6 +174,13 @@ class SceneState:
             self.shadow_maps[i] = shadowmap.build(li, world_from, self.rays("casters"), self.geom.bounds(),
                                                   self.scene.render, self.geom.positions, self.geom.faces)
         return self.shadow_maps[i]
+
+    def positions64(self):
+        """The world vertex positions as a Dr.Jit Array3f64 (made once, for the shadow maps)."""
+        j = self.jit()
+        if "positions64" not in j:
+            j["positions64"] = jit_ops().Array3f64(np.ascontiguousarray(self.geom.positions.T, np.float64))
+        return j["positions64"]
 
     def jit(self) -> dict:
         """The per-scene arrays as Dr.Jit arrays (made once)."""
@@ -385,15 +395,22 @@ def stage_phong(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded:
 STAGES = {"flat": stage_flat, "smooth": stage_smooth, "phong": stage_phong}
 
 
-def shadow_factors(st: SceneState, face: np.ndarray, bary: np.ndarray) -> list[np.ndarray]:
-    """Per light, the shadow-map test (1 = lit) of each fragment (NumPy)."""
-    p_world = _interp(st.geom.positions, st.geom.faces[face], bary.astype(np.float64))
+def shadow_factors(st: SceneState, fr: Fragments) -> list:
+    """Per light, the shadow-map test (1 = lit) of each fragment: a Dr.Jit Float, or
+    1.0 for a light whose map nothing casts into. The fragment's world position is
+    interpolated in double from the world vertices, as the map's projection is."""
+    xp, dr = jit_ops(), jit_ops().dr
+    F64 = xp.Float64
+    pos = st.positions64()
+    b = [F64(1.0 - fr.b1 - fr.b2), F64(fr.b1), F64(fr.b2)]
+    idx = fr.corners(st)
+    p = [None] * 3
+    for c in range(3):
+        g = dr.gather(xp.Array3f64, pos, idx[c], fr.active)
+        p = [g[k] * b[c] if p[k] is None else p[k] + g[k] * b[c] for k in range(3)]
     pcf = int(st.scene.render.shadow_pcf)
-    out = []
-    for i in range(len(st.lights)):
-        sm = st.shadow_map(i)
-        out.append(np.ones(len(face), F32) if sm is None else sm.lit(p_world, pcf))
-    return out
+    maps = [st.shadow_map(i) for i in range(len(st.lights))]
+    return [1.0 if sm is None else sm.lit_jit(xp, p, pcf, fr.active) for sm in maps]
 
 
 def shade(st: SceneState, fr: Fragments, mode_of_object: np.ndarray, shadow: list | None,
@@ -468,8 +485,7 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
     r = replace(r, **{k: v for k, v in dict(shading=shading, shadows=shadows, supersampling=supersampling,
                                               cull=cull).items() if v is not None})
     st = scene_state(scene)
-    xp = jit_ops()
-    dr = xp.dr
+    dr = jit_ops().dr
     cam = scene.camera
     n = r.supersampling
     mode_of_object = np.array([SHADINGS.index(shading or scene.shading_of(o)) for o in scene.objects])
@@ -484,42 +500,27 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
     subset = st.samples(n, r.cull) if opaque is not None and transparent is None else None
     if subset is not None and not len(subset[0]):
         opaque = None
-    if opaque is not None and transparent is None and not use_shadows:
+    if use_shadows:  # the maps are the scene's: made on its first shadowed frame, outside the recording
+        for i in range(len(st.lights)):
+            st.shadow_map(i)
+    if opaque is not None and transparent is None:
         # -- the whole frame in Dr.Jit (two or three kernels, replayed from the third frame), to NumPy once --
         def frame_jit():
-            return _opaque_frame(st, opaque, n, t_far, subset, mode_of_object, wanted, S)
+            return _opaque_frame(st, opaque, n, t_far, subset, mode_of_object, wanted, S, use_shadows)
 
-        a = {k: v.numpy() for k, v in st.replayed(("frame", n, r.cull, tuple(mode_of_object.tolist()), wanted),
-                                                    frame_jit, opaque, subset).items()}
+        key = ("frame", n, r.cull, tuple(mode_of_object.tolist()), wanted, use_shadows)
+        a = {k: v.numpy() for k, v in st.replayed(key, frame_jit, opaque, subset).items()}
         return _frame_of(st, r, a, wanted, S, t_start)
-    if opaque is not None:
-        o, d = _camera_rays(cam, n, None if subset is None else subset[1])
-        face_j, b1_j, b2_j, hit_j, t = opaque.trace_jit(o, d, t_far)
-        fr = Fragments(face_j, b1_j, b2_j, hit_j)
-        shadow = None
-        if use_shadows:  # the shadow-map lookups run in NumPy, on the covered samples only
-            dr.eval(fr.face, fr.b1, fr.b2, fr.active)
-            hit = np.flatnonzero(fr.active.numpy())
-            face_h = fr.face.numpy()[hit].astype(np.int64)
-            b1, b2 = fr.b1.numpy()[hit], fr.b2.numpy()[hit]
-            bary_h = np.stack([1.0 - b1 - b2, b1, b2], axis=1).astype(F32)
-            shadow = []
-            for f_i in shadow_factors(st, face_h, bary_h):
-                full = np.ones(dr.width(fr.active), F32)
-                full[hit] = f_i
-                shadow.append(xp.Float(full))
-        terms = transparent is not None or any(k in TERMS for k in wanted)
-        frag = shade(st, fr, mode_of_object, shadow, terms)
-    if transparent is None:
-        # -- the whole frame in Dr.Jit, one kernel, to NumPy once ------------------------------
-        if opaque is None:
-            return _assemble_numpy(st, r, S, np.full(S, -1, np.int32), np.zeros((S, 3), F32),
-                                   np.full(S, np.inf, F32), None, mode_of_object, use_shadows, wanted, t_start)
-        flat = _frame_arrays(st, fr, frag, t, wanted, n, S, None if subset is None else subset[2])
-        return _frame_of(st, r, {k: v.numpy() for k, v in flat.items()}, wanted, S, t_start)
+    if transparent is None:  # nothing opaque in view
+        return _assemble_numpy(st, r, S, np.full(S, -1, np.int32), np.zeros((S, 3), F32),
+                               np.full(S, np.inf, F32), None, mode_of_object, use_shadows, wanted, t_start)
 
     # -- with transparency: the opaque image in NumPy, then the transparent layers --------------
     if opaque is not None:
+        o, d = _camera_rays(cam, n, None)
+        face_j, b1_j, b2_j, hit_j, t = opaque.trace_jit(o, d, t_far)
+        fr = Fragments(face_j, b1_j, b2_j, hit_j)
+        frag = shade(st, fr, mode_of_object, shadow_factors(st, fr) if use_shadows else None, True)
         dr.eval(fr.face, fr.b1, fr.b2, fr.active, t)
         hit = fr.active.numpy()
         face = np.where(hit, fr.face.numpy().astype(np.int32), -1)
@@ -531,18 +532,21 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
     return _assemble_numpy(st, r, S, face, bary, t_np, frag, mode_of_object, use_shadows, wanted, t_start)
 
 
-def _opaque_frame(st, opaque, n: int, t_far, subset, mode_of_object, wanted, S: int) -> dict:
-    """Opaque surfaces without shadow maps: trace, shade, the frame's flat arrays (Dr.Jit).
+def _opaque_frame(st, opaque, n: int, t_far, subset, mode_of_object, wanted, S: int, shadows: bool) -> dict:
+    """Opaque surfaces: trace, the shadow-map lookups when `shadows`, shade, the frame's
+    flat arrays (Dr.Jit).
 
-    With a subset of the samples worth tracing, per-pixel shading (costly per
-    sample) runs on that subset alone and a second kernel spreads it over the frame;
-    flat and smooth shading (cheap per sample) run over every sample in one kernel,
-    the samples outside the subset masked out of the trace."""
-    compact = subset is not None and SHADINGS.index("phong") in mode_of_object
+    With a subset of the samples worth tracing, per-pixel shading and shadow-map
+    lookups (costly per sample) run on that subset alone and a second kernel spreads
+    it over the frame; flat and smooth shading without them (cheap per sample) run
+    over every sample in one kernel, the samples outside the subset masked out of
+    the trace."""
+    compact = subset is not None and (shadows or SHADINGS.index("phong") in mode_of_object)
     o, d = _camera_rays(st.scene.camera, n, subset[1] if compact else None)
     face_j, b1_j, b2_j, hit_j, t = opaque.trace_jit(o, d, t_far, True if subset is None or compact else subset[3])
     fr = Fragments(face_j, b1_j, b2_j, hit_j)
-    frag = shade(st, fr, mode_of_object, None, any(k in TERMS for k in wanted))
+    frag = shade(st, fr, mode_of_object, shadow_factors(st, fr) if shadows else None,
+                 any(k in TERMS for k in wanted))
     return _frame_arrays(st, fr, frag, t, wanted, n, S, subset[2] if compact else None)
 
 
@@ -639,8 +643,7 @@ def _shade_numpy(st, face: np.ndarray, bary: np.ndarray, mode_of_object, use_sha
     xp, dr = jit_ops(), jit_ops().dr
     fr = Fragments(xp.UInt32(face.astype(np.uint32)), xp.Float(bary[:, 1]), xp.Float(bary[:, 2]),
                    dr.full(xp.Bool, True, len(face)))
-    shadow = [xp.Float(s) for s in shadow_factors(st, face, bary)] if use_shadows else None
-    sh = shade(st, fr, mode_of_object, shadow)
+    sh = shade(st, fr, mode_of_object, shadow_factors(st, fr) if use_shadows else None)
     vals = {k: getattr(sh, k) for k in Shaded.NAMES}
     flat = {k: (v if k == "alpha" else dr.ravel(v, order="F")) for k, v in vals.items()}
     dr.eval(*flat.values())

@@ -20,7 +20,8 @@ polygon offset of the depth pass added, glPolygonOffset(factor, units) style:
 
 (m from the plane of the triangle hit in that texel). A receiver is lit when its
 own z_w ≤ stored; percentage-closer filtering averages that test over the
-shadow_pcf × shadow_pcf texels around it. Too little bias gives acne, too much
+shadow_pcf × shadow_pcf texels around it (`ShadowMap.lit_jit`, in Dr.Jit, inside the
+frame's kernel). Too little bias gives acne, too much
 peter-panning, a small map jagged edges: the project shows those, so none of them
 is hidden here.
 """
@@ -112,38 +113,45 @@ class View:
             den = (f_ - n_) * c
         return np.minimum(np.divide(num, den, out=np.full_like(num, SLOPE_MAX), where=den > 0), SLOPE_MAX)
 
-    def project(self, p_world: np.ndarray):
-        """Texel column, row (float, continuous) and z_w of world points, and whether
-        they are inside the view's frustum."""
-        p = p_world @ self.light_from_world[:3, :3].T + self.light_from_world[:3, 3]
-        lam = -p[:, 2]
+    def lit_jit(self, xp, p, rows, depth, base, pcf: int, active):
+        """Fraction of the pcf × pcf comparisons that find world points `p` (three
+        Float64) lit, as a Dr.Jit Float (1 outside the view's frustum). `rows`: the top
+        three rows of light_from_world, twelve Float64 (opaque constants, or per point
+        for a cube map); `depth`: the stored depth (Float), this view's texels from
+        `base` (None: 0) on. In double up to z_w, which is rounded to float32 and
+        compared with the stored float32 depth, as a NumPy float64 projection would."""
+        dr, F64 = xp.dr, xp.Float64
+        c = lambda v: xp.constant(F64, float(v))  # noqa: E731
+        q = [rows[4 * k] * p[0] + rows[4 * k + 1] * p[1] + rows[4 * k + 2] * p[2] + rows[4 * k + 3]
+             for k in range(3)]
+        lam = -q[2]
         hx, hy = self.half
+        n_, f_, S = self.near, self.far, self.size
         if self.ortho:
-            xn, yn = p[:, 0] / hx, p[:, 1] / hy
+            xn, yn = q[0] / c(hx), q[1] / c(hy)
+            z = xp.Float((lam - c(n_)) / c(f_ - n_))
         else:
-            safe = np.where(lam > 0, lam, 1.0)
-            xn, yn = p[:, 0] / (safe * hx), p[:, 1] / (safe * hy)
-        S = self.size
-        col = (xn + 1.0) * 0.5 * S
-        row = (1.0 - yn) * 0.5 * S
-        inside = (lam >= self.near) & (lam <= self.far) & (np.abs(xn) <= 1) & (np.abs(yn) <= 1)
-        return col, row, self.window_depth(lam), inside
-
-    def lit(self, p_world: np.ndarray, pcf: int) -> np.ndarray:
-        """Fraction of the pcf × pcf comparisons that find the point lit."""
-        col, row, z, inside = self.project(p_world)
-        S = self.size
-        ci = np.floor(col).astype(np.int64)
-        ri = np.floor(row).astype(np.int64)
+            safe = dr.select(lam > 0, lam, 1.0)
+            xn, yn = q[0] / (safe * c(hx)), q[1] / (safe * c(hy))
+            z = xp.Float(c(f_ / (f_ - n_)) - c(f_ * n_) / (c(f_ - n_) * dr.maximum(lam, 1e-30)))
+        inside = (lam >= c(n_)) & (lam <= c(f_)) & (dr.abs(xn) <= 1.0) & (dr.abs(yn) <= 1.0)
+        # the texel under the point (continuous column, row; row 0 at the top)
+        Int, size = xp.Int32, xp.constant(xp.Int32, S)
+        ci = Int(dr.floor(dr.select(inside, (xn + 1.0) * 0.5 * c(S), 0.0)))
+        ri = Int(dr.floor(dr.select(inside, (1.0 - yn) * 0.5 * c(S), 0.0)))
         lo = -((pcf - 1) // 2)
-        acc = np.zeros(len(p_world), np.float32)
+        acc = None
         for dr_ in range(lo, lo + pcf):
             for dc in range(lo, lo + pcf):
-                r, c = ri + dr_, ci + dc
-                on_map = (r >= 0) & (r < S) & (c >= 0) & (c < S)
-                stored = self.depth[np.clip(r, 0, S - 1), np.clip(c, 0, S - 1)]
-                acc += np.where(on_map, z <= stored, True)
-        return np.where(inside, acc / (pcf * pcf), 1.0).astype(np.float32)
+                r, col = ri + dr_, ci + dc
+                on_map = (r >= 0) & (r < size) & (col >= 0) & (col < size)
+                idx = xp.UInt32(r * size + col)
+                stored = dr.gather(xp.Float, depth, idx if base is None else base + idx, active & inside & on_map)
+                one = dr.select(~on_map | (z <= stored), 1.0, 0.0)
+                acc = one if acc is None else acc + one
+        if pcf > 1:
+            acc = acc / xp.constant(xp.Float, float(pcf * pcf))
+        return dr.select(inside, acc, 1.0)
 
 
 @dataclass
@@ -152,21 +160,37 @@ class ShadowMap:
 
     views: list[View]
     cube_origin: np.ndarray | None = None  # point light position (world) for cube maps
+    _jit: dict | None = None  # `jit()`'s arrays
 
-    def lit(self, p_world: np.ndarray, pcf: int) -> np.ndarray:
-        p_world = np.asarray(p_world, np.float64)
+    def jit(self, xp) -> dict:
+        """The map as Dr.Jit arrays (made once): every view's depth, one after another
+        (Float), and for a cube map the top three rows of each view's light_from_world
+        (Float64, twelve a view)."""
+        if self._jit is None:
+            self._jit = {"depth": xp.Float(np.concatenate([v.depth.ravel() for v in self.views]))}
+            if self.cube_origin is not None:
+                self._jit["rows"] = xp.Float64(np.concatenate([v.light_from_world[:3].ravel() for v in self.views]))
+        return self._jit
+
+    def lit_jit(self, xp, p, pcf: int, active):
+        """The shadow test (1 = lit, a Dr.Jit Float) of world points `p` (three Float64);
+        a cube map picks each point's view by the major axis of its direction from the
+        light (ties to the first axis: +x −x +y −y +z −z)."""
+        dr, F64, U32 = xp.dr, xp.Float64, xp.UInt32
+        a = self.jit(xp)
+        view = self.views[0]
         if self.cube_origin is None:
-            return self.views[0].lit(p_world, pcf)
-        d = p_world - self.cube_origin
-        axis = np.argmax(np.abs(d), axis=1)
-        sign = np.take_along_axis(d, axis[:, None], 1)[:, 0] < 0
-        face = 2 * axis + sign  # +x −x +y −y +z −z
-        out = np.ones(len(p_world), np.float32)
-        for k, view in enumerate(self.views):
-            sel = np.flatnonzero(face == k)
-            if len(sel):
-                out[sel] = view.lit(p_world[sel], pcf)
-        return out
+            rows = [xp.constant(F64, float(v)) for v in view.light_from_world[:3].ravel()]
+            return view.lit_jit(xp, p, rows, a["depth"], None, pcf, active)
+        d = [p[k] - xp.constant(F64, float(self.cube_origin[k])) for k in range(3)]
+        m = [dr.abs(x) for x in d]
+        x_major, y_major = (m[0] >= m[1]) & (m[0] >= m[2]), m[1] >= m[2]
+        axis = dr.select(x_major, U32(0), dr.select(y_major, U32(1), U32(2)))
+        neg = dr.select(x_major, d[0], dr.select(y_major, d[1], d[2])) < 0
+        face = 2 * axis + dr.select(neg, U32(1), U32(0))
+        rows = [dr.gather(F64, a["rows"], 12 * face + k, active) for k in range(12)]
+        base = face * xp.constant(U32, view.size * view.size)
+        return view.lit_jit(xp, p, rows, a["depth"], base, pcf, active)
 
 
 _CUBE_AXES = [np.array(v, float) for v in

@@ -763,3 +763,79 @@ def test_point_and_spot_light_shadows(light):
     assert truth[floor].sum() > 50
     assert (sh[floor] != truth[floor]).mean() < 0.02
     del lit_by_spot
+
+
+def _lit_numpy(view, p, pcf):
+    """The shadow test of world points `p` against one view, written out in NumPy
+    (float64 projection, float32 z_w against the stored depth), to check the kernel's."""
+    q = p @ view.light_from_world[:3, :3].T + view.light_from_world[:3, 3]
+    lam = -q[:, 2]
+    hx, hy = view.half
+    w = 1.0 if view.ortho else np.where(lam > 0, lam, 1.0)
+    xn, yn = q[:, 0] / (w * hx), q[:, 1] / (w * hy)
+    S = view.size
+    inside = (lam >= view.near) & (lam <= view.far) & (np.abs(xn) <= 1) & (np.abs(yn) <= 1)
+    ci, ri = np.floor((xn + 1.0) * 0.5 * S).astype(np.int64), np.floor((1.0 - yn) * 0.5 * S).astype(np.int64)
+    z = view.window_depth(lam)
+    acc = np.zeros(len(p), np.float32)
+    lo = -((pcf - 1) // 2)
+    for dr_ in range(lo, lo + pcf):
+        for dc in range(lo, lo + pcf):
+            r, c = ri + dr_, ci + dc
+            on = (r >= 0) & (r < S) & (c >= 0) & (c < S)
+            acc += np.where(on, z <= view.depth[np.clip(r, 0, S - 1), np.clip(c, 0, S - 1)], True)
+    return np.where(inside, acc / (pcf * pcf), 1.0).astype(np.float32)
+
+
+@pytest.mark.parametrize("light", ["directional", "spot", "point"])
+@pytest.mark.parametrize("pcf", [1, 3])
+def test_shadow_lookup_in_the_kernel_matches_a_numpy_lookup(light, pcf):
+    """The frame kernel's shadow test (`ShadowMap.lit_jit`, Dr.Jit) gives what the
+    same test in NumPy gives, point for point: an orthographic map, a spot's and a
+    cube map (each point's face by its major axis), with and without PCF, at points
+    in the maps, on their edges and outside them."""
+    from phong import shading
+    from phong.lighting import jit_ops
+
+    where = {"directional": "position = [1.0, 1.2, 0.5, 0.0]",
+             "spot": "position = [1.2, 3.0, 0.3, 1.0]\nspot_cutoff = 50.0\nspot_direction = [-0.3, -1.0, 0.0]",
+             "point": "position = [0.2, 1.6, 0.3, 1.0]"}[light]
+    text = SHADOW.format(lx=1.0, size=64, bias=0.001, slope=1.0, pcf=pcf, box_scale=CUBE[0], box_at=CUBE[1])
+    sc = scene(text.replace("position = [1.0, 1.2, 0.5, 0.0]", where), res=(32, 32), eye=[0.0, 5.0, 4.0])
+    st = shading.scene_state(sc)
+    sm = st.shadow_map(0)
+    assert len(sm.views) == (6 if light == "point" else 1)
+    rng = np.random.default_rng(7)
+    lo, hi = (np.asarray(b, float) for b in st.geom.bounds())
+    p = lo - 0.5 * (hi - lo) + rng.random((20000, 3)) * 2.0 * (hi - lo)
+    p[:2000, 1] = lo[1]  # on the floor, where the maps' texels tell
+    if sm.cube_origin is None:
+        want = _lit_numpy(sm.views[0], p, pcf)
+    else:
+        d = p - sm.cube_origin
+        axis = np.argmax(np.abs(d), axis=1)
+        face = 2 * axis + (np.take_along_axis(d, axis[:, None], 1)[:, 0] < 0)
+        want = np.ones(len(p), np.float32)
+        for k, view in enumerate(sm.views):
+            want[face == k] = _lit_numpy(view, p[face == k], pcf)
+    xp = jit_ops()
+    got = sm.lit_jit(xp, [xp.Float64(np.ascontiguousarray(p[:, k])) for k in range(3)], pcf, True)
+    got = xp.Float(got).numpy()
+    assert 0.05 < (want < 1).mean() < 0.95, "some points in shadow, some lit"
+    np.testing.assert_array_equal(got, want)
+
+
+def test_shadow_mapped_frames_are_replayed():
+    """A shadow-mapped frame is recorded with its lookups (dr.freeze) and replayed:
+    later frames equal the first, in every shading mode."""
+    from phong import shading
+
+    sc = shadow_scene(pcf=3, res=48)
+    for mode in ("flat", "smooth", "phong"):
+        first = phong.render(sc, shading=mode)
+        for _ in range(2):
+            f = phong.render(sc, shading=mode)
+            np.testing.assert_array_equal(f.rgba, first.rgba)
+            np.testing.assert_array_equal(f.layers["diffuse"], first.layers["diffuse"])
+    frozen = [k for k, e in shading.scene_state(sc)._frozen.items() if isinstance(e, tuple) and k[-1] is True]
+    assert len(frozen) == 3
