@@ -24,16 +24,19 @@ import json
 import multiprocessing as mp
 import shutil
 import sys
+import textwrap
 import time
 import traceback
 from pathlib import Path
 
 from . import cluster
-from .compare import OutputRefused, UsageError, check_output, replace_dir, scene_paths, slug, temp_dir_for
+from .errors import UsageError
+from .outdir import OutputRefused, check_output, replace_dir, temp_dir_for
+from .targets import load_scene, scene_paths, slug
 
 
 def _targets(items: list[str]) -> list[tuple[str, str]]:
-    """(slug, what to load) for every scene named (`compare.scene_paths`). Slugs are
+    """(slug, what to load) for every scene named (`targets.scene_paths`). Slugs are
     the file stems made safe and unique (`red`, `red-2`)."""
     out = [(p.stem, str(p)) for p in scene_paths(items)]
     seen: dict[str, int] = {}
@@ -55,14 +58,11 @@ def _source_of(what: str) -> str:
 
 
 def shorten(text: str, width: int = 120) -> str:
-    """The first line of `text`, at most `width` characters, cut at a word with "…"."""
+    """The first line of `text`, at most `width` characters: as it is when it fits, else
+    cut after the last whole word that fits with "…" (`textwrap.shorten`: runs of spaces
+    become one)."""
     line = (text.splitlines() or [""])[0]
-    if len(line) <= width:
-        return line
-    cut = line[:width - 1]
-    if " " in cut[width // 2:]:
-        cut = cut[:cut.rindex(" ")]
-    return cut.rstrip() + "…"
+    return line if len(line) <= width else textwrap.shorten(line, width, placeholder="…")
 
 
 def scene_page(what: str, folder: str, quick: bool, analyse=None, machine_: dict | None = None,
@@ -75,13 +75,12 @@ def scene_page(what: str, folder: str, quick: bool, analyse=None, machine_: dict
 
     from . import html
     from .analysis import Plan, analyze
-    from .cli import _load
 
     t0 = time.perf_counter()
     folder_ = Path(folder)
     source, description, name = _source_of(what), "", Path(what).stem or what
     try:
-        scene = _load(what)
+        scene = load_scene(what)
         name, source, description = scene.name, scene.source, scene.description
         plan = Plan.make(scene, quick=quick, time_budget=_time_budget())
         a, timed_on = analyse(scene, plan) if analyse else (analyze(scene, plan), None)
@@ -199,7 +198,8 @@ def run_report(args) -> int:
         html.copy_assets(tmp)
         pending = [] if session else list(targets)
         if session:
-            summaries = cluster.report_scenes(session, targets, tmp, quick)
+            summaries = cluster.report_scenes(session, targets, tmp, quick, scene_page=scene_page,
+                                               linked=linked)
             footer = {"cluster": session.describe()}  # now with the workers that ran it
         running: list[tuple] = []
         bar = tqdm(total=len(pending), unit="scene", desc="report", file=sys.stderr, dynamic_ncols=True,

@@ -9,6 +9,7 @@ accent colour per renderer (local = orange, reference = blue), as in the page.
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -69,23 +70,14 @@ def waterfall(data: dict, path: Path) -> Path:
         ax.axhline(data["floor"], color=GREY, ls="--", lw=0.9)
         ax.text(n + 0.35, data["floor"], "noise floor", va="bottom", ha="right", fontsize=7, color=GREY)
     ax.set_xticks(range(len(labels)))
-    ax.set_xticklabels([_wrap(l) for l in labels], fontsize=7)
+    ax.set_xticklabels([textwrap.fill(l, 11, break_long_words=False, break_on_hyphens=False) for l in labels],
+                       fontsize=7)
     ax.set_ylabel(f"{data.get('metric', 'error')} against the full reference")
     ax.set_ylim(bottom=0)
     ax.grid(axis="x", visible=False)
     return _save(fig, path)
 
 
-def _wrap(text: str, width: int = 11) -> str:
-    words, lines, cur = text.split(), [], ""
-    for w in words:
-        if cur and len(cur) + 1 + len(w) > width:
-            lines.append(cur)
-            cur = w
-        else:
-            cur = f"{cur} {w}".strip()
-    lines.append(cur)
-    return "\n".join(lines)
 
 
 def _log_axis(axis, lo: float, hi: float, fmt) -> None:

@@ -50,10 +50,12 @@ import numpy as np
 
 from scenes import Frame, Scene
 
-from .compare import UsageError, scene_paths
+from . import renderers
+from .errors import UsageError
+from .targets import scene_paths
 from .terminal import table
 
-RENDERERS = ("phong", "reference")
+RENDERERS = ("phong", "reference")  # the registry's renderers a baseline holds (reports.renderers)
 
 # -- tolerances --------------------------------------------------------------------
 
@@ -217,15 +219,10 @@ def render(scene: Scene, renderer: str, *, seed_offset: int = 0, spp: int | None
     if session is not None and renderer in ("phong", "reference"):
         return (session.local(scene) if renderer == "phong" else
                 session.reference(scene, spp=spp, seed=scene.reference.seed + seed_offset))
-    if renderer == "phong":
-        import phong
-
-        return phong.render(scene)
-    if renderer == "reference":
-        from reference import cache
-
-        return cache.render(scene, spp=spp, seed=scene.reference.seed + seed_offset)
-    raise ValueError(f"renderer {renderer!r}: allowed: {', '.join(RENDERERS)}")
+    if renderer not in RENDERERS:
+        raise ValueError(f"renderer {renderer!r}: allowed: {', '.join(RENDERERS)}")
+    options = {} if renderers.get(renderer).local else {"spp": spp, "seed": scene.reference.seed + seed_offset}
+    return renderers.render(renderer, scene, **options)
 
 
 def resized(scene: Scene, width: int) -> Scene:
@@ -302,7 +299,7 @@ def write_artifacts(result: Comparison, fresh: Frame, stored: Frame, directory: 
 
 def baseline_name(path: str | Path) -> str:
     """The name a scene file's baselines have: its stem made safe (module docstring)."""
-    from .compare import slug
+    from .targets import slug
 
     return slug(Path(path).stem)
 

@@ -20,10 +20,9 @@ from scenes.loader import MAX_SEED, MAX_SPP, MAX_SUPERSAMPLING
 from scenes.runtime import RuntimeSetupError
 
 from reports.cluster import ClusterError
-
-
-class UsageError(Exception):
-    """A bad command-line value that argparse cannot catch by itself."""
+from reports import renderers
+from reports.errors import UsageError
+from reports.targets import load_scene
 
 
 def _option(convert, ok, allowed: str):
@@ -47,22 +46,6 @@ _positive_int = _option(int, lambda v: v >= 1, "a whole number ≥ 1")
 _seconds = _option(float, lambda v: 0 < v < float("inf"), "a number of seconds > 0")
 _depth = _option(int, lambda v: v == -1 or v >= 1, "-1 (unbounded) or a depth ≥ 1")
 _fraction = _option(float, lambda v: 0 < v <= 1, "a relative error in (0, 1]")
-
-
-def _load(path: str):
-    """A scene file, or a built-in scene's name."""
-    import scenes
-    from scenes.errors import did_you_mean
-
-    p = Path(path)
-    if not p.exists() and not p.suffix:
-        names = {b.stem: b for b in scenes.builtin_scenes()}
-        if path in names:
-            return scenes.load(names[path])
-        raise SceneError(f"no such scene file or built-in scene{did_you_mean(path, names)}",
-                         file=path, allowed="a .toml scene file, an .obj file, or a built-in scene's name "
-                         "(lightgap scenes lists them)")
-    return scenes.load(p)
 
 
 # -- verbs ---------------------------------------------------------------------
@@ -110,7 +93,7 @@ def cmd_validate(args) -> int:
     bad = 0
     for path in args.paths:
         try:
-            s = _load(path)
+            s = load_scene(path)
             geom = build(s)
             print(f"ok     {printable(path)}  ({len(s.objects)} objects, {geom.triangle_count} triangles, {len(s.lights)} lights)")
             warn_lint("validate", s)
@@ -121,62 +104,37 @@ def cmd_validate(args) -> int:
 
 
 def cmd_render(args) -> int:
-    scene = _load(args.scene)
+    scene = load_scene(args.scene)
     warn_lint("render", scene)
     out = Path(args.output)
     if out.suffix.lower() != ".exr":
         raise UsageError(f"-o {args.output}: the output must be an .exr file (the .png preview is written beside it)")
-    _refuse_foreign_options(args)
-    _shader_only_for_opengl(args, scene)
+    _check_renderer_options(args, scene)
     t0 = time.perf_counter()
-    if args.renderer == "phong":
-        import phong
-
-        frame = phong.render(scene, shading=args.shading, shadows=args.shadows, supersampling=args.supersampling)
-    elif args.renderer == "opengl":
-        from phong import opengl
-
-        frame = opengl.render(scene, shading=args.shading, shadows=args.shadows, supersampling=args.supersampling,
-                              shader=args.shader)
-    else:
-        from reference import cache
-
-        frame = cache.render(scene, spp=args.spp, max_depth=args.max_depth, bsdf=args.bsdf,
-                             seed=args.seed, target_error=args.target_error,
-                             time_budget=args.time_budget, progress=True)
+    r = renderers.get(args.renderer)
+    frame = renderers.render(r.name, scene, **{o: getattr(args, o, None) for o in r.options if o != "progress"},
+                             **({"progress": True} if "progress" in r.options else {}))
     exr, png = frame.write(out)
     took = time.perf_counter() - t0
     print(f"{scene.name}: {args.renderer} {frame.width}×{frame.height} in {took:.2f} s → {exr}, {png}")
     return 0
 
 
-LOCAL_OPTIONS = ("shading", "shadows", "supersampling")
-REFERENCE_OPTIONS = ("spp", "max_depth", "bsdf", "target_error", "time_budget", "seed", "no_cache", "spectral")
+def _given_options(args) -> dict:
+    """The renderer options given on the command line (None: not given)."""
+    names = {o for r in renderers.RENDERERS.values() for o in r.options + r.env_options}
+    return {o: getattr(args, o) for o in sorted(names) if o != "progress" and getattr(args, o, None) is not None}
 
 
-def _shader_only_for_opengl(args, scene) -> None:
-    """A GLSL program is drawn by --renderer opengl only: refused (--shader) or said
-    (the scene's [render] shader) elsewhere."""
+def _check_renderer_options(args, scene) -> None:
+    """Another renderer's option is refused (it would be ignored); a scene's [render]
+    shader, drawn by --renderer opengl only, is said to be ignored by the others."""
     import warnings
 
-    if args.renderer == "opengl":
-        return
-    if args.shader is not None:
-        raise UsageError(f"--shader is an option of --renderer opengl, not of --renderer {args.renderer}")
-    if scene.render.shader is not None:
+    renderers.refuse_foreign(args.renderer, _given_options(args))
+    if "shader" not in renderers.get(args.renderer).options and scene.render.shader is not None:
         warnings.warn(f"{scene.name}: [render] shader is drawn by --renderer opengl only; "
                       f"--renderer {args.renderer} ignores it", RuntimeWarning, stacklevel=2)
-
-
-def _refuse_foreign_options(args) -> None:
-    """An option of the other renderer would be silently ignored: say so instead."""
-    foreign = REFERENCE_OPTIONS if args.renderer in ("phong", "opengl") else LOCAL_OPTIONS
-    given = [o for o in foreign if getattr(args, o) is not None]
-    if given:
-        names = ", ".join("--" + o.replace("_", "-") for o in given)
-        owner = "the reference" if args.renderer != "reference" else "the local model (phong, opengl)"
-        raise UsageError(f"{names} {'is an option' if len(given) == 1 else 'are options'} of {owner}, "
-                         f"not of --renderer {args.renderer}")
 
 
 def cmd_export(args) -> int:
@@ -186,7 +144,7 @@ def cmd_export(args) -> int:
     if out.suffix.lower() != ".xml" or out.is_dir():
         raise UsageError(f"-o {args.output}: the output must be an .xml file (its meshes go beside it, "
                          f"in {out.stem}-meshes/)")
-    scene = _load(args.scene)
+    scene = load_scene(args.scene)
     notes = export_mitsuba(scene, out, portable=args.portable)
     print(f"{scene.name}: wrote {args.output}")
     for n in notes or ():
@@ -195,8 +153,8 @@ def cmd_export(args) -> int:
 
 
 def cmd_scene_from(args) -> int:
-    """The scene a bare OBJ makes, written as TOML to edit (scenes.obj.write_scene_toml)."""
-    from scenes.obj import write_scene_toml
+    """The scene a bare OBJ makes, written as TOML to edit (scenes.objscene.write_scene_toml)."""
+    from scenes.objscene import write_scene_toml
 
     out = Path(args.output)
     if out.suffix.lower() != ".toml" or out.is_dir():
@@ -294,38 +252,76 @@ TIME_BUDGET_HELP = ("seconds for the reference per scene: samples are added unti
                     "one round)")
 
 
-SHADER_HELP = ("grade this GLSL program against the local model and the reference: one more local "
-               "configuration on every page (docs/shaders.md)")
+SHADER_HELP = ("grade this GLSL program (vertex and fragment shader files) against the local model and the "
+               "reference: one more local configuration on every page (docs/shaders.md)")
+
+
+def _verb(sub, name: str, summary: str, example: str, description: str = "", table: str = ""):
+    """A verb's parser: its one-line summary (the verb list), a description (wrapped;
+    `table` below it as written) and an example."""
+    import textwrap
+
+    text = textwrap.fill(description or summary, 79) + ("\n" + table if table else "")
+    return sub.add_parser(name, help=summary, description=text,
+                          epilog="example:\n  " + example.replace("\n", "\n  "),
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
 
 
 def parser() -> argparse.ArgumentParser:
+    from scenes.model import BSDFS, SHADINGS, SHADOWS
+    from scenes.spectra import SPECTRAL_CHOICES
+
+    R = renderers.RENDERERS
     p = argparse.ArgumentParser(
         prog="lightgap",
         description="Render one scene two ways — OpenGL's local illumination model and a Mitsuba 3 "
-                    "path-traced reference — and show where and why they differ.")
+                    "path-traced reference — and show where and why they differ.",
+        epilog="examples:\n  lightgap scenes\n  lightgap compare cornell-box -o out/cornell\n"
+               "  lightgap report --quick\n  lightgap VERB --help   (each verb's options)",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="verb", metavar="VERB", required=True)
 
-    s = sub.add_parser("render", help="render one scene to OUT.exr (+ OUT.png preview)")
-    s.add_argument("scene", help="a scene file, or a built-in scene's name")
-    s.add_argument("--renderer", choices=("phong", "opengl", "reference"), default="phong")
-    s.add_argument("--shading", choices=("flat", "smooth", "phong"))
-    s.add_argument("--shadows", choices=("none", "map"))
-    s.add_argument("--supersampling", type=_bounded_int(1, MAX_SUPERSAMPLING), metavar="N")
-    s.add_argument("--shader", nargs=2, metavar=("VERT", "FRAG"),
-                   help="--renderer opengl: draw with this GLSL program (docs/shaders.md)")
-    s.add_argument("--spp", type=_bounded_int(1, MAX_SPP), metavar="N")
-    s.add_argument("--max-depth", type=_depth, metavar="D")
-    s.add_argument("--bsdf", choices=("gl", "physical"))
-    s.add_argument("--target-error", type=_fraction, metavar="E")
-    s.add_argument("--time-budget", type=_seconds, metavar="SECONDS")
-    s.add_argument("--seed", type=_bounded_int(0, MAX_SEED), metavar="S")
-    s.add_argument("-o", "--output", required=True, metavar="OUT.exr")
+    s = _verb(sub, "render", "render one scene to OUT.exr (+ OUT.png preview)",
+              "lightgap render cornell-box --renderer reference --spp 256 -o out/cornell.exr",
+              "Render one scene with one renderer to a linear OpenEXR file (its layers included) and an "
+              "sRGB PNG preview beside it. The renderers:",
+              "\n".join(f"  {r.name:<10} {r.description}" for r in R.values()))
+    s.add_argument("scene", help="a scene file (.toml or .obj), or a built-in scene's name")
+    s.add_argument("--renderer", choices=tuple(R), default="phong",
+                   help="which renderer (default: phong, the local model; see above)")
+    g = s.add_argument_group("the local model (--renderer phong or opengl)")
+    g.add_argument("--shading", choices=SHADINGS,
+                   help="shade every object flat, smooth (Gouraud: per vertex) or per pixel (`phong` shading); "
+                        "default: each object's own")
+    g.add_argument("--shadows", choices=SHADOWS, help="none, or shadow maps (default: the scene's [render] shadows)")
+    g.add_argument("--supersampling", type=_bounded_int(1, MAX_SUPERSAMPLING), metavar="N",
+                   help="N × N samples a pixel (default: the scene's)")
+    g.add_argument("--shader", nargs=2, metavar=("VERT", "FRAG"),
+                   help="--renderer opengl only: draw with this GLSL program (docs/shaders.md)")
+    g = s.add_argument_group("the reference (--renderer reference)")
+    g.add_argument("--spp", type=_bounded_int(1, MAX_SPP), metavar="N",
+                   help="samples per pixel (default: the scene's [reference] spp)")
+    g.add_argument("--max-depth", type=_depth, metavar="D",
+                   help="path length as Mitsuba counts it: 1 sees emitters, 2 is direct light only, -1 unbounded")
+    g.add_argument("--bsdf", choices=BSDFS,
+                   help="the reference's BSDF: physical (energy-normalized) or gl (reproduces the local model "
+                        "under direct light); default: the scene's")
+    g.add_argument("--target-error", type=_fraction, metavar="E",
+                   help="render in passes until the image's relative standard error is at most E")
+    g.add_argument("--time-budget", type=_seconds, metavar="SECONDS",
+                   help="start no pass that would overrun this many seconds")
+    g.add_argument("--seed", type=_bounded_int(0, MAX_SEED), metavar="S", help="the sampler's seed (default: the scene's)")
+    s.add_argument("-o", "--output", required=True, metavar="OUT.exr", help="the .exr file to write (the .png beside it)")
     s.set_defaults(run=cmd_render)
 
-    s = sub.add_parser("compare", help="render both, print the metrics, write DIR/index.html")
-    s.add_argument("scene")
-    s.add_argument("-o", "--output", metavar="DIR")
-    s.add_argument("--spp", type=_bounded_int(1, MAX_SPP), metavar="N")
+    s = _verb(sub, "compare", "render both, print the metrics, write DIR/index.html",
+              "lightgap compare cornell-box -o out/cornell --quick",
+              "Render one scene with the local model and the reference, print the metrics and the chain of "
+              "causes between them, and write the scene's HTML page to DIR.")
+    s.add_argument("scene", help="a scene file (.toml or .obj), or a built-in scene's name")
+    s.add_argument("-o", "--output", metavar="DIR", help="the page's folder (default: out/compare/<scene name>)")
+    s.add_argument("--spp", type=_bounded_int(1, MAX_SPP), metavar="N",
+                   help="the reference's samples per pixel (default: the plan's)")
     s.add_argument("--quick", action="store_true", help="fewer samples, smaller sweeps (said on the page)")
     s.add_argument("--seed", type=_bounded_int(0, MAX_SEED), metavar="S",
                    help="the reference's seed (its halves and further rounds take S, S + 1, …)")
@@ -334,46 +330,70 @@ def parser() -> argparse.ArgumentParser:
     _cluster_options(s)
     s.set_defaults(run=cmd_compare)
 
-    s = sub.add_parser("report", help="the batch HTML report (default: the built-in suite → out/report)")
-    s.add_argument("scenes", nargs="*", metavar="SCENE|DIR")
-    s.add_argument("-o", "--output", default="out/report", metavar="DIR")
-    s.add_argument("--quick", action="store_true")
+    s = _verb(sub, "report", "the batch HTML report (default: the built-in suite → out/report)",
+              "lightgap report scenes/ my-scene.toml -o out/report --quick",
+              "Compare every scene named (files, folders of scenes, built-in names; none: the built-in "
+              "suite) and write one HTML report: an index and a page per scene.")
+    s.add_argument("scenes", nargs="*", metavar="SCENE|DIR",
+                   help="scene files, folders of scenes or built-in names (default: the built-in suite)")
+    s.add_argument("-o", "--output", default="out/report", metavar="DIR", help="the report's folder (default: out/report)")
+    s.add_argument("--quick", action="store_true", help="fewer samples, smaller sweeps (said on every page)")
     s.add_argument("--time-budget", type=_seconds, metavar="SECONDS", help=TIME_BUDGET_HELP)
     s.add_argument("--shader", nargs=2, metavar=("VERT", "FRAG"), help=SHADER_HELP)
     _cluster_options(s)
     s.set_defaults(run=cmd_report)
 
-    s = sub.add_parser("check", help="compare fresh renders with stored baselines")
-    s.add_argument("scenes", nargs="*", metavar="SCENE|DIR")
-    s.add_argument("--baseline", required=True, metavar="DIR")
+    s = _verb(sub, "check", "compare fresh renders with stored baselines",
+              "lightgap check my-scene.toml --baseline out/base --update\nlightgap check my-scene.toml --baseline out/base",
+              "Render each scene (default: the built-in suite) with the local model and the reference and "
+              "compare them with the baselines in DIR: the local model within a tolerance, the reference "
+              "by a pooled statistical test; exit 1 on drift.")
+    s.add_argument("scenes", nargs="*", metavar="SCENE|DIR",
+                   help="scene files, folders of scenes or built-in names (default: the built-in suite)")
+    s.add_argument("--baseline", required=True, metavar="DIR", help="the folder of stored baselines (<scene>.<renderer>.exr)")
     s.add_argument("--update", action="store_true", help="write the baselines instead of checking")
     _cluster_options(s)
     s.set_defaults(run=cmd_check)
 
-    s = sub.add_parser("scenes", help="list the built-in scene suite")
+    s = _verb(sub, "scenes", "list the built-in scene suite", "lightgap scenes",
+              "List the built-in scenes by name, each with the first sentence of its description; "
+              "every verb takes these names.")
     s.set_defaults(run=cmd_scenes)
 
-    s = sub.add_parser("validate", help="check scene files; exit 2 if any is bad")
-    s.add_argument("paths", nargs="+", metavar="PATH")
+    s = _verb(sub, "validate", "check scene files; exit 2 if any is bad", "lightgap validate scenes/*.toml",
+              "Load and validate each scene file, print ok or the error (file, key path, what is allowed), "
+              "and the warnings; exit 2 if any is bad.")
+    s.add_argument("paths", nargs="+", metavar="PATH", help="scene files (.toml or .obj)")
     s.set_defaults(run=cmd_validate)
 
-    s = sub.add_parser("export-mitsuba", help="write the reference's scene as Mitsuba XML + PLY meshes")
-    s.add_argument("scene")
-    s.add_argument("-o", "--output", required=True, metavar="scene.xml")
+    s = _verb(sub, "export-mitsuba", "write the reference's scene as Mitsuba XML + PLY meshes",
+              "lightgap export-mitsuba cornell-box -o out/cornell.xml --portable",
+              "Write the scene as the reference renders it: Mitsuba 3 XML and its meshes as PLY files in "
+              "<stem>-meshes/ beside it (load it after `import reference`, or --portable for plain Mitsuba).")
+    s.add_argument("scene", help="a scene file (.toml or .obj), or a built-in scene's name")
+    s.add_argument("-o", "--output", required=True, metavar="scene.xml", help="the .xml file to write")
     s.add_argument("--portable", action="store_true",
                    help="map the BSDFs to Mitsuba's built-in plugins (diffuse, roughplastic)")
     s.set_defaults(run=cmd_export)
 
-    s = sub.add_parser("scene-from", help="write the scene a bare .obj makes (camera, lights, MTL materials) as TOML")
-    s.add_argument("obj", metavar="MODEL.obj")
-    s.add_argument("-o", "--output", required=True, metavar="scene.toml")
+    s = _verb(sub, "scene-from", "write the scene a bare .obj makes (camera, lights, MTL materials) as TOML",
+              "lightgap scene-from model.obj -o model.toml",
+              "Write the scene that a bare Wavefront OBJ becomes — its camera framing the model, a light "
+              "for each emissive MTL group (or the default light), its MTL materials — as a TOML scene to edit.")
+    s.add_argument("obj", metavar="MODEL.obj", help="the Wavefront OBJ file (its MTL files beside it)")
+    s.add_argument("-o", "--output", required=True, metavar="scene.toml", help="the TOML scene file to write")
     s.add_argument("--force", action="store_true", help="replace an existing output file")
     s.set_defaults(run=cmd_scene_from)
 
-    s = sub.add_parser("doctor", help="what was found: Mitsuba variant, libLLVM, OpenGL/EGL, GPU")
+    s = _verb(sub, "doctor", "what was found: Mitsuba variant, libLLVM, OpenGL/EGL, GPU", "lightgap doctor",
+              "Say what this machine offers the renderers: the Mitsuba variant and libLLVM, OpenGL through "
+              "EGL, a GPU; and what to install when one is missing.")
     s.set_defaults(run=cmd_doctor)
 
-    s = sub.add_parser("cache", help="the reference cache: its location, size and entries; `cache clear` empties it")
+    s = _verb(sub, "cache", "the reference cache: its location, size and entries; `cache clear` empties it",
+              "lightgap cache\nlightgap cache clear",
+              "Show the reference cache (where, how big, its entries), or empty it. Its place: "
+              "$LIGHTGAP_CACHE, else $XDG_CACHE_HOME/lightgap, else ~/.cache/lightgap.")
     s.add_argument("action", nargs="?", choices=("clear",), help="clear: remove every entry")
     s.set_defaults(run=cmd_cache)
     for verb in ("render", "compare", "report", "check"):  # every verb that renders a reference
@@ -383,7 +403,7 @@ def parser() -> argparse.ArgumentParser:
                  "(also LIGHTGAP_NO_CACHE=1)")
     for verb in ("render", "compare", "report", "check"):  # the spectral reference (scenes.spectra)
         sub.choices[verb].add_argument(
-            "--spectral", choices=("auto", "on", "off"), default=None,
+            "--spectral", choices=SPECTRAL_CHOICES, default=None,
             help="render the reference spectrally (Mitsuba's *_spectral variant): auto (the default) when "
                  "the scene gives a spectrum, or the scene's [reference] spectral; on; off "
                  "(also LIGHTGAP_SPECTRAL)")

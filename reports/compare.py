@@ -18,56 +18,11 @@ from pathlib import Path
 
 from . import cluster
 from . import metrics as M
-
-
-def _load(name: str):
-    from .cli import _load as load
-
-    return load(name)
-
-
-# The output-folder safety lives in reports.outdir; its names stay importable from here.
-from .outdir import MARKER, OutputRefused, check_output, replace_dir, temp_dir_for  # noqa: E402,F401
-
-
-class UsageError(Exception):
-    """A command-line argument that names nothing usable: exit status 2, one line."""
-
-
-def scene_paths(items: list[str]) -> list[Path]:
-    """The scene files named on a command line: files, folders of scenes (*.toml, and
-    *.obj that no TOML there names: `scenes.scene_files`), built-in names; none means the
-    built-in suite. A name that is none of these, or a folder with no scene, is a UsageError. A file that exists is kept even if it is not a
-    valid scene (loading it says what is wrong)."""
-    import scenes
-
-    builtin = {p.stem: p for p in scenes.builtin_scenes()}
-    if not items:
-        return list(builtin.values())
-    out: list[Path] = []
-    for item in items:
-        p = Path(item)
-        if p.is_dir():
-            found = scenes.scene_files(p)
-            if not found:
-                raise UsageError(f"{item}: a folder with no .toml or .obj scene files")
-            out.extend(found)
-        elif p.exists():
-            out.append(p)
-        elif not p.suffix and item in builtin:
-            out.append(builtin[item])
-        else:
-            raise UsageError(f"{item}: no such scene file, folder or built-in scene "
-                             f"(`lightgap scenes` lists the built-in ones)")
-    return out
-
-
-def slug(text: str) -> str:
-    """A safe file or folder name: runs of anything but letters, digits, `._-`
-    become `_`; no leading dot (no `..`, no hidden files)."""
-    import re
-
-    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).lstrip(".") or "scene"
+from .terminal import table
+# The output-folder safety (reports.outdir) and named scenes (reports.targets): their
+# names stay importable from here.
+from .outdir import MARKER, OutputRefused, check_output, replace_dir, temp_dir_for  # noqa: F401
+from .targets import load_scene, scene_paths, slug  # noqa: F401
 
 
 def with_seed(scene, seed: int | None):
@@ -95,24 +50,22 @@ def format_tables(a) -> str:
         lines.append(f"  WARNING: the reference did not converge: {'; '.join(a.problems)}. "
                      "Nothing below is measured against a converged reference.")
     lines.append("")
-    w = max(len(m.label) for m in M.METRICS.values())
-    lines.append(f"  {'metric':<{w}}  {'value':>10}  {'noise floor':>11}  verdict")
+    rows = [("metric", "value", "noise floor", "verdict")]
     for name, m in M.METRICS.items():
         v, f = a.metrics.get(name), a.floor.get(name)
-        verdict = "within noise" if M.within_noise(name, v, f) else "diverges"
-        lines.append(f"  {m.label:<{w}}  {m.format(v):>10}  {m.format(f):>11}  {verdict}")
+        rows.append((m.label, m.format(v), m.format(f), "within noise" if M.within_noise(name, v, f) else "diverges"))
+    lines.append(table(rows, justify="lrrl", indent=2))
     if a.chain:
         from .analysis import ERROR, format_noise
 
         label = M.METRICS[ERROR].label
         lines += ["", f"  one cause at a time ({label} against the full reference):"]
-        cw = max([len(s.cause) for s in a.steps] + [len(a.chain[0].label), 5])
-        lines.append(f"  {'#':>2}  {'cause':<{cw}}  {'step ' + label:>9}  {'Δ error':>9}  {'± noise':>8}  "
-                     f"{'error':>8}")
-        lines.append(f"  {0:>2}  {a.chain[0].label:<{cw}}  {'':>9}  {'':>9}  {'':>8}  {a.chain[0].error:>8.4f}")
+        rows = [("#", "cause", "step " + label, "Δ error", "± noise", "error", ""),
+                ("0", a.chain[0].label, "", "", "", f"{a.chain[0].error:.4f}", "")]
         for i, (s, img) in enumerate(zip(a.steps, a.chain[1:]), start=1):
-            lines.append(f"  {i:>2}  {s.cause:<{cw}}  {s.change[ERROR]:>9.4f}  {s.delta:>+9.4f}  {format_noise(s.noise):>8}  "
-                         f"{img.error:>8.4f}{'  ' + s.verdict if not s.resolved else ''}")
+            rows.append((str(i), s.cause, f"{s.change[ERROR]:.4f}", f"{s.delta:+.4f}", format_noise(s.noise),
+                         f"{img.error:.4f}", "" if s.resolved else s.verdict))
+        lines.append(table(rows, justify="rlrrrrl", indent=2))
         if a.rounds:
             r = a.rounds[-1]
             lines.append(f"  reference budget: {len(a.rounds)} round(s), {r['reference_spp']} spp, stopped by "
@@ -143,7 +96,7 @@ def run_compare(args) -> int:
     from .analysis import Plan, analyze
     from .html import copy_assets, machine, write_scene
 
-    scene = _load(args.scene)
+    scene = load_scene(args.scene)
     out = Path(args.output) if args.output else Path("out/compare") / slug(scene.name)
     try:
         check_output(out)  # before any rendering

@@ -281,6 +281,8 @@ METRICS: dict[str, Metric] = {m.name: m for m in (
     Metric("flip", "FLIP", flip, False, "linear (HDR-FLIP)", "{:.4f}", "HDR-FLIP map"),
     Metric("ciede2000", "ΔE₀₀", ciede2000, False, "sRGB display → CIE Lab", "{:.3f}", "CIEDE2000 per pixel"),
 )}
+# The error of the chain, the waterfall, speed–accuracy and sweeps (reports.analysis, reports.program).
+ERROR = "rmse"
 
 
 def evaluate(test, ref, *, names=None, full: bool = False, flip_exposure_from=None) -> dict[str, MetricResult]:

@@ -73,9 +73,9 @@ def _shading_words(scene) -> str:
     return "phong (" + ", ".join(SHADING_LABEL[m] for m in modes) + ")"
 
 
-def measure(scene, shader, local, ref_rgb, exposures) -> ProgramResult:
+def measure(scene, shader, local, ref_rgb, exposures, *, masked=lambda img: img) -> ProgramResult:
     """Draw, time and grade the program on `scene` (`local`: phong's frame at the
-    scene's own shading)."""
+    scene's own shading; `masked`: the analysis' excluded pixels zeroed in an image)."""
     import warnings
 
     from phong import opengl
@@ -83,7 +83,6 @@ def measure(scene, shader, local, ref_rgb, exposures) -> ProgramResult:
 
     from . import metrics as M
     from . import timing
-    from .analysis import _masked
 
     res = ProgramResult(str(shader[0]), str(shader[1]), _shading_words(scene))
     try:
@@ -96,7 +95,7 @@ def measure(scene, shader, local, ref_rgb, exposures) -> ProgramResult:
     res.warnings = [str(w.message) for w in caught]
     frame = frames[-1]
     res.frame, res.time_s, res.time_spread = frame, t.median_s, t.spread
-    res.metrics = {k: v.value for k, v in M.evaluate(_masked(frame.rgb), _masked(ref_rgb),
+    res.metrics = {k: v.value for k, v in M.evaluate(masked(frame.rgb), masked(ref_rgb),
                                                      flip_exposure_from=ref_rgb).items()}
     res.grade = agreement(local, frame)
     res.where = where_it_differs(res.grade, local, scene, frame)
@@ -169,16 +168,16 @@ def signed_darker(g, local, frame) -> float:
     return float((frame.rgb[off].sum(axis=1) < local.rgb[off].sum(axis=1)).mean())
 
 
-def analyse(a, R, ref_rgb, exposures, clock, say) -> None:
+def analyse(a, R, ref_rgb, exposures, clock, say, *, masked=lambda img: img) -> None:
     """The analysis hook: grade the scene's program (if any) into `a.program` and
-    put it on the speed–accuracy chart."""
+    put it on the speed–accuracy chart (`masked`: the analysis' pixel mask, as `measure`)."""
     shader = shader_for(a.scene)
     if shader is None:
         return
     say("GLSL program")
     with clock("program"):
         try:
-            a.program = measure(a.scene, shader, a.local, ref_rgb, exposures)
+            a.program = measure(a.scene, shader, a.local, ref_rgb, exposures, masked=masked)
         except Exception as e:  # no GL here, say: the rest of the page stands
             a.notes.append(f"the GLSL program {shader[0]} + {shader[1]} could not be graded: "
                            f"{type(e).__name__}: {e}")
@@ -186,7 +185,7 @@ def analyse(a, R, ref_rgb, exposures, clock, say) -> None:
     res = a.program
     if res.frame is not None and a.speed:
         from . import speed
-        from .analysis import ERROR
+        from .metrics import ERROR
 
         p = speed.Point("local", res.label, res.time_s, res.metrics.get(ERROR, math.nan),
                         flip=res.metrics.get("flip", math.nan), params={"shading": "program"},
@@ -303,7 +302,7 @@ def format_line(a) -> str:
         return f"\n  {res.label}: does not build:\n    " + res.error.replace("\n", "\n    ")
     from phong.grade import TOLERANCE_8BIT
 
-    from .analysis import ERROR
+    from .metrics import ERROR
 
     g = res.grade
     return (f"\n  {res.label} against {res.exact}: {100 * g.agreement:.2f}% of {g.compared} interior pixels "
