@@ -534,14 +534,14 @@ def analyse_on(session: Session):
     return analyse
 
 
-def report_scenes(session: Session, targets: list[tuple[str, str]], tmp: Path, quick: bool) -> dict:
+def report_scenes(session: Session, targets: list[tuple[str, str]], tmp: Path, quick: bool, *,
+                  scene_page, linked) -> dict:
     """Every scene of a batch report on the cluster, analysed and written on this
-    client, several at a time; slug → summary (`batch.scene_page`). One bar over the
+    client, several at a time; slug → summary (`scene_page` and `linked`: the batch's,
+    passed in by `reports.batch`, which this module does not import). One bar over the
     reference chunks done of those submitted so far. Ctrl-C (or any error here)
     cancels the cluster's work and waits for the scenes to let go before raising."""
     from concurrent.futures import ThreadPoolExecutor
-
-    from .batch import linked, scene_page
 
     n = len(session.workers())
     session.progress()
