@@ -1,6 +1,9 @@
-"""lightgap's base layer: the scene model, its loader, geometry and the frame type.
+"""lightgap's base layer: the scene model, its loader, geometry and the frame type,
+and what they need (mesh readers, spectra, budgets, atomic writes, runtime set-up).
 
-`phong` and `reference` import this package and never each other.
+`scenes.load(path)` → `Scene` (a TOML scene or a bare .obj), `scenes.parse(text)`,
+`builtin_scenes()` and `scene_files(folder)`. `phong` and `reference` import this
+package and never each other; nothing here imports them.
 """
 
 from .errors import SceneError

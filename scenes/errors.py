@@ -1,4 +1,7 @@
-"""The one error type for bad scenes."""
+"""The one error type for bad scenes (`SceneError`: file, key path, line, what is
+allowed), and the two helpers its messages use: `printable` (a string from a scene
+made safe for a terminal, on one line) and `did_you_mean` (the nearest allowed names).
+"""
 
 from __future__ import annotations
 
