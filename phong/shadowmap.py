@@ -34,10 +34,22 @@ import numpy as np
 
 from scenes.model import look_at
 
-from .raster import RayScene, sample_grid
+from scenes.runtime import mitsuba
+
+from .lighting import jit_ops
+from .raster import EDGE_NUDGE, RayScene
 
 SPOT_MAP_MAX_CUTOFF = 60.0  # wider spots use a cube map
 SLOPE_MAX = 1.0  # m of an edge-on triangle (the whole depth range in one texel)
+
+
+def _times(xp, v, k):
+    """v·k for a Dr.Jit Float or Float64 `v` and a number `k`, in the precision NumPy's
+    promotion gives a float32 or float64 array times `k` (a Python float keeps float32,
+    a NumPy float64 does not)."""
+    if isinstance(v, xp.Float64) or np.result_type(np.zeros(1, np.float32), k) == np.float64:
+        return xp.Float64(v) * xp.constant(xp.Float64, float(k))
+    return v * xp.scalar(np.float32(k))
 
 
 def _look(forward: np.ndarray, origin: np.ndarray) -> np.ndarray:
@@ -59,39 +71,61 @@ class View:
     size: int
     depth: np.ndarray | None = None  # (S, S) float32, row 0 at the top; inf = nothing
 
-    def window_depth(self, lam: np.ndarray) -> np.ndarray:
-        """z_w ∈ [0, 1] of eye-space distance λ = −z along the view."""
+    def window_depth(self, lam, xp=None):
+        """z_w ∈ [0, 1] (float32) of eye-space distance λ = −z along the view: NumPy, or
+        Dr.Jit (`xp`, λ a Float64)."""
         n, f = self.near, self.far
+        if xp is not None:
+            c = lambda v: xp.constant(xp.Float64, float(v))  # noqa: E731
+            if self.ortho:
+                return xp.Float((lam - c(n)) / c(f - n))
+            return xp.Float(c(f / (f - n)) - c(f * n) / (c(f - n) * xp.dr.maximum(lam, 1e-30)))
         if self.ortho:
             return ((lam - n) / (f - n)).astype(np.float32)
         with np.errstate(divide="ignore"):
             return (f / (f - n) - f * n / ((f - n) * np.maximum(lam, 1e-30))).astype(np.float32)
 
     def render(self, casters: RayScene, bias: float, slope_bias: float, positions, faces):
+        """The stored depth (see the module doc), in one Dr.Jit kernel: a ray through
+        every texel centre made in the kernel (float32 texel coordinates, the light's
+        frame applied in double, as a float64 NumPy product with fused multiply-adds
+        gives it), traced, its window depth and polygon offset; to NumPy once."""
+        xp = jit_ops()
+        dr, F64, F32 = xp.dr, xp.Float64, np.float32
+        c = lambda v: xp.constant(F64, float(v))  # noqa: E731
         S = self.size
-        x, y = sample_grid(S, S, 1)
+        i = dr.arange(xp.UInt32, S * S)
+        size = xp.constant(xp.UInt32, S)
+        row = i // size
+        col = i - row * size
+        x = xp.Float(2.0 * ((F64(col) + 0.5) + c(EDGE_NUDGE[0])) / c(S) - 1.0)  # `sample_grid`'s, texel centres
+        y = xp.Float(1.0 - 2.0 * ((F64(row) + 0.5) + c(EDGE_NUDGE[1])) / c(S))
         hx, hy = self.half
         world_from_light = np.linalg.inv(self.light_from_world)
-        R = world_from_light[:3, :3]
-        if self.ortho:
-            o_l = np.stack([x * hx, y * hy, np.full_like(x, -self.near)], axis=1)
-            d_l = np.broadcast_to(np.array([0.0, 0.0, -1.0]), o_l.shape)
-        else:
-            d_l = np.stack([x * hx, y * hy, -np.ones_like(x)], axis=1)
-            o_l = d_l * self.near
-        o_w = o_l @ R.T + world_from_light[:3, 3]
-        d_w = d_l @ R.T
-        h = casters.trace(o_w.astype(np.float32), d_w.astype(np.float32), np.float32(self.far - self.near))
-        lam = self.near + h.t.astype(np.float64)
-        z = self.window_depth(lam)
+        R, t = world_from_light[:3, :3], world_from_light[:3, 3]
 
+        def to_world(v, offset):  # Σ_k v_k·R[j, k] (+ t_j): float64, fused as a BLAS product is
+            return [dr.fma(F64(v[2]), c(R[j, 2]), dr.fma(F64(v[1]), c(R[j, 1]), F64(v[0]) * c(R[j, 0])))
+                    + (c(t[j]) if offset else 0.0) for j in range(3)]
+
+        if self.ortho:
+            o_w = to_world([_times(xp, x, hx), _times(xp, y, hy), xp.scalar(F32(-self.near))], True)
+            d_w = xp.vec((np.broadcast_to(np.array([0.0, 0.0, -1.0]), (2, 3)) @ R.T)[0].astype(F32))
+        else:
+            d_l = [_times(xp, x, hx), _times(xp, y, hy), xp.scalar(F32(-1.0))]
+            if any(isinstance(v, F64) for v in d_l[:2]):  # one float64 column: NumPy's stack is float64
+                d_l = [F64(v) for v in d_l]
+            o_w = to_world([_times(xp, v, self.near) for v in d_l], True)
+            d_w = xp.Vector3f(*(xp.Float(v) for v in to_world(d_l, False)))
+        mi = mitsuba()
+        face, _, _, hit, t_hit = casters.trace_jit(mi.Point3f(*(xp.Float(v) for v in o_w)), mi.Vector3f(d_w),
+                                                    F32(self.far - self.near))
+        z = self.window_depth(c(self.near) + F64(t_hit), xp)
         # Slope m of each hit triangle's plane in window coordinates (see module doc),
         # computed once per triangle and gathered per texel.
-        hit = h.hit
-        m_face = self._face_slopes(positions, faces)
-        stored = np.full(S * S, np.inf, np.float32)
-        stored[hit] = z[hit] + slope_bias * m_face[h.face[hit]] + bias
-        self.depth = stored.reshape(S, S)
+        m = dr.gather(F64, F64(self._face_slopes(positions, faces)), face, hit)
+        stored = dr.select(hit, xp.Float(F64(z) + c(slope_bias) * m + c(bias)), np.inf)
+        self.depth = stored.numpy().reshape(S, S)
         return self
 
     def _face_slopes(self, positions, faces) -> np.ndarray:
@@ -122,18 +156,17 @@ class View:
         compared with the stored float32 depth, as a NumPy float64 projection would."""
         dr, F64 = xp.dr, xp.Float64
         c = lambda v: xp.constant(F64, float(v))  # noqa: E731
-        q = [rows[4 * k] * p[0] + rows[4 * k + 1] * p[1] + rows[4 * k + 2] * p[2] + rows[4 * k + 3]
-             for k in range(3)]
+        q = [dr.fma(p[2], rows[4 * k + 2], dr.fma(p[1], rows[4 * k + 1], p[0] * rows[4 * k])) + rows[4 * k + 3]
+             for k in range(3)]  # as a float64 BLAS product (NumPy's p @ R.T) rounds it
         lam = -q[2]
         hx, hy = self.half
         n_, f_, S = self.near, self.far, self.size
         if self.ortho:
             xn, yn = q[0] / c(hx), q[1] / c(hy)
-            z = xp.Float((lam - c(n_)) / c(f_ - n_))
         else:
             safe = dr.select(lam > 0, lam, 1.0)
             xn, yn = q[0] / (safe * c(hx)), q[1] / (safe * c(hy))
-            z = xp.Float(c(f_ / (f_ - n_)) - c(f_ * n_) / (c(f_ - n_) * dr.maximum(lam, 1e-30)))
+        z = self.window_depth(lam, xp)
         inside = (lam >= c(n_)) & (lam <= c(f_)) & (dr.abs(xn) <= 1.0) & (dr.abs(yn) <= 1.0)
         # the texel under the point (continuous column, row; row 0 at the top)
         Int, size = xp.Int32, xp.constant(xp.Int32, S)
