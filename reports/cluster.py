@@ -35,6 +35,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from scenes import atomic
+
 CONNECT_TIMEOUT_S = 5
 RETRIES = 2  # a task that raises is run up to 1 + RETRIES times
 
@@ -117,10 +119,7 @@ def unpack(payload: dict):
     for name, data in payload["files"].items():
         target = folder / name
         if not target.is_file():
-            target.parent.mkdir(parents=True, exist_ok=True)
-            tmp = target.with_name(f".{target.name}.{os.getpid()}")
-            tmp.write_bytes(data)
-            os.replace(tmp, target)
+            atomic.write_bytes(target, data)
     root = Path(payload["root"])
     return scene.replace(objects=tuple(
         o if o.file is None else replace(o, file=folder / Path(o.file).relative_to(root)) for o in scene.objects))
@@ -192,20 +191,19 @@ def speed_task(payload: dict, plan, ref_rgb, floor: dict, excluded, expected_ver
     its own renderers: (points, headline, context, where it was measured)."""
     import socket
 
-    from . import analysis, metrics, speed
+    from . import masks, metrics, plan as _plan, speed
     from .html import machine
 
     _check_version(expected_version)
     _LOADED.clear()
     scene = unpack(payload)
-    analysis._EXCLUDED.set(excluded)
-    exposures, error = metrics.flip_exposures(ref_rgb), analysis.ERROR
+    exposures, error = metrics.flip_exposures(ref_rgb), metrics.ERROR
 
-    def measure(rgb, names=(error,)):
-        return analysis._measure(rgb, ref_rgb, exposures, names)
+    def measure(rgb, names=(error,)):  # `excluded`: the analysis' mask (reports.masks)
+        return masks.measure(rgb, ref_rgb, exposures, names, mask=excluded)
 
     points, headline, context = speed.sweep(
-        scene, plan, analysis.Renderers.default(), lambda rgb: measure(rgb)[error],
+        scene, plan, _plan.Renderers.default(), lambda rgb: measure(rgb)[error],
         flip=lambda rgb: measure(rgb, ("flip",))["flip"], floor=floor.get(error, 0.0),
         metric=metrics.METRICS[error].label)
     return points, headline, context, dict(machine(), host=socket.gethostname(), worker=_here())

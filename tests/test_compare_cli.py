@@ -199,7 +199,8 @@ def test_spp_sweep_leaves_out_counts_above_the_reference(tiny):
     import numpy as np
 
     import scenes
-    from reports.analysis import Plan, _sweeps
+    from reports.analysis import Plan
+    from reports.sweeps import sweep_curves
     from scenes import Frame
 
     scene = scenes.parse(TINY.replace('key = "objects[0].tessellation"\nvalues = [6, 12]',
@@ -215,13 +216,13 @@ def test_spp_sweep_leaves_out_counts_above_the_reference(tiny):
                      .astype(np.float32), {})
 
     notes = []
-    (curve,) = _sweeps(scene, plan, type("R", (), {"reference": staticmethod(reference), "local": None})(),
-                       np.full((32, 48, 3), 0.5), None, notes)
+    (curve,) = sweep_curves(scene, plan, type("R", (), {"reference": staticmethod(reference), "local": None})(),
+                            np.full((32, 48, 3), 0.5), None, notes)
     assert curve.values == [2, 4] and max(asked) <= plan.ref_spp
     assert "64, 128 spp left out" in curve.note and "--quick" in curve.note and "no band" in curve.note
     only_high = scenes.parse(TINY.replace('key = "objects[0].tessellation"\nvalues = [6, 12]',
                                           'key = "reference.spp"\nvalues = [64, 128]'))
-    assert _sweeps(only_high, plan, None, None, None, notes) == []
+    assert sweep_curves(only_high, plan, None, None, None, notes) == []
     assert "not plotted" in notes[-1]
 
 

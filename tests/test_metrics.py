@@ -157,11 +157,11 @@ def test_evaluate_every_metric_named():
         M.evaluate(IMG, IMG, names=["nope"])
 
 
-# -- the best-fit ambient (reports.analysis.best_fit_ambient) -----------------------------
+# -- the best-fit ambient (reports.bestfit.best_fit_ambient) ------------------------------
 
 
 def test_best_fit_ambient_closed_form():
-    from reports.analysis import best_fit_ambient
+    from reports.bestfit import best_fit_ambient
 
     rng = np.random.default_rng(3)
     D, A = rng.random((8, 8, 3)) * 0.5, rng.random((8, 8, 3)) * 0.2
@@ -174,7 +174,7 @@ def test_best_fit_ambient_is_never_negative():
     """Where the local direct light alone is already brighter than the reference, the
     unconstrained optimum is negative: no ambient any scene may have. k* = 0 then, and
     the error left is the one without ambient."""
-    from reports.analysis import best_fit_ambient
+    from reports.bestfit import best_fit_ambient
 
     rng = np.random.default_rng(4)
     D, A = rng.random((8, 8, 3)) * 0.5 + 0.2, rng.random((8, 8, 3)) * 0.2
@@ -202,7 +202,8 @@ def test_terminal_says_no_ambient_helps():
     a = SimpleNamespace(scene=SimpleNamespace(name="red", render=SimpleNamespace(shading="smooth")),
                         local=SimpleNamespace(metadata={}), reference=SimpleNamespace(metadata={"spp": 8}),
                         plan=SimpleNamespace(ref_spp=8), metrics={}, floor={}, chain=chain, steps=[],
-                        best_fit=best, factors=[], speed_summary="", notes=[])
+                        best_fit=best, factors=[], speed_summary="", notes=[], status="ok", rounds=[],
+                        problems=[], warnings=[], program=None, mapping=[])
     text = format_tables(a)
     assert "k* = 0: no ambient term helps here" in text and "-4.200" in text and "0.1200" in text
 
@@ -213,7 +214,7 @@ def test_a_light_source_seen_directly_is_left_out_of_the_errors():
     of every error of the analysis, and nothing else is."""
     import scenes
     import phong
-    from reports import analysis
+    from reports import masks
 
     scene = scenes.parse("""
 [camera]
@@ -234,20 +235,17 @@ translate = [0.0, 0.0, 0.1]
 scale = 0.3
 """)
     local = phong.render(scene)
-    mask = analysis.seen_bright_emitters(scene, local)
+    mask = masks.seen_bright_emitters(scene, local)
     lamp = np.rint(local.layers["object"]) == 1
     assert mask is not None and mask[lamp].all() and mask.sum() > lamp.sum() and mask.mean() < 0.2
     ref = local.rgb.astype(np.float64).copy()
     ref[lamp] = 30.0  # what the reference sees there
-    token = analysis._EXCLUDED.set(mask)
-    try:
-        assert analysis._measure(local.rgb, ref, None)["rmse"] == 0.0
-        ref[~mask] += 0.1
-        assert analysis._measure(local.rgb, ref, None)["rmse"] > 0.05
-    finally:
-        analysis._EXCLUDED.reset(token)
+    assert masks.measure(local.rgb, ref, None, mask=mask)["rmse"] == 0.0
+    assert masks.measure(local.rgb, ref, None)["rmse"] > 1.0  # without the mask the lamp dominates
+    ref[~mask] += 0.1
+    assert masks.measure(local.rgb, ref, None, mask=mask)["rmse"] > 0.05
     dim = scenes.parse(scene.source.replace("30.0, 30.0, 30.0", "0.5, 0.5, 0.5"))
-    assert analysis.seen_bright_emitters(dim, phong.render(dim)) is None
+    assert masks.seen_bright_emitters(dim, phong.render(dim)) is None
 
 
 def test_ssim_border_convention_is_scikit_images_cropped_mean():
