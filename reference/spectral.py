@@ -61,7 +61,7 @@ def stop() -> None:
     if w is not None and w.poll() is None:
         try:
             w.stdin.close()
-            w.wait(timeout=10)
+            w.wait(timeout=2)  # a render under way is not waited for (Ctrl-C)
         except (OSError, subprocess.TimeoutExpired):
             w.kill()
 

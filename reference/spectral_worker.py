@@ -20,6 +20,9 @@ def serve() -> None:
     """The worker: render each (scene, kwargs) that arrives, reply with the Frame or the error."""
     out = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # prints and bars go to stderr
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it closes our stdin, we end
     inp = sys.stdin.buffer
     scenes.runtime.mitsuba()
     import reference  # noqa: F401  (the plugins, registered for the spectral variant)
