@@ -5,7 +5,7 @@ Pareto front, and the headline that says what the chart shows.
 | points    | configurations                                                              |
 |-----------|-----------------------------------------------------------------------------|
 | local     | flat / Gouraud / per-pixel × tessellation factors (built-in shapes) × shadow-map sizes (per-pixel only for the other sizes) |
-| reference | the path tracer at 1, 2, 4 … spp, up to the plan's `ladder_max` or the reference's noise floor |
+| reference | the path tracer at 1, 2, 4 … spp, up to the plan's `ladder_max`, the reference's noise floor, or the first count ≥ `LADDER_MIN_SPP` that reaches the best local configuration (on the error and FLIP, as the headline judges) |
 
 Every configuration is warmed before it is timed, each variant scene on its own
 (it is a new scene object); a point is the median of the warm runs with their
@@ -17,6 +17,10 @@ cache. A ladder point's error is the mean over its timed runs' seeds (band:
 min–max); its FLIP is that of the first timed run's image. The best local
 configuration gets a FLIP too, so the headline judges "reaches" on the error and
 on FLIP: a noisy image of the right RMSE is not called a match.
+
+Timings are this machine's: given the reference's pixels, `sweep` reuses a stored
+section of the same scene, plan, reference, code and machine (`reports.speedcache`),
+and its headline says so, with when it was timed.
 """
 
 from __future__ import annotations
@@ -33,6 +37,9 @@ from scenes.model import replace
 from . import timing
 
 SHADING_LABEL = {"flat": "flat", "smooth": "Gouraud", "phong": "per-pixel"}
+# the ladder goes on to at least this count (so the chart shows the error falling),
+# then stops at the first count that reaches the best local configuration
+LADDER_MIN_SPP = 4
 
 
 @dataclass
@@ -120,13 +127,44 @@ def local_configurations(scene: Scene, plan) -> list:
 
 
 def sweep(scene: Scene, plan, R, measure: Callable, *, flip: Callable | None = None, floor: float = 0.0,
-          first_frame_s: float | None = None, metric: str = "RMSE") -> tuple:
+          first_frame_s: float | None = None, metric: str = "RMSE", reference=None) -> tuple:
     """Time and measure every configuration. `measure(rgb)` is the error against the
     converged reference, `flip(rgb)` its FLIP (None: not judged on FLIP); `floor` the
     reference's noise floor in that error, where the ladder stops; `first_frame_s`
     the scene's first frame as it asks (cold), put on the point of its own
     configuration. Returns (points, headline, context), context holding the load
-    average before and after the timing."""
+    average before and after the timing.
+
+    `reference`: the converged reference's pixels that `measure` and `flip` compare
+    with. Given, the section is looked up in this machine's stored timings
+    (`reports.speedcache`) and, when found, reused — `context["reused"]` says when it
+    was timed and the headline says it was reused — else timed and stored."""
+    from . import speedcache
+
+    key = None
+    if reference is not None and speedcache.enabled():
+        key = speedcache.key(scene, plan, reference, floor)
+        hit = None if speedcache.retime() else speedcache.read(key)
+        if hit is not None:
+            points, summary, context = hit
+            return points, f"{summary}; {speedcache.reused_note(context)}", context
+    points, summary, context = _sweep(scene, plan, R, measure, flip=flip, floor=floor,
+                                      first_frame_s=first_frame_s, metric=metric)
+    if key is not None:
+        speedcache.write(key, points, summary, context)
+    return points, summary, context
+
+
+def _reaches(p: Point, best: Point | None) -> bool:
+    """`p` (a ladder point) reaches `best` as the headline judges it: on the error, and
+    on FLIP where both have one."""
+    if best is None or p.error > best.error:
+        return False
+    return not (math.isfinite(best.flip) and math.isfinite(p.flip)) or p.flip <= best.flip
+
+
+def _sweep(scene: Scene, plan, R, measure: Callable, *, flip: Callable | None, floor: float,
+           first_frame_s: float | None, metric: str) -> tuple:
     context = {"load_before": timing.load_average()}
     points: list[Point] = []
     own = None if any(o.shading for o in scene.objects) else scene.render.shading  # its first frame's
@@ -158,8 +196,13 @@ def sweep(scene: Scene, plan, R, measure: Callable, *, flip: Callable | None = N
             p.flip = flip(frames[0])
         points.append(p)
         if p.error <= floor:
+            context["ladder_stop"] = "floor"
+            break
+        if spp >= LADDER_MIN_SPP and _reaches(p, best_rgb[0] if best_rgb else None):
+            context["ladder_stop"] = "reached"
             break
         spp *= 2
+    context.setdefault("ladder_stop", "ladder_max")
     pareto(points)
     context["load_after"] = timing.load_average()
     context["flagged"] = sum(p.flagged for p in points)

@@ -365,3 +365,176 @@ def test_chart_ticks_are_readable_and_the_legend_is_clear_of_the_data(tmp_path, 
     labels = [t.get_text() for t in legend.get_texts()]
     assert "first frame, cold (set-up included)" in labels and "runs spread > 2× (busy)" in labels
     plt.close(fig)
+
+
+# -- the ladder's stop and this machine's stored timings (reports.speedcache) ----------
+
+
+def _small(resolution=(24, 16)):
+    import scenes
+    from scenes.model import replace
+
+    scene = scenes.load(next(p for p in scenes.builtin_scenes() if p.stem == SCENE))
+    return scene.replace(camera=replace(scene.camera, resolution=resolution))
+
+
+def test_the_ladder_stops_at_the_first_count_from_4_spp_that_reaches_the_best_local_one():
+    """stress-shadow-acne's local images carry acne: the path tracer beats them on RMSE
+    and FLIP from 1 spp, so the ladder goes on to 4 spp (the chart shows the error
+    falling) and stops there, short of the plan's 8."""
+    import numpy as np
+
+    import phong
+    import reference
+    from reports import analysis
+    from reports import metrics as M
+    from reports.masks import measure
+
+    scene = _small((48, 32))
+    plan = analysis.Plan.make(scene, quick=True, spp=64)
+    assert plan.ladder_max == 8
+    ref = reference.render(scene, spp=64, seed=7).rgb.astype(np.float64)
+    ex = M.flip_exposures(ref)
+    points, summary, context = speed.sweep(
+        scene, plan, analysis.Renderers(phong.render, reference.render),
+        lambda rgb: measure(rgb, ref, ex)["rmse"], flip=lambda rgb: measure(rgb, ref, ex, ("flip",))["flip"])
+    best = min((p for p in points if p.kind == "local"), key=lambda p: p.error)
+    ladder = [p for p in points if p.kind == "reference"]
+    assert ladder[0].error < best.error and ladder[0].flip < best.flip  # reached at 1 spp already …
+    assert [p.params["spp"] for p in ladder] == [1, 2, 4] and context["ladder_stop"] == "reached"  # … on to 4
+    assert "at 1 spp" in summary and "judged on RMSE and FLIP" in summary
+
+
+class _Counting:
+    """phong.render and reference.render, counted (real renders)."""
+
+    def __init__(self):
+        self.calls = 0
+
+    def renderers(self):
+        import phong
+        import reference
+        from reports import analysis
+
+        def local(s, **kw):
+            self.calls += 1
+            return phong.render(s, **kw)
+
+        def ref(s, **kw):
+            self.calls += 1
+            return reference.render(s, **kw)
+
+        return analysis.Renderers(local, ref)
+
+
+@pytest.fixture()
+def cached_sweep(tmp_path, monkeypatch):
+    """speed.sweep of a small scene with `reference=` given (so through the speed
+    cache, in a fresh cache folder): call(scene=…, ref=…) → (points, summary, context,
+    render calls)."""
+    import numpy as np
+
+    from reports import analysis
+
+    monkeypatch.setenv("LIGHTGAP_CACHE", str(tmp_path / "cache"))
+    for var in ("LIGHTGAP_NO_CACHE", "LIGHTGAP_RETIME"):
+        monkeypatch.delenv(var, raising=False)
+    base = _small()
+    plan = analysis.Plan.make(base, quick=True, spp=4)
+    ref0 = np.full((16, 24, 3), 0.25)
+
+    def call(scene=None, ref=None):
+        c = _Counting()
+        ref = ref0 if ref is None else ref
+        pts, summary, context = speed.sweep(scene or base, plan, c.renderers(),
+                                            lambda rgb: float(np.sqrt(np.mean((rgb - ref) ** 2))), floor=0.0,
+                                            reference=ref)
+        return pts, summary, context, c.calls
+
+    call.base, call.ref = base, ref0
+    return call
+
+
+def test_a_second_sweep_reuses_the_stored_timings_and_says_so(cached_sweep):
+    from reports import speedcache
+
+    p1, s1, c1, n1 = cached_sweep()
+    assert n1 > 0 and "reused" not in c1 and "cache" not in s1
+    p2, s2, c2, n2 = cached_sweep()
+    assert n2 == 0  # nothing rendered, nothing timed
+    assert [(p.label, p.time_s, p.time_spread, p.error, p.cold_s, p.flagged) for p in p2] == \
+        [(p.label, p.time_s, p.time_spread, p.error, p.cold_s, p.flagged) for p in p1]
+    assert s2.startswith(s1) and s2.endswith(
+        f"timed on {c2['reused']['timed_on']} on this machine; reused from the cache — `--retime` to measure again")
+    assert c2["load_text"] == c1["load_text"] and c2["protocol"] == c1["protocol"]
+    assert speedcache.reused_note(c1) == ""
+    # the description, the name and the path are not part of the key
+    _, _, c3, n3 = cached_sweep(scene=cached_sweep.base.replace(description="another", name="other"))
+    assert n3 == 0 and c3["reused"]
+
+
+@pytest.mark.parametrize("change", ["code", "machine", "reference", "scene", "retime"])
+def test_stored_timings_are_timed_again_when_what_made_them_changed(cached_sweep, monkeypatch, change):
+    import numpy as np
+
+    from reports import speedcache
+    from scenes.model import replace
+
+    p1, _, _, _ = cached_sweep()
+    kw = {}
+    if change == "code":
+        monkeypatch.setattr(speedcache, "code_version", lambda v=speedcache.code_version(): v + "+1")
+    elif change == "machine":
+        monkeypatch.setattr(speedcache, "machine", lambda m=speedcache.machine(): dict(m, cpu="another CPU"))
+    elif change == "reference":
+        kw["ref"] = np.full((16, 24, 3), 0.5)
+    elif change == "scene":
+        s = cached_sweep.base
+        kw["scene"] = s.replace(render=replace(s.render, shadow_map_size=s.render.shadow_map_size * 2))
+    else:
+        monkeypatch.setenv("LIGHTGAP_RETIME", "1")
+    p2, s2, c2, n2 = cached_sweep(**kw)
+    assert n2 > 0 and "reused" not in c2 and "reused from the cache" not in s2
+    if change == "retime":  # timed again, and the new timings replace the stored ones
+        monkeypatch.delenv("LIGHTGAP_RETIME")
+        p3, _, c3, n3 = cached_sweep()
+        assert n3 == 0 and c3["reused"] and [p.time_s for p in p3] == [p.time_s for p in p2]
+
+
+def test_no_cache_neither_reads_nor_writes_stored_timings_and_a_bad_entry_is_timed_again(cached_sweep, monkeypatch,
+                                                                                         tmp_path):
+    monkeypatch.setenv("LIGHTGAP_NO_CACHE", "1")
+    cached_sweep()
+    assert not (tmp_path / "cache" / "speed").exists()
+    monkeypatch.delenv("LIGHTGAP_NO_CACHE")
+    cached_sweep()
+    (entry,) = (tmp_path / "cache" / "speed").glob("*.json")
+    entry.write_text(entry.read_text(encoding="utf-8").replace('"time_s": ', '"time_s": 1', 1), encoding="utf-8")
+    with pytest.warns(UserWarning, match=r"speed cache: entry .* cannot be used .*checksum.*timing again"):
+        _, _, c, n = cached_sweep()
+    assert n > 0 and "reused" not in c
+    _, _, c, n = cached_sweep()
+    assert n == 0 and c["reused"]  # replaced by a good one
+
+
+def test_the_page_says_reused_timings_were_reused(tmp_path, monkeypatch):
+    """Two analyses of one scene: the second page says when its times were measured,
+    that they came from the cache, and how to measure again."""
+    from reports import analysis, html
+
+    monkeypatch.setenv("LIGHTGAP_CACHE", str(tmp_path / "cache"))
+    for var in ("LIGHTGAP_NO_CACHE", "LIGHTGAP_RETIME"):
+        monkeypatch.delenv(var, raising=False)
+    scene = _small()
+    plan = analysis.Plan.make(scene, quick=True, spp=4)
+    pages = []
+    for k in (0, 1):
+        a = analysis.analyze(scene, plan, sections=("speed",))
+        html.write_scene(a, tmp_path / f"page{k}")
+        pages.append(" ".join((tmp_path / f"page{k}" / "index.html").read_text(encoding="utf-8").split()))
+    assert "reused from the cache" not in pages[0]
+    assert a.speed_load["reused"]
+    when = a.speed_load["reused"]["timed_on"]
+    assert f"These times were measured on {when} on this machine and reused from the cache</b>" in pages[1]
+    assert "<code>--retime</code> to measure again" in pages[1]
+    assert f"timed on {when} on this machine; reused from the cache" in pages[1]  # in the headline too
