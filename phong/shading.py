@@ -172,7 +172,7 @@ class SceneState:
             li = self.scene.lights[i]
             world_from = np.eye(4) if li.space == "world" else np.linalg.inv(self.eye_from_world)
             self.shadow_maps[i] = shadowmap.build(li, world_from, self.rays("casters"), self.geom.bounds(),
-                                                  self.scene.render, self.geom.positions, self.geom.faces)
+                                                  self.scene.render, self.positions64(), self.jit()["faces"])
         return self.shadow_maps[i]
 
     def positions64(self):

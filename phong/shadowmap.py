@@ -89,7 +89,8 @@ class View:
         """The stored depth (see the module doc), in one Dr.Jit kernel: a ray through
         every texel centre made in the kernel (float32 texel coordinates, the light's
         frame applied in double, as a float64 NumPy product with fused multiply-adds
-        gives it), traced, its window depth and polygon offset; to NumPy once."""
+        gives it), traced, its window depth and polygon offset (the hit triangle's slope
+        from `positions`, `faces`: Dr.Jit arrays, see `build`); to NumPy once."""
         xp = jit_ops()
         dr, F64, F32 = xp.dr, xp.Float64, np.float32
         c = lambda v: xp.constant(F64, float(v))  # noqa: E731
@@ -121,31 +122,37 @@ class View:
         face, _, _, hit, t_hit = casters.trace_jit(mi.Point3f(*(xp.Float(v) for v in o_w)), mi.Vector3f(d_w),
                                                     F32(self.far - self.near))
         z = self.window_depth(c(self.near) + F64(t_hit), xp)
-        # Slope m of each hit triangle's plane in window coordinates (see module doc),
-        # computed once per triangle and gathered per texel.
-        m = dr.gather(F64, F64(self._face_slopes(positions, faces)), face, hit)
+        m = self._slope_jit(xp, positions, faces, face, hit)
         stored = dr.select(hit, xp.Float(F64(z) + c(slope_bias) * m + c(bias)), np.inf)
         self.depth = stored.numpy().reshape(S, S)
         return self
 
-    def _face_slopes(self, positions, faces) -> np.ndarray:
-        """m of every triangle's plane in this view's window coordinates (max |∂z_w/∂x_w|,
-        |∂z_w/∂y_w| per texel), capped at SLOPE_MAX."""
+    def _slope_jit(self, xp, positions, faces, face, hit):
+        """m of the plane of triangle `face` (global index, Dr.Jit UInt32, where `hit`) in
+        this view's window coordinates: max(|∂z_w/∂x_w|, |∂z_w/∂y_w|) per texel, capped at
+        SLOPE_MAX; in double, the products with the view's rotation fused as a BLAS
+        product rounds them. `positions`, `faces`: the scene's (Array3f64, flat UInt32)."""
+        dr, F64 = xp.dr, xp.Float64
+        c = lambda v: xp.constant(F64, float(v))  # noqa: E731
+        p0, p1, p2 = (dr.gather(xp.Array3f64, positions, dr.gather(xp.UInt32, faces, 3 * face + k, hit), hit)
+                      for k in range(3))
+        a, b = p1 - p0, p2 - p0
+        cross = [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]  # as np.cross
+        M = self.light_from_world
+        rot = lambda v, j: dr.fma(v[2], c(M[j, 2]), dr.fma(v[1], c(M[j, 1]), v[0] * c(M[j, 0])))  # noqa: E731
+        ng = [rot(cross, j) for j in range(3)]
+        nx, ny, nz = (dr.abs(v) for v in ng)
         S = self.size
         hx, hy = self.half
-        p0 = positions[faces[:, 0]]
-        ng = np.cross(positions[faces[:, 1]] - p0, positions[faces[:, 2]] - p0) @ self.light_from_world[:3, :3].T
-        nx, ny, nz = np.abs(ng[:, 0]), np.abs(ng[:, 1]), np.abs(ng[:, 2])
         n_, f_ = self.near, self.far
         if self.ortho:
-            num = np.maximum(nx * 2 * hx / S, ny * 2 * hy / S)
-            den = nz * (f_ - n_)
+            num = dr.maximum(nx * 2.0 * c(hx) / c(S), ny * 2.0 * c(hy) / c(S))
+            den = nz * c(f_ - n_)
         else:
-            p_l = p0 @ self.light_from_world[:3, :3].T + self.light_from_world[:3, 3]
-            c = np.abs(np.einsum("ij,ij->i", ng, p_l))
-            num = f_ * n_ * (2.0 / S) * np.maximum(nx * hx, ny * hy)
-            den = (f_ - n_) * c
-        return np.minimum(np.divide(num, den, out=np.full_like(num, SLOPE_MAX), where=den > 0), SLOPE_MAX)
+            p_l = [rot([p0[0], p0[1], p0[2]], j) + c(M[j, 3]) for j in range(3)]
+            num = c(f_ * n_ * (2.0 / S)) * dr.maximum(nx * c(hx), ny * c(hy))
+            den = c(f_ - n_) * dr.abs(ng[0] * p_l[0] + ng[1] * p_l[1] + ng[2] * p_l[2])
+        return dr.minimum(dr.select(den > 0, num / den, SLOPE_MAX), SLOPE_MAX)
 
     def lit_jit(self, xp, p, rows, depth, base, pcf: int, active):
         """Fraction of the pcf × pcf comparisons that find world points `p` (three
@@ -231,11 +238,13 @@ _CUBE_AXES = [np.array(v, float) for v in
 
 
 def build(light, world_from_eye_light: np.ndarray, casters: RayScene | None, bounds, render,
-          positions: np.ndarray, faces: np.ndarray, *, depth: bool = True) -> ShadowMap | None:
+          positions, faces, *, depth: bool = True) -> ShadowMap | None:
     """The shadow map of one `scenes.model.Light`. `world_from_eye_light` maps the
     light's own coordinates to world (identity for world lights, world_from_eye for
-    camera lights). None when nothing casts shadows. With ``depth=False`` only the
-    views are laid out, not rendered (`phong.glsl` renders them with OpenGL)."""
+    camera lights); `positions`, `faces`: the scene's world vertices and triangles as
+    Dr.Jit arrays (Array3f64, flat UInt32). None when nothing casts shadows. With
+    ``depth=False`` only the views are laid out, not rendered (`phong.glsl` renders
+    them with OpenGL; `positions` and `faces` are not read)."""
     if casters is None:
         return None
     lo, hi = (np.asarray(b, float) for b in bounds)
