@@ -59,6 +59,9 @@ def lint(scene: Scene) -> list[str]:
     from .obj import scene_notes  # what a scene's OBJ and MTL files say that is not read
 
     out += scene_notes(scene)
+    from .spectra import gamut_warnings  # spectra whose colour the RGB renderers take clipped
+
+    out += gamut_warnings(scene)
     if not scene.light_model.two_side:
         for key, m in scene.materials.items():
             if m.back is not None:

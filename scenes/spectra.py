@@ -43,6 +43,7 @@ GRID_NM = np.arange(360.0, 831.0)  # the observer's range, 1 nm
 COVER_NM = (400.0, 700.0)  # a spectrum must cover at least this
 MAX_SAMPLES = 100_000
 MAX_SPECTRUM_BYTES = 4 << 20
+MAX_RGB = 1e19  # what a colour may reach: its square stays finite in single precision (scenes.loader.COORD_MAX)
 REFLECTANCE_FIELDS = ("ambient", "diffuse", "specular")  # a material's; emission is a light
 KEYS = ("file", "wavelengths", "values", "illuminant", "scale")
 ALLOWED = ('a spectrum table: { file = "x.csv" } (nm, value per line), '
@@ -61,7 +62,8 @@ class Spectrum:
     values: tuple[float, ...]
     kind: str  # "reflectance" | "light"
     source: str  # how the scene gave it: 'file "x.csv"', "inline", 'illuminant "D65"'
-    rgb: tuple[float, float, float]
+    rgb: tuple[float, float, float]  # ≥ 0: a colour outside the sRGB gamut is clipped (`clipped`)
+    clipped: tuple[float, float, float] = (0.0, 0.0, 0.0)  # what clipping to ≥ 0 took off each channel
 
     def on_grid(self) -> np.ndarray:
         """The values on GRID_NM: linear between samples, end values held."""
@@ -259,18 +261,41 @@ def parse(raw: dict, *, kind: str, key: str, scene_file: Path | None) -> Spectru
     except _Bad as e:
         raise bad(*e.args) from None
 
-    on_grid = np.interp(GRID_NM, wl, v)
-    if kind == "reflectance":
-        v = v * float(scale)
-        rgb = XYZ_to_linear_sRGB(reflectance_XYZ(on_grid * float(scale)))
-    else:
-        Y = float(light_XYZ(on_grid)[1])
-        if not Y > 0:
-            raise bad(sub or "values", f"{where}: no luminance (zero across the visible range)",
-                      "a light spectrum with some value > 0 where the eye sees (≈ 400–700 nm)")
-        v = v * (float(scale) / Y)
-        rgb = XYZ_to_linear_sRGB(light_XYZ(on_grid) * (float(scale) / Y))
-    return Spectrum(tuple(map(float, wl)), tuple(map(float, v)), kind, source, tuple(float(c) for c in rgb))
+    if kind == "light":
+        v = v / v.max()  # only the shape counts: no overflow or underflow below
+    with np.errstate(over="ignore", invalid="ignore"):  # a scale too large is said below
+        on_grid = np.interp(GRID_NM, wl, v)
+        if kind == "reflectance":
+            v = v * float(scale)
+            rgb = XYZ_to_linear_sRGB(reflectance_XYZ(on_grid * float(scale)))
+        else:
+            Y = float(light_XYZ(on_grid)[1])
+            if not Y > 0:
+                raise bad(sub or "values", f"{where}: no luminance (zero across the visible range)",
+                          "a light spectrum with some value > 0 where the eye sees (≈ 400–700 nm)")
+            v = v * (float(scale) / Y)
+            rgb = XYZ_to_linear_sRGB(light_XYZ(on_grid) * (float(scale) / Y))
+    if not (np.isfinite(rgb).all() and np.isfinite(v).all() and np.abs(rgb).max() <= MAX_RGB):
+        raise bad("scale", f"{where}: scale {scale:g} makes a colour beyond {MAX_RGB:g}", f"a scale that keeps "
+                  f"the colour below {MAX_RGB:g} (the renderers' single precision)")
+    clipped = np.maximum(-rgb, 0.0)  # outside the sRGB gamut: the renderers' RGB is ≥ 0
+    return Spectrum(tuple(map(float, wl)), tuple(map(float, v)), kind, source,
+                    tuple(float(c) for c in np.maximum(rgb, 0.0)), tuple(float(c) for c in clipped))
+
+
+def gamut_warnings(scene) -> list[str]:
+    """One line for each spectrum whose colour lies outside the sRGB gamut (scenes.lint):
+    its RGB is clipped to ≥ 0 for the local model and the RGB reference; the spectral
+    reference renders the spectrum as it is."""
+    out = []
+    for where, record in [(f"materials.{k}", m) for k, m in scene.materials.items()] + \
+            [(f"lights[{i}]", l) for i, l in enumerate(scene.lights)]:
+        for name, sp in record.spectra:
+            if any(c > 0 for c in sp.clipped):
+                out.append(f"{where}.{name}: the {sp.source} spectrum's colour lies outside the sRGB gamut "
+                           f"(linear sRGB {tuple(round(r - c, 4) for r, c in zip(sp.rgb, sp.clipped))}): the local "
+                           "model and the RGB reference take it clipped to ≥ 0, the spectral reference as it is")
+    return out
 
 
 def split(d: dict) -> dict:

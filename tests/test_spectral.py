@@ -251,3 +251,14 @@ def test_the_narrow_band_suite_scene_has_a_large_rgb_vs_spectral_step():
     assert so[0] < 0.93 * ro[0] and so[0] + 4 * eo[0] < ro[0]  # the orange's red: less under FL11
     assert sg[1] > 1.05 * rg[1] and sg[1] - 4 * eg[1] > rg[1]  # the green's green: more
     json.dumps(spec.metadata)  # the metadata stays JSON (the EXR header)
+
+
+def test_a_spectrum_outside_the_srgb_gamut_is_clipped_for_rgb_and_said(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(HEAD + "[materials.m]\nemission = { wavelengths = [360, 365, 830], values = [1, 0, 0] }\n"
+                    "[[objects]]\nshape = \"sphere\"\nmaterial = \"m\"\n")
+    m = scenes.load(path).materials["m"]
+    assert min(m.emission) == 0.0 and m.spectrum("emission").clipped[1] > 1.0  # violet: green below 0
+    r = subprocess.run([str(LIGHTGAP), "validate", str(path)], capture_output=True, text=True, timeout=120,
+                       env=dict(os.environ, PYTHONWARNINGS="ignore"))
+    assert r.returncode == 0 and "materials.m.emission" in r.stderr and "outside the sRGB gamut" in r.stderr, r.stderr
