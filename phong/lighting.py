@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from scenes.model import Light, LightModel, Material
+from scenes.spot import spot_factor
 
 ATT_DENOMINATOR_MIN = 1e-6  # kc + kl·d + kq·d² below this is taken as this (att ≤ 1e6)
 DTYPE = np.float32
@@ -413,9 +414,8 @@ def light(p_eye, n_eye, table: MaterialTable, front, back, facing_back, lights: 
         # -- spot: §2.14.1 applies it whenever the cutoff is not 180, directional
         #    lights included (Mesa does too; their L is the same everywhere) ------------
         if li.spot_cutoff != 180.0:
-            s = xp.maximum(-xp.dot(L, xp.vec(li.spot_direction)), 0.0)
-            cone = xp.where(s >= xp.scalar(cos_threshold(li.spot_cutoff)),
-                            xp.power(s, xp.scalar(li.spot_exponent)), 0.0)
+            cone = spot_factor(-xp.dot(L, xp.vec(li.spot_direction)), xp.scalar(li.spot_exponent),
+                               xp.scalar(cos_threshold(li.spot_cutoff)), xp)
             att_spot = cone if att_spot is None else att_spot * cone
 
         # -- per-light ambient (scaled by attenuation and spot, not by shadow) ------------

@@ -21,11 +21,15 @@ cutoff             float    90         degrees, ∈ [0, 90]
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import scenes.runtime
+from scenes.spot import spot_factor
 
 mi = scenes.runtime.mitsuba()
 import drjit as dr  # noqa: E402
+
+_DRJIT = SimpleNamespace(where=dr.select, power=dr.power, maximum=dr.maximum)  # spot_factor's namespace
 
 
 def _vec(props, key, default):
@@ -58,12 +62,8 @@ class SpotGL(mi.Emitter):
         self.m_flags = mi.EmitterFlags.DeltaPosition
 
     def spot(self, d_from_light):
-        """s^e inside the cone, 0 outside (0^0 = 1 on the cone's edge at e = 0)."""
-        s = dr.dot(d_from_light, self.axis)
-        inside = s >= self.cos_cutoff
-        if self.exponent == 0.0:
-            return dr.select(inside, 1.0, 0.0)
-        return dr.select(inside & (s > 0.0), dr.power(dr.maximum(s, 0.0), self.exponent), 0.0)
+        """s^e inside the cone, 0 outside (`scenes.spot.spot_factor`)."""
+        return spot_factor(dr.dot(d_from_light, self.axis), self.exponent, self.cos_cutoff, _DRJIT)
 
     # -- next-event estimation ---------------------------------------------------
 

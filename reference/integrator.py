@@ -13,6 +13,7 @@ emitters, 2 is direct light only.
 from __future__ import annotations
 
 import scenes.runtime
+from scenes.model import RANGES
 
 mi = scenes.runtime.mitsuba()
 import drjit as dr  # noqa: E402
@@ -45,8 +46,7 @@ class SplitPathIntegrator(mi.SamplingIntegrator):
     def __init__(self, props):
         mi.SamplingIntegrator.__init__(self, props)
         depth = int(props.get("max_depth")) if "max_depth" in props else -1
-        if depth == 0 or depth < -1:
-            raise ValueError(f"lightgap_path: max_depth = {depth}: allowed: −1 or an integer ≥ 1")
+        RANGES["max_depth"].check("lightgap_path: max_depth", depth)  # the scene format's range
         self.max_depth_requested = depth
         self.max_depth = 0xFFFFFFFF if depth == -1 else depth
         self.rr_depth = int(props.get("rr_depth")) if "rr_depth" in props else 5

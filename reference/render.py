@@ -45,7 +45,7 @@ import numpy as np
 import scenes.runtime
 from scenes import budget
 from scenes.frame import Frame
-from scenes.model import Scene
+from scenes.model import RANGES, Scene
 
 from . import integrator as _integrator  # noqa: F401  (registers lightgap_path)
 from .sampling import next_power_of_two, sampler_count, valid_floor
@@ -199,16 +199,20 @@ class _Accumulator:
 
 
 def _settings(scene: Scene, spp, max_depth, bsdf, seed, target_error, time_budget):
+    """The render's settings: the arguments given, else the scene's [reference] values;
+    a target error or time budget given is checked against its range
+    (`scenes.model.RANGES`, as the loader and CLI do). spp has no upper bound here (an
+    analysis' later rounds may pass the scene file's): the budget bounds it."""
     ref = scene.reference
     spp = ref.spp if spp is None else int(spp)
     if spp < 1:
-        raise ValueError(f"spp = {spp}: allowed: an integer ≥ 1")
+        raise ValueError(f"spp: {spp} is out of range; allowed: an integer ≥ 1")
+    if target_error is not None:
+        RANGES["target_error"].check("target_error", float(target_error))
     target_error = ref.target_error if target_error is None else float(target_error)
-    if target_error is not None and not target_error > 0:
-        raise ValueError(f"target_error = {target_error}: allowed: a number > 0")
+    if time_budget is not None:
+        RANGES["time_budget"].check("time_budget", float(time_budget))
     time_budget = ref.time_budget if time_budget is None else float(time_budget)
-    if time_budget is not None and not time_budget > 0:
-        raise ValueError(f"time_budget = {time_budget}: allowed: a number of seconds > 0")
     seed = ref.seed if seed is None else int(seed)
     return spp, max_depth, bsdf, seed, target_error, time_budget
 

@@ -38,7 +38,8 @@ import numpy as np
 
 import scenes.runtime
 from scenes import geometry as scene_geometry
-from scenes.model import Material, Scene
+from scenes.model import RANGES, Material, Scene
+from scenes.spot import spot_factor
 
 mi = scenes.runtime.mitsuba()
 
@@ -254,8 +255,7 @@ def emitter_dicts(scene: Scene, notes: list[str], spectral: bool = False) -> dic
             if light.spot:  # OpenGL applies the spot factor to a directional light too: one constant
                 axis = world_from_eye[:3, :3] @ light.spot_direction_in(eye_from_world)
                 s = float(np.dot(-to_light, axis / np.linalg.norm(axis)))
-                inside = s >= math.cos(math.radians(light.spot_cutoff))
-                scale = (1.0 if light.spot_exponent == 0 else max(s, 0.0) ** light.spot_exponent) if inside else 0.0
+                scale = float(spot_factor(s, light.spot_exponent, math.cos(math.radians(light.spot_cutoff))))
                 notes.append(f"{key}: a spot cutoff on a directional light scales it by the constant "
                              f"spot factor {scale:.4g}, as OpenGL does")
             if scale == 0.0:
@@ -384,9 +384,8 @@ def _translate(scene: Scene, *, bsdf, max_depth, spp, seed, spectral=False) -> T
     mode = bsdf or scene.reference.bsdf
     if mode not in _bsdfs.PLUGINS:
         raise ValueError(f"bsdf = {mode!r}: allowed: {', '.join(_bsdfs.PLUGINS)}")
-    requested = scene.reference.max_depth if max_depth is None else int(max_depth)
-    if requested == 0 or requested < -1:
-        raise ValueError(f"max_depth = {requested}: allowed: −1 (unbounded) or an integer ≥ 1")
+    requested = RANGES["max_depth"].check("max_depth", scene.reference.max_depth if max_depth is None
+                                          else int(max_depth))
     geom = scene_geometry.build(scene)
     notes: list[str] = []
     exact, reason = direct_light_is_exact(scene, geom)

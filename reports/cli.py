@@ -16,7 +16,7 @@ from pathlib import Path
 from scenes import SceneError, budget
 from scenes.budget import parse_size
 from scenes.errors import printable
-from scenes.loader import MAX_SEED, MAX_SPP, MAX_SUPERSAMPLING
+from scenes.model import RANGES
 from scenes.runtime import RuntimeSetupError
 
 from reports.cluster import ClusterError
@@ -32,20 +32,20 @@ def _option(convert, ok, allowed: str):
             v = convert(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected {allowed}, got {text!r}") from None
-        if not ok(v):
-            raise argparse.ArgumentTypeError(f"expected {allowed}, got {text}")
+        if not ok(v):  # said as the scene file says it (scenes.model.Range)
+            raise argparse.ArgumentTypeError(f"{text} is out of range; allowed: {allowed}")
         return v
     return check
 
 
-def _bounded_int(lo: int, hi: int):
-    return _option(int, lambda v: lo <= v <= hi, f"a whole number in [{lo}, {hi}]")
+def _ranged(name: str):
+    """An argparse type for a render option, its range from `scenes.model.RANGES` (the
+    scene file's and the renderers' range)."""
+    r = RANGES[name]
+    return _option(int if r.integer else float, r.contains, r.allowed)
 
 
 _positive_int = _option(int, lambda v: v >= 1, "a whole number ≥ 1")
-_seconds = _option(float, lambda v: 0 < v < float("inf"), "a number of seconds > 0")
-_depth = _option(int, lambda v: v == -1 or v >= 1, "-1 (unbounded) or a depth ≥ 1")
-_fraction = _option(float, lambda v: 0 < v <= 1, "a relative error in (0, 1]")
 
 
 # -- verbs ---------------------------------------------------------------------
@@ -182,6 +182,8 @@ def cmd_cache(args) -> int:
     """`lightgap cache`: where the reference cache is, its size and entries; `clear` empties it."""
     from reference import cache
 
+    from reports import speedcache
+
     def size(n: int) -> str:
         return f"{n / 2 ** 20:.1f} MiB" if n >= 2 ** 20 else f"{n / 2 ** 10:.1f} KiB"
 
@@ -191,6 +193,8 @@ def cmd_cache(args) -> int:
     if args.action == "clear":
         count, total = cache.clear()
         print(f"reference cache {cache.location()}: removed {entries(count)} ({size(total)})")
+        count, total = speedcache.clear()
+        print(f"stored speed timings: removed {entries(count)} ({size(total)})")
         return 0
     found = cache.entries()
     print(f"reference cache {cache.location()}: {entries(len(found))}, {size(sum(e.bytes for e in found))}"
@@ -198,6 +202,9 @@ def cmd_cache(args) -> int:
     for e in found:
         spp = f"{e.spp} spp" if e.spp is not None else "?"
         print(f"  {e.created or '?':20s}  {size(e.bytes):>10s}  {spp:>9s}  scene {e.scene}  {e.path.name[:16]}…")
+    timed = speedcache.entries()
+    print(f"stored speed timings (this machine's; --retime measures again): {entries(len(timed))}, "
+          f"{size(sum(p.stat().st_size for p in timed))}")
     return 0
 
 
@@ -294,23 +301,23 @@ def parser() -> argparse.ArgumentParser:
                    help="shade every object flat, smooth (Gouraud: per vertex) or per pixel (`phong` shading); "
                         "default: each object's own")
     g.add_argument("--shadows", choices=SHADOWS, help="none, or shadow maps (default: the scene's [render] shadows)")
-    g.add_argument("--supersampling", type=_bounded_int(1, MAX_SUPERSAMPLING), metavar="N",
+    g.add_argument("--supersampling", type=_ranged("supersampling"), metavar="N",
                    help="N × N samples a pixel (default: the scene's)")
     g.add_argument("--shader", nargs=2, metavar=("VERT", "FRAG"),
                    help="--renderer opengl only: draw with this GLSL program (docs/shaders.md)")
     g = s.add_argument_group("the reference (--renderer reference)")
-    g.add_argument("--spp", type=_bounded_int(1, MAX_SPP), metavar="N",
+    g.add_argument("--spp", type=_ranged("spp"), metavar="N",
                    help="samples per pixel (default: the scene's [reference] spp)")
-    g.add_argument("--max-depth", type=_depth, metavar="D",
+    g.add_argument("--max-depth", type=_ranged("max_depth"), metavar="D",
                    help="path length as Mitsuba counts it: 1 sees emitters, 2 is direct light only, -1 unbounded")
     g.add_argument("--bsdf", choices=BSDFS,
                    help="the reference's BSDF: physical (energy-normalized) or gl (reproduces the local model "
                         "under direct light); default: the scene's")
-    g.add_argument("--target-error", type=_fraction, metavar="E",
+    g.add_argument("--target-error", type=_ranged("target_error"), metavar="E",
                    help="render in passes until the image's relative standard error is at most E")
-    g.add_argument("--time-budget", type=_seconds, metavar="SECONDS",
+    g.add_argument("--time-budget", type=_ranged("time_budget"), metavar="SECONDS",
                    help="start no pass that would overrun this many seconds")
-    g.add_argument("--seed", type=_bounded_int(0, MAX_SEED), metavar="S", help="the sampler's seed (default: the scene's)")
+    g.add_argument("--seed", type=_ranged("seed"), metavar="S", help="the sampler's seed (default: the scene's)")
     s.add_argument("-o", "--output", required=True, metavar="OUT.exr", help="the .exr file to write (the .png beside it)")
     s.set_defaults(run=cmd_render)
 
@@ -320,12 +327,12 @@ def parser() -> argparse.ArgumentParser:
               "causes between them, and write the scene's HTML page to DIR.")
     s.add_argument("scene", help="a scene file (.toml or .obj), or a built-in scene's name")
     s.add_argument("-o", "--output", metavar="DIR", help="the page's folder (default: out/compare/<scene name>)")
-    s.add_argument("--spp", type=_bounded_int(1, MAX_SPP), metavar="N",
+    s.add_argument("--spp", type=_ranged("spp"), metavar="N",
                    help="the reference's samples per pixel (default: the plan's)")
     s.add_argument("--quick", action="store_true", help="fewer samples, smaller sweeps (said on the page)")
-    s.add_argument("--seed", type=_bounded_int(0, MAX_SEED), metavar="S",
+    s.add_argument("--seed", type=_ranged("seed"), metavar="S",
                    help="the reference's seed (its halves and further rounds take S, S + 1, …)")
-    s.add_argument("--time-budget", type=_seconds, metavar="SECONDS", help=TIME_BUDGET_HELP)
+    s.add_argument("--time-budget", type=_ranged("time_budget"), metavar="SECONDS", help=TIME_BUDGET_HELP)
     s.add_argument("--shader", nargs=2, metavar=("VERT", "FRAG"), help=SHADER_HELP)
     _cluster_options(s)
     s.set_defaults(run=cmd_compare)
@@ -338,7 +345,7 @@ def parser() -> argparse.ArgumentParser:
                    help="scene files, folders of scenes or built-in names (default: the built-in suite)")
     s.add_argument("-o", "--output", default="out/report", metavar="DIR", help="the report's folder (default: out/report)")
     s.add_argument("--quick", action="store_true", help="fewer samples, smaller sweeps (said on every page)")
-    s.add_argument("--time-budget", type=_seconds, metavar="SECONDS", help=TIME_BUDGET_HELP)
+    s.add_argument("--time-budget", type=_ranged("time_budget"), metavar="SECONDS", help=TIME_BUDGET_HELP)
     s.add_argument("--shader", nargs=2, metavar=("VERT", "FRAG"), help=SHADER_HELP)
     _cluster_options(s)
     s.set_defaults(run=cmd_report)

@@ -24,10 +24,11 @@ import errno
 import os
 import re
 import shutil
-import tempfile
 import time
 import warnings
 from pathlib import Path
+
+from scenes.atomic import temp_dir
 
 MARKER = ".lightgap-report"  # in every folder `compare` and `report` write; only such folders are replaced
 MARKER_TEXT = "written by lightgap; a folder holding this file is replaced by the next report written to it\n"
@@ -165,12 +166,7 @@ def temp_dir_for(out: Path) -> Path:
     """A new hidden folder beside `out` (same file system: the swap is a rename), named
     with this process's id so that a later run can tell it is stale."""
     out = target(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp-{os.getpid()}-"))
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(tmp, 0o777 & ~mask)  # mkdtemp's 0700 would outlive the swap
-    return tmp
+    return temp_dir(out.parent, f".{out.name}.tmp-{os.getpid()}-")  # mode 0777 & ~umask: it outlives the swap
 
 
 _RENAME_EXCHANGE = 2

@@ -18,16 +18,13 @@ import numpy as np
 
 from .errors import SceneError, did_you_mean
 from .model import (
-    BSDFS, CULLS, LIGHT_SPACES, MAX_LIGHTS, SHADINGS, SHADOWS, SHAPES, SPECULAR_FORMS,
+    BSDFS, CULLS, LIGHT_SPACES, MAX_LIGHTS, RANGES, SHADINGS, SHADOWS, SHAPES, SPECULAR_FORMS,
     Camera, Light, LightModel, Material, Object, Reference, Render, Scene, Shader, Sweep,
 )
 
 MAX_RESOLUTION = 16384  # per side; more is surely a typo
-MAX_SUPERSAMPLING = 16
 MAX_SHADOW_MAP = 16384
 MAX_TESSELLATION = 2048
-MAX_SPP = 1 << 20
-MAX_SEED = 2**31 - 1
 MAX_SWEEP_VALUES = 64
 SINGLE_MAX = 1e38  # about the largest single-precision number (3.4e38)
 MAX_DEPTH_RATIO = 1e30  # far / near: Mitsuba's projection and its inverse stay finite in single precision
@@ -269,12 +266,20 @@ def rotations(ctx, key, v):
     return tuple(steps)
 
 
-def max_depth(ctx, key, v):
-    allowed = "-1 (unbounded) or a depth in [1, 1024]"
-    d = integer(-1, 1024, allowed)(ctx, key, v)
-    if d == 0:  # Mitsuba's 0 renders nothing; the reference's integrator refuses it
-        raise ctx.error(key, "0 is out of range", allowed)
-    return d
+def ranged(name: str) -> Checker:
+    """The checker of a render option whose range is `scenes.model.RANGES[name]` (the
+    command line and the renderers check the same range)."""
+    r = RANGES[name]
+    if not r.integer:
+        return number(r.lo, r.hi, r.allowed, lo_open=r.lo_open)
+    within = integer(r.lo, r.hi, r.allowed)
+
+    def check(ctx, key, v):
+        v = within(ctx, key, v)
+        if v in r.excluded:  # max_depth 0: Mitsuba's renders nothing; the reference's integrator refuses it
+            raise ctx.error(key, r.problem(v), r.allowed)
+        return v
+    return check
 
 
 def shader(ctx, key, v):
@@ -349,17 +354,17 @@ SCHEMAS: dict[str, dict[str, Checker]] = {
         "shadow_map_size": integer(1, MAX_SHADOW_MAP),
         "shadow_bias": number(0.0), "shadow_slope_bias": number(0.0),
         "shadow_pcf": integer(1, 64),
-        "supersampling": integer(1, MAX_SUPERSAMPLING),
+        "supersampling": ranged("supersampling"),
         "cull": choice(CULLS),
         "shader": shader,
     },
     "reference": {
-        "spp": integer(1, MAX_SPP),
-        "max_depth": max_depth,
+        "spp": ranged("spp"),
+        "max_depth": ranged("max_depth"),
         "bsdf": choice(BSDFS),
-        "seed": integer(0, MAX_SEED),
-        "target_error": number(0.0, 1.0, "a relative error in (0, 1]", lo_open=True),
-        "time_budget": number(0.0, None, "a number of seconds > 0", lo_open=True),
+        "seed": ranged("seed"),
+        "target_error": ranged("target_error"),
+        "time_budget": ranged("time_budget"),
         "spectral": spectral_setting,
     },
 }

@@ -28,6 +28,59 @@ BSDFS = ("physical", "gl")
 MAX_LIGHTS = 8  # GL_MAX_LIGHTS in every fixed-function implementation
 
 
+# -- the ranges of the render options --------------------------------------------
+# One range per option a render may be given — in the scene file ([render],
+# [reference]), on the command line or as a renderer's keyword — checked there
+# against this table and said in one form: "<where>: <value> is out of range;
+# allowed: <allowed>" (`Range.problem`).
+
+MAX_SUPERSAMPLING = 16
+MAX_SPP = 1 << 20
+MAX_SEED = 2**31 - 1
+MAX_DEPTH = 1024  # the reference's longest path, −1 (unbounded) aside
+
+
+@dataclass(frozen=True)
+class Range:
+    lo: float | None  # None: no lower bound
+    hi: float | None  # None: no upper bound
+    integer: bool
+    allowed: str
+    lo_open: bool = False  # lo itself is not allowed
+    excluded: tuple = ()  # values inside [lo, hi] that are not allowed
+
+    def contains(self, v) -> bool:
+        if self.integer and (isinstance(v, bool) or not isinstance(v, int)):
+            return False
+        if not self.integer and not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)):
+            return False
+        if self.lo is not None and (v < self.lo or (self.lo_open and v == self.lo)):
+            return False
+        return (self.hi is None or v <= self.hi) and v not in self.excluded
+
+    def problem(self, v) -> str | None:
+        """None when `v` is allowed, else what is wrong with it ("0 is out of range")."""
+        return None if self.contains(v) else f"{v:g} is out of range" if isinstance(v, (int, float)) else \
+            f"{v!r} is not a number"
+
+    def check(self, name: str, v):
+        """`v` when allowed; else ValueError "name: v is out of range; allowed: …"."""
+        problem = self.problem(v)
+        if problem:
+            raise ValueError(f"{name}: {problem}; allowed: {self.allowed}")
+        return v
+
+
+RANGES = {
+    "supersampling": Range(1, MAX_SUPERSAMPLING, True, f"an integer in [1, {MAX_SUPERSAMPLING}]"),
+    "spp": Range(1, MAX_SPP, True, f"an integer in [1, {MAX_SPP}]"),
+    "seed": Range(0, MAX_SEED, True, f"an integer in [0, {MAX_SEED}]"),
+    "max_depth": Range(-1, MAX_DEPTH, True, f"-1 (unbounded) or a depth in [1, {MAX_DEPTH}]", excluded=(0,)),
+    "target_error": Range(0.0, 1.0, False, "a relative error in (0, 1]", lo_open=True),
+    "time_budget": Range(0.0, None, False, "a number of seconds > 0", lo_open=True),
+}
+
+
 def look_at(eye, target, up) -> np.ndarray:
     """gluLookAt's 4×4 matrix: a rigid frame at `eye` looking down −z towards `target`."""
     eye = np.asarray(eye, float)
