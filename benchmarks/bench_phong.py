@@ -23,7 +23,9 @@ Then the local model against OpenGL's GLSL programs (issue 12), the same way at
 its best (`StaticGLSL`: static buffers, the built-in programs of `phong.opengl`, shadow
 maps rendered by OpenGL once per scene as `phong` keeps its own): per-pixel lighting,
 and Gouraud and per-pixel shading with shadow maps (the sphere over a floor, a cube
-map per point light), 1 and 8 lights, 512².
+map per point light), 1 and 8 lights, 512²; with the local model's first frame of
+each (cold: the scene's shadow maps are rendered in its first row, each row records
+its frame kernels). Goal (issue 10): warm shadow-mapped frames ≤ 1.0× OpenGL's.
 
 Goals (issue 10): RGBA-only ≤ 1.0× the baseline at 1k triangles, ≤ 0.5× at 100k,
 ≤ 0.3× at 1M, every row. Issue 16: bytes per pixel down to what the layers need
@@ -322,8 +324,9 @@ def glsl_table(sizes, res: int, repeat: int) -> list[dict]:
     import phong
     from scenes import geometry, parse
 
-    print(f"\n| triangles | lights | configuration | phong, RGBA only | OpenGL GLSL | ratio |  ({res}²)")
-    print("|---:|---:|---|---:|---:|---:|", flush=True)
+    print(f"\n| triangles | lights | configuration | phong, RGBA only | OpenGL GLSL | ratio | phong, first frame "
+          f"|  ({res}²)")
+    print("|---:|---:|---|---:|---:|---:|---:|", flush=True)
     rows = []
     for size in sizes:
         for lights in (1, 8):
@@ -336,15 +339,19 @@ def glsl_table(sizes, res: int, repeat: int) -> list[dict]:
                     print(f"# OpenGL GLSL baseline unavailable: {type(e).__name__}: {e}", file=sys.stderr)
                     gl = None
                 for shading in (("smooth", "phong") if shadows else ("phong",)):
+                    t = time.perf_counter()  # cold: the scene's shadow maps (first row) and the frame's recording
+                    phong.render(sc, shading=shading, layers=())
+                    ms_first = (time.perf_counter() - t) * 1000.0
                     ms_p = best_ms(lambda: phong.render(sc, shading=shading, layers=()), repeat)
                     ms_g = best_ms(lambda: gl.frame(shading), repeat) if gl else None
                     label = {"smooth": "Gouraud", "phong": "per-pixel"}[shading] + (" + shadow maps" if shadows else "")
                     row = dict(triangles=tris, size=size, lights=lights, configuration=label, phong_rgba_ms=ms_p,
-                               opengl_glsl_ms=ms_g, ratio=ms_p / ms_g if ms_g else None)
+                               opengl_glsl_ms=ms_g, ratio=ms_p / ms_g if ms_g else None, phong_first_ms=ms_first)
                     rows.append(row)
                     f = lambda x: "n/a" if x is None else f"{x:.1f}"  # noqa: E731
                     ratio = "n/a" if row["ratio"] is None else f"{row['ratio']:.2f}×"
-                    print(f"| {tris} | {lights} | {label} | {f(ms_p)} | {f(ms_g)} | {ratio} |", flush=True)
+                    print(f"| {tris} | {lights} | {label} | {f(ms_p)} | {f(ms_g)} | {ratio} | {f(ms_first)} |",
+                          flush=True)
                 if gl:
                     gl.close()
     return rows
