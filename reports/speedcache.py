@@ -158,3 +158,28 @@ def reused_note(context: dict) -> str:
     if not r:
         return ""
     return (f"timed on {r['timed_on']} on this machine; reused from the cache — `--retime` to measure again")
+
+
+def entries() -> list:
+    """The stored timings' files (`lightgap cache` lists their count and size)."""
+    from reference import cache
+
+    folder = cache.location() / "speed"
+    return sorted(folder.glob("*.json")) if folder.is_dir() else []
+
+
+def clear() -> tuple[int, int]:
+    """Remove every stored timing (and stale temporary files); returns (entries, bytes) removed
+    (`lightgap cache clear`)."""
+    from reference import cache
+
+    folder = cache.location() / "speed"
+    count = size = 0
+    for p in (list(folder.glob("*.json")) + list(folder.glob(".*"))) if folder.is_dir() else []:
+        try:
+            size += p.stat().st_size
+            p.unlink()
+            count += p.suffix == ".json" and not p.name.startswith(".")
+        except OSError:
+            pass
+    return count, size

@@ -538,3 +538,17 @@ def test_the_page_says_reused_timings_were_reused(tmp_path, monkeypatch):
     assert f"These times were measured on {when} on this machine and reused from the cache</b>" in pages[1]
     assert "<code>--retime</code> to measure again" in pages[1]
     assert f"timed on {when} on this machine; reused from the cache" in pages[1]  # in the headline too
+
+
+def test_lightgap_cache_lists_and_clears_the_stored_timings(cached_sweep, capsys, tmp_path):
+    from reports import cli, speedcache
+
+    cached_sweep()
+    assert len(speedcache.entries()) == 1
+    assert cli.main(["cache"]) == 0
+    assert "stored speed timings (this machine's; --retime measures again): 1 entry" in capsys.readouterr().out
+    assert cli.main(["cache", "clear"]) == 0
+    assert "stored speed timings: removed 1 entry" in capsys.readouterr().out
+    assert speedcache.entries() == [] and not list((tmp_path / "cache" / "speed").iterdir())
+    _, _, c, n = cached_sweep()
+    assert n > 0 and "reused" not in c
