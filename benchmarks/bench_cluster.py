@@ -49,6 +49,15 @@ def _halves(scene):
     return [(half, scene.reference.seed), (half, scene.reference.seed + 1)]
 
 
+def _every_half(render, todo) -> float:
+    """Seconds to render both halves of every scene with `render(scene, spp=, seed=)`."""
+    t0 = time.perf_counter()
+    for s in todo:
+        for spp, seed in _halves(s):
+            render(s, spp=spp, seed=seed)
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=2)
@@ -70,18 +79,10 @@ def main() -> None:
 
     for s in todo:  # untimed: Dr.Jit's kernel cache on disk is warm for every pass below
         reference.render(s, spp=1)
-    t0 = time.perf_counter()
-    for s in todo:
-        for spp, seed in _halves(s):
-            reference.render(s, spp=spp, seed=seed)
-    t_in = time.perf_counter() - t0
+    t_in = _every_half(reference.render, todo)
     print(f"  in-process (reference.render):       {t_in:7.1f} s")
 
-    t0 = time.perf_counter()
-    for s in todo:
-        for spp, seed in _halves(s):
-            chunks.render(s, spp=spp, seed=seed)
-    t_chunked = time.perf_counter() - t0
+    t_chunked = _every_half(chunks.render, todo)
     print(f"  in-process, chunk plan:               {t_chunked:7.1f} s  ({t_chunked / t_in:.2f}× the in-process time)")
 
     t0 = time.perf_counter()

@@ -74,7 +74,7 @@ def worker(job: dict) -> dict:
         # the same process, the very scene reference.render keeps: its own overhead alone
         import importlib
 
-        kept = importlib.import_module("reference.render")._LOADED[0][1]
+        kept = importlib.import_module("reference.render").kept()[0]
         t_kept = _best(lambda: np.asarray(mi.render(kept, spp=f.metadata["spp"], seed=1024)), repeat)
         return {"s": t, "kept_s": t_kept, "spp": f.metadata["spp"], "mode": f.metadata["integrator_mode"],
                 "variant": f.metadata["variant"], "passes": f.metadata["passes"], "mean": float(f.rgb.mean())}

@@ -248,6 +248,11 @@ def forget() -> None:
     _LOADED.clear()
 
 
+def kept() -> list:
+    """The Mitsuba scenes kept loaded (`mi.Scene`), the newest first: at most LOADED_KEPT."""
+    return [mi_scene for _, mi_scene in _LOADED]
+
+
 def load(scene: Scene, *, spp: int, max_depth: int | None = None, bsdf: str | None = None,
          seed: int | None = None):
     """The Mitsuba scene a fixed-budget render of `spp` loads, and `_facts` of its

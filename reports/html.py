@@ -125,7 +125,7 @@ def _half_b64(linear: np.ndarray) -> str:
 # -- the scene page -------------------------------------------------------------------
 
 
-def _copy_mesh_files(scene, folder: Path, notes: list) -> None:
+def copy_mesh_files(scene, folder: Path, notes: list) -> None:
     """The mesh files the scene names, beside its scene.toml at the same relative
     paths, so the page's scene file renders again from the report folder."""
     if scene.path is None:
@@ -225,7 +225,7 @@ def write_scene(a, folder: Path, *, assets: str = "assets", index_href: str | No
             notes.append(f"scene view failed: {type(e).__name__}: {e}")
 
     (folder / "scene.toml").write_text(scene.source, encoding="utf-8")
-    _copy_mesh_files(scene, folder, notes)
+    copy_mesh_files(scene, folder, notes)
     viewer_images = [{"key": f"chain_{i}", "label": f"chain {i} · {c.label}", "b64": _half_b64(c.rgb)}
                      for i, c in enumerate(a.chain)]
     if a.opengl is not None:

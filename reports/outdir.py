@@ -173,7 +173,7 @@ _RENAME_EXCHANGE = 2
 _AT_FDCWD = -100
 
 
-def _exchange(a: Path, b: Path) -> bool:
+def exchange(a: Path, b: Path) -> bool:
     """Swap two paths in one step (Linux renameat2); False where it is not available."""
     try:
         libc = ctypes.CDLL(None, use_errno=True)
@@ -211,7 +211,7 @@ def replace_dir(tmp: Path, out: Path) -> None:
     if _holds_cwd(out):
         _replace_entries(Path(tmp), out)
         return
-    if _exchange(Path(tmp), out):  # tmp now holds the old report
+    if exchange(Path(tmp), out):  # tmp now holds the old report
         shutil.rmtree(tmp, ignore_errors=True)
         return
     old = out.with_name(f".{out.name}.old-{os.getpid()}")

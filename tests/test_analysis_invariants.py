@@ -80,25 +80,6 @@ def reference(scene, spp=16, seed=0, bsdf=None, max_depth=None, **_):
 STAND_INS = Renderers(local, reference)
 PLAN = Plan(time_budget=0.0)
 
-BASE = """
-name = "stand-in"
-[camera]
-eye = [0.0, 1.0, 4.0]
-target = [0.0, 0.4, 0.0]
-resolution = [32, 6]
-[render]
-shading = "phong"
-[light_model]
-two_side = true
-[[lights]]
-position = [2.0, 4.0, 3.0, 1.0]
-attenuation = [0.0, 0.0, 1.0]
-[[objects]]
-shape = "sphere"
-[[objects]]
-shape = "plane"
-"""
-
 # each factor alone: how it is set on the base scene, the cause of its step, its band
 FACTORS = {
     "interpolation": (lambda s: s.replace(render=replace(s.render, shading="flat")), "interpolation"),
@@ -112,8 +93,9 @@ ALWAYS = ("visibility", "BRDF normalization", "indirect vs ambient")
 
 
 @pytest.fixture(scope="module")
-def base():
-    return scenes.parse(BASE)
+def base(scene_text):
+    """tests/scenes/stand-in.toml: per-pixel, two-sided, one point light falling off as 1/d²."""
+    return scenes.parse(scene_text("stand-in"))
 
 
 def run(scene):
@@ -197,12 +179,12 @@ def test_the_steps_change_their_own_bands(base):
     assert changed_bands(steps["indirect vs ambient"]) == set(BANDS)  # A → indirect light, everywhere
 
 
-def test_a_lamp_seen_directly_is_left_out_of_every_error():
+def test_a_lamp_seen_directly_is_left_out_of_every_error(scene_text):
     """A lamp of radiance 30, seen: its pixels (and the ring around them) are left out of
     every error of the chain, the mask passed to each measure; the steps still add up."""
     from reports import masks
 
-    lit = scenes.parse(BASE + '[materials.lamp]\nemission = [30.0, 30.0, 30.0]\n'
+    lit = scenes.parse(scene_text("stand-in") + '[materials.lamp]\nemission = [30.0, 30.0, 30.0]\n'
                               '[[objects]]\nshape = "sphere"\nmaterial = "lamp"\n')
     a = run(lit)
     assert any("left out of every error" in n for n in a.notes)

@@ -20,15 +20,8 @@ from reports.cli import main
 from scenes.lint import lint, reference_mapping
 
 HERE = Path(__file__).parent / "misattribution"
-BASE = """
-name = "lint"
-[camera]
-eye = [0.0, 1.0, 4.0]
-target = [0.0, 0.0, 0.0]
-resolution = [32, 24]
-[[objects]]
-shape = "sphere"
-"""
+SCENES = Path(__file__).parent / "scenes"  # the test scenes (conftest: scene_text, tiny)
+BASE = (SCENES / "lint-base.toml").read_text()
 
 
 def _scene(extra: str):
@@ -155,28 +148,7 @@ def test_noise_floor_is_half_against_whole():
 
 # -- the verdict at the top, results as data ----------------------------------------
 
-TINY = """
-name = "tiny-verdict"
-[camera]
-eye = [0.0, 1.0, 4.0]
-target = [0.0, 0.4, 0.0]
-resolution = [40, 30]
-[[lights]]
-position = [2.0, 4.0, 3.0, 1.0]
-attenuation = [0.0, 0.0, 1.0]
-diffuse = [20.0, 20.0, 20.0]
-specular = [20.0, 20.0, 20.0]
-[[objects]]
-shape = "sphere"
-translate = [0.0, 0.5, 0.0]
-scale = 0.5
-tessellation = 8
-[[objects]]
-shape = "plane"
-[reference]
-spp = 4
-target_error = 0.0001
-"""
+TINY = (SCENES / "tiny-verdict.toml").read_text()
 
 
 def test_unconverged_reference_is_warn_on_page_index_and_results(tmp_path, capsys):

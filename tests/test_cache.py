@@ -4,9 +4,6 @@ determines the pixels and nothing else, and `lightgap cache` shows and clears it
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 import warnings
 from pathlib import Path
 
@@ -16,57 +13,19 @@ import pytest
 import scenes
 from reference import cache
 
-ROOT = Path(__file__).resolve().parents[1]
+SCENES = Path(__file__).parent / "scenes"  # the test scenes (conftest: scene_text, tiny)
+PLY = (SCENES / "cache-tetra.ply").read_text()
+SCENE = (SCENES / "cache-tetra.toml").read_text()  # a tetrahedron on a floor, its diffuse red 0.7
 
-PLY = """ply
-format ascii 1.0
-element vertex 4
-property float x
-property float y
-property float z
-element face 4
-property list uchar int vertex_indices
-end_header
-0 0 1
-1 0 -0.5
--1 0 -0.5
-0 1.2 0
-3 0 2 1
-3 0 1 3
-3 1 2 3
-3 2 0 3
-"""
 
-SCENE = """description = "{description}"
-[camera]
-eye = [0.0, 1.0, 4.0]
-target = [0.0, 0.3, 0.0]
-resolution = [32, 24]
-[[lights]]
-position = [1.0, 2.0, 2.0, 1.0]
-attenuation = [0.0, 0.0, 1.0]
-diffuse = [4.0, 4.0, 4.0]
-[materials.m]
-diffuse = [{d}, 0.5, 0.3]
-specular = [0.2, 0.2, 0.2]
-shininess = 10.0
-[[objects]]
-shape = "mesh"
-file = "tetra.ply"
-material = "m"
-[[objects]]
-shape = "plane"
-material = "m"
-scale = 2.0
-[reference]
-spp = 8
-"""
+def scene_text(description: str, d: float) -> str:
+    return SCENE.replace('"a tetrahedron on a floor"', f'"{description}"').replace("[0.7, 0.5, 0.3]", f"[{d}, 0.5, 0.3]")
 
 
 def write_scene(folder: Path, *, description="a tetrahedron on a floor", d=0.7, ply=PLY) -> scenes.Scene:
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "tetra.ply").write_text(ply)
-    (folder / "scene.toml").write_text(SCENE.format(description=description, d=d))
+    (folder / "scene.toml").write_text(scene_text(description, d))
     return scenes.load(folder / "scene.toml")
 
 
@@ -168,32 +127,27 @@ def test_the_metadata_about_the_scene_is_the_asked_for_scenes(own_cache, tmp_pat
     a = write_scene(tmp_path / "one")
     (tmp_path / "two").mkdir()
     (tmp_path / "two" / "tetra.ply").write_text(PLY)
-    (tmp_path / "two" / "other-name.toml").write_text(SCENE.format(description="x", d=0.7))
+    (tmp_path / "two" / "other-name.toml").write_text(scene_text("x", 0.7))
     b = scenes.load(tmp_path / "two" / "other-name.toml")
     cache.render(a, spp=4)
     hit = cache.render(b, spp=4)
     assert hit.metadata["cached"] is True and hit.metadata["scene"] == b.name
 
 
-def lightgap(*args, env):
-    return subprocess.run([sys.executable, "-m", "reports.cli", *args], capture_output=True, text=True,
-                          cwd=ROOT, env=env, timeout=600)
-
-
-def test_cli_cache_shows_and_clears(tmp_path):
-    env = dict(os.environ, LIGHTGAP_CACHE=str(tmp_path / "cache"))
+def test_cli_cache_shows_and_clears(tmp_path, cli_process):
+    env = {"LIGHTGAP_CACHE": str(tmp_path / "cache")}
     write_scene(tmp_path / "s")
     scene_file = str(tmp_path / "s" / "scene.toml")
-    out = lightgap("cache", env=env)
+    out = cli_process("cache", env=env)
     assert out.returncode == 0, out.stderr
     assert str(tmp_path / "cache") in out.stdout and "0 entries" in out.stdout
-    r = lightgap("render", scene_file, "--renderer", "reference", "-o", str(tmp_path / "r.exr"), env=env)
+    r = cli_process("render", scene_file, "--renderer", "reference", "-o", str(tmp_path / "r.exr"), env=env)
     assert r.returncode == 0, r.stderr
-    r = lightgap("render", scene_file, "--renderer", "reference", "--no-cache", "--spp", "4",
-                 "-o", str(tmp_path / "r2.exr"), env=env)
+    r = cli_process("render", scene_file, "--renderer", "reference", "--no-cache", "--spp", "4",
+                    "-o", str(tmp_path / "r2.exr"), env=env)
     assert r.returncode == 0, r.stderr
-    out = lightgap("cache", env=env)
+    out = cli_process("cache", env=env)
     assert "1 entry" in out.stdout and "scene" in out.stdout
-    out = lightgap("cache", "clear", env=env)
+    out = cli_process("cache", "clear", env=env)
     assert out.returncode == 0 and "removed 1 entry" in out.stdout
-    assert "0 entries" in lightgap("cache", env=env).stdout
+    assert "0 entries" in cli_process("cache", env=env).stdout

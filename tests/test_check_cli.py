@@ -9,34 +9,6 @@ import scenes
 from reports import check
 from reports.cli import main
 
-# 48×32, a sphere on a plane (indirect light: noise in every pixel), the reference at
-# its own 256 spp.
-SCENE = """
-name = "NAME"
-[camera]
-eye = [0.0, 1.0, 4.0]
-target = [0.0, 0.4, 0.0]
-resolution = [48, 32]
-[[lights]]
-position = [2.0, 4.0, 3.0, 1.0]
-LIGHT
-[materials.red]
-diffuse = [0.7, 0.1, 0.1]
-specular = [0.3, 0.3, 0.3]
-shininess = 20
-[[objects]]
-shape = "sphere"
-material = "red"
-translate = [0.0, 0.5, 0.0]
-scale = 0.5
-tessellation = 10
-[[objects]]
-shape = "plane"
-scale = 2.0
-[reference]
-spp = 256
-"""
-
 TWO_PERCENT = "diffuse = [1.02, 1.02, 1.02]\nspecular = [1.02, 1.02, 1.02]"
 
 NO_TRIANGLES = """
@@ -51,8 +23,16 @@ faces = [[0, 1, 2]]
 """
 
 
-def scene_text(name="tiny", light=""):
-    return SCENE.replace("NAME", name).replace("LIGHT", light)
+@pytest.fixture
+def variant(tiny_text):
+    """`variant(name, light)`: the shared tiny scene (a sphere on a plane: indirect light,
+    noise in every pixel) named `name`, the reference at its own 256 spp, `light` added
+    to its light's keys."""
+    def make(name="tiny", light=""):
+        text = tiny_text.replace('name = "tiny"', f'name = "{name}"').replace("spp = 16", "spp = 256")
+        at = "position = [2.0, 4.0, 3.0, 1.0]\n"
+        return text.replace(at, at + light + "\n")
+    return make
 
 
 def write(path: Path, text: str) -> Path:
@@ -72,8 +52,8 @@ def test_geometry_error_is_a_scene_error_not_a_missing_baseline(tmp_path, capsys
     assert not (tmp_path / "base").exists() and not (tmp_path / "base-drift").exists()
 
 
-def test_missing_only_does_not_claim_difference_maps(tmp_path, capsys):
-    one = write(tmp_path / "one.toml", scene_text())
+def test_missing_only_does_not_claim_difference_maps(tmp_path, capsys, variant):
+    one = write(tmp_path / "one.toml", variant())
     assert main(["check", str(one), "--baseline", str(tmp_path / "none")]) == 1
     out = capsys.readouterr().out
     assert "MISSING" in out and "2 missing" in out and "difference maps" not in out
@@ -83,8 +63,8 @@ def test_missing_only_does_not_claim_difference_maps(tmp_path, capsys):
 # -- F12 / F13: baseline names ------------------------------------------------------------
 
 
-def test_baseline_names_come_from_the_file_not_the_scene_name(tmp_path, capsys):
-    evil = write(tmp_path / "scenes" / "evil.toml", scene_text(name="../../evil dir/x"))
+def test_baseline_names_come_from_the_file_not_the_scene_name(tmp_path, capsys, variant):
+    evil = write(tmp_path / "scenes" / "evil.toml", variant(name="../../evil dir/x"))
     base = tmp_path / "deep" / "base"
     assert main(["check", str(evil), "--baseline", str(base), "--update"]) == 0
     assert sorted(p.name for p in base.iterdir()) == ["evil.phong.exr", "evil.reference.exr"]
@@ -101,9 +81,9 @@ def test_baseline_name_is_a_safe_slug():
     assert "/" not in check.baseline_name("x/../..toml") and check.baseline_name("x/../..toml")
 
 
-def test_two_scenes_with_one_baseline_name_are_refused(tmp_path, capsys):
-    a = write(tmp_path / "a" / "red.toml", scene_text(name="red"))
-    b = write(tmp_path / "b" / "red.toml", scene_text(name="red").replace("[48, 32]", "[32, 24]"))
+def test_two_scenes_with_one_baseline_name_are_refused(tmp_path, capsys, variant):
+    a = write(tmp_path / "a" / "red.toml", variant(name="red"))
+    b = write(tmp_path / "b" / "red.toml", variant(name="red").replace("[48, 32]", "[32, 24]"))
     base = tmp_path / "base"
     for extra in (["--update"], []):
         assert main(["check", str(a), str(b), "--baseline", str(base), *extra]) == 2
@@ -118,11 +98,11 @@ def test_two_scenes_with_one_baseline_name_are_refused(tmp_path, capsys):
 # -- F8: the pooled test of the reference -----------------------------------------------------
 
 
-def test_two_percent_brighter_light_fails_the_reference_check_at_the_scenes_own_spp(tmp_path):
+def test_two_percent_brighter_light_fails_the_reference_check_at_the_scenes_own_spp(tmp_path, variant):
     """At 256 spp the per-pixel Z-test cannot see a 2 % change of a light; the pooled
     test of the image means does, and passes the unchanged scene."""
-    same = scenes.parse(scene_text())
-    brighter = scenes.parse(scene_text(light=TWO_PERCENT))
+    same = scenes.parse(variant())
+    brighter = scenes.parse(variant(light=TWO_PERCENT))
     baseline = check.render(same, "reference")
     unchanged = check.compare_reference(check.render(same, "reference", seed_offset=1), baseline)
     assert unchanged.passed, unchanged.summary
@@ -132,9 +112,9 @@ def test_two_percent_brighter_light_fails_the_reference_check_at_the_scenes_own_
     assert drifted.stats["pixels_passed"], "the per-pixel test alone was expected to miss it"
 
 
-def test_cli_check_reports_the_pooled_test_and_writes_drift_beside_the_baseline(tmp_path, capsys, monkeypatch):
+def test_cli_check_reports_the_pooled_test_and_writes_drift_beside_the_baseline(tmp_path, capsys, monkeypatch, variant):
     monkeypatch.chdir(tmp_path)
-    scene = write(tmp_path / "scenes" / "tiny.toml", scene_text())
+    scene = write(tmp_path / "scenes" / "tiny.toml", variant())
     base = tmp_path / "refs" / "base"
     assert main(["check", str(scene), "--baseline", str(base), "--update"]) == 0
     capsys.readouterr()
@@ -142,7 +122,7 @@ def test_cli_check_reports_the_pooled_test_and_writes_drift_beside_the_baseline(
     out = capsys.readouterr().out
     assert "all 2 checks pass" in out and "image mean" in out
 
-    write(scene, scene_text(light=TWO_PERCENT))
+    write(scene, variant(light=TWO_PERCENT))
     assert main(["check", str(scene), "--baseline", str(base)]) == 1
     out = capsys.readouterr().out
     rows = {line.split()[1]: line for line in out.splitlines() if line.startswith("tiny ")}
@@ -153,13 +133,13 @@ def test_cli_check_reports_the_pooled_test_and_writes_drift_beside_the_baseline(
     assert not (tmp_path / "out").exists()
 
     # back to the baseline's scene: the drift images are stale and go
-    write(scene, scene_text())
+    write(scene, variant())
     assert main(["check", str(scene), "--baseline", str(base)]) == 0
     assert not drift.exists()
 
 
-def test_update_clears_stale_drift_images(tmp_path):
-    scene = write(tmp_path / "tiny.toml", scene_text())
+def test_update_clears_stale_drift_images(tmp_path, variant):
+    scene = write(tmp_path / "tiny.toml", variant())
     base = tmp_path / "base"
     drift = check.drift_dir(base)
     assert drift == tmp_path / "base-drift"

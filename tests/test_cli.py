@@ -36,32 +36,27 @@ tessellation = 8
 """
 
 
-def lightgap(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([str(LIGHTGAP), *map(str, args)], capture_output=True, text=True, timeout=120,
-                          cwd=cwd, env=dict(os.environ, PYTHONWARNINGS="ignore"))
-
-
 def no_traceback(out: subprocess.CompletedProcess) -> None:
     assert "Traceback" not in out.stderr and "Traceback" not in out.stdout, out.stderr
 
 
-def test_help():
-    out = lightgap("--help")
+def test_help(cli_process):
+    out = cli_process("--help")
     assert out.returncode == 0, out.stderr
     for verb in ("render", "compare", "report", "check", "scenes", "validate", "export-mitsuba", "doctor"):
         assert verb in out.stdout
     assert out.stdout.startswith("usage: lightgap")
 
 
-def test_no_verb_is_a_usage_error():
-    out = lightgap()
+def test_no_verb_is_a_usage_error(cli_process):
+    out = cli_process()
     assert out.returncode == 2 and "usage: lightgap" in out.stderr
     no_traceback(out)
 
 
-def test_validate_a_good_file(tmp_path):
+def test_validate_a_good_file(tmp_path, cli_process):
     (tmp_path / "ok.toml").write_text(GOOD)
-    out = lightgap("validate", tmp_path / "ok.toml")
+    out = cli_process("validate", tmp_path / "ok.toml")
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("ok") and "ok.toml" in out.stdout
     assert "1 objects" in out.stdout and "96 triangles" in out.stdout and "1 lights" in out.stdout
@@ -74,9 +69,9 @@ def test_validate_a_good_file(tmp_path):
     (('shape = "sphere"', 'shape = "mesh"\nfile = "gone.ply"'), "objects[0].file"),
     (("eye = [0.0, 0.0, 5.0]", "eye = [0.0, 0.0, 0.0]"), "camera.target"),
 ])
-def test_validate_a_bad_file(tmp_path, change, key):
+def test_validate_a_bad_file(tmp_path, change, key, cli_process):
     (tmp_path / "bad.toml").write_text(GOOD.replace(*change))
-    out = lightgap("validate", tmp_path / "bad.toml")
+    out = cli_process("validate", tmp_path / "bad.toml")
     assert out.returncode == 2
     no_traceback(out)
     lines = out.stderr.strip().splitlines()
@@ -86,55 +81,55 @@ def test_validate_a_bad_file(tmp_path, change, key):
     assert out.stdout == ""
 
 
-def test_validate_a_toml_syntax_error_names_the_line(tmp_path):
+def test_validate_a_toml_syntax_error_names_the_line(tmp_path, cli_process):
     (tmp_path / "broken.toml").write_text(GOOD.replace("tessellation = 8", "tessellation = "))
-    out = lightgap("validate", tmp_path / "broken.toml")
+    out = cli_process("validate", tmp_path / "broken.toml")
     assert out.returncode == 2
     no_traceback(out)
     assert f"{tmp_path / 'broken.toml'}:12:" in out.stderr  # tessellation's line
 
 
-def test_validate_a_file_that_is_not_a_mesh_says_so_quietly(tmp_path):
+def test_validate_a_file_that_is_not_a_mesh_says_so_quietly(tmp_path, cli_process):
     (tmp_path / "junk.ply").write_text("not a mesh at all\n")
     (tmp_path / "bad.toml").write_text(GOOD.replace('shape = "sphere"', 'shape = "mesh"\nfile = "junk.ply"'))
-    out = lightgap("validate", tmp_path / "bad.toml")
+    out = cli_process("validate", tmp_path / "bad.toml")
     assert out.returncode == 2
     no_traceback(out)
     assert len(out.stderr.strip().splitlines()) == 1, out.stderr  # VTK's own noise stays quiet
     assert "objects[0].file" in out.stderr and "junk.ply" in out.stderr
 
 
-def test_validate_a_geometry_error_found_only_by_building(tmp_path):
+def test_validate_a_geometry_error_found_only_by_building(tmp_path, cli_process):
     flat = 'shape = "mesh"\nvertices = [[0, 0, 0], [1, 0, 0], [2, 0, 0]]\nfaces = [[0, 1, 2]]'
     (tmp_path / "flat.toml").write_text(GOOD.replace('shape = "sphere"', flat).replace("tessellation = 8", ""))
-    out = lightgap("validate", tmp_path / "flat.toml")
+    out = cli_process("validate", tmp_path / "flat.toml")
     assert out.returncode == 2
     no_traceback(out)
     assert "objects[0]" in out.stderr and "no triangles" in out.stderr
 
 
-def test_validate_many_files_reports_each(tmp_path):
+def test_validate_many_files_reports_each(tmp_path, cli_process):
     (tmp_path / "a.toml").write_text(GOOD)
     (tmp_path / "b.toml").write_text(GOOD.replace("tessellation = 8", "tessellation = 0"))
     (tmp_path / "c.toml").write_text(GOOD)
-    out = lightgap("validate", tmp_path / "a.toml", tmp_path / "b.toml", tmp_path / "c.toml")
+    out = cli_process("validate", tmp_path / "a.toml", tmp_path / "b.toml", tmp_path / "c.toml")
     assert out.returncode == 2
     no_traceback(out)
     assert out.stdout.count("ok") == 2 and "a.toml" in out.stdout and "c.toml" in out.stdout
     assert "b.toml" in out.stderr and "objects[0].tessellation" in out.stderr
 
 
-def test_validate_a_missing_file(tmp_path):
-    out = lightgap("validate", tmp_path / "nowhere.toml")
+def test_validate_a_missing_file(tmp_path, cli_process):
+    out = cli_process("validate", tmp_path / "nowhere.toml")
     assert out.returncode == 2
     no_traceback(out)
     assert "nowhere.toml" in out.stderr and "not found" in out.stderr
 
 
-def test_scenes_lists_the_built_in_suite():
+def test_scenes_lists_the_built_in_suite(cli_process):
     """One line per file of scenes.builtin_scenes(): its name and description."""
     paths = scenes.builtin_scenes()
-    out = lightgap("scenes")
+    out = cli_process("scenes")
     no_traceback(out)
     if not paths:  # the suite is not written yet: the command says so
         assert out.returncode == 1 and "no built-in scenes" in out.stderr
@@ -197,8 +192,8 @@ def test_a_built_in_scene_by_name(tmp_path, monkeypatch, capsys):
     assert "ok     mine" in capsys.readouterr().out
 
 
-def test_doctor():
-    out = lightgap("doctor")
+def test_doctor(cli_process):
+    out = cli_process("doctor")
     assert out.returncode == 0, out.stderr
     no_traceback(out)
     keys = {line.split("  ")[0].strip(): line for line in out.stdout.splitlines() if line.strip()}
@@ -216,16 +211,16 @@ def test_doctor():
     ("--seed", "99999999999", "[0, 2147483647]"), ("--supersampling", "17", "[1, 16]"),
     ("--spp", "0", "[1, 1048576]"), ("--max-depth", "0", "-1"),
 ])
-def test_bad_option_values_are_usage_errors(tmp_path, option, value, says):
+def test_bad_option_values_are_usage_errors(tmp_path, option, value, says, cli_process):
     scene = tmp_path / "s.toml"
     scene.write_text(GOOD)
-    r = lightgap("render", scene, "--renderer", "reference", option, value, "-o", tmp_path / "out" / "a.exr")
+    r = cli_process("render", scene, "--renderer", "reference", option, value, "-o", tmp_path / "out" / "a.exr")
     assert r.returncode == 2 and says in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "out").exists()
 
 
-def test_a_misspelt_builtin_scene_gets_a_suggestion(tmp_path):
-    r = lightgap("render", "foley-roomm", "-o", tmp_path / "a.exr")
+def test_a_misspelt_builtin_scene_gets_a_suggestion(tmp_path, cli_process):
+    r = cli_process("render", "foley-roomm", "-o", tmp_path / "a.exr")
     assert r.returncode == 2 and 'did you mean "foley-room"' in r.stderr and "lightgap scenes" in r.stderr
 
 
@@ -241,10 +236,10 @@ def test_an_unusable_variant_is_a_clear_error(tmp_path, variant, says):
     assert not (tmp_path / "a.exr").exists()
 
 
-def test_outputs_are_readable_by_others_as_the_umask_says(tmp_path):
+def test_outputs_are_readable_by_others_as_the_umask_says(tmp_path, cli_process):
     scene = tmp_path / "s.toml"
     scene.write_text(GOOD)
-    assert lightgap("render", scene, "-o", tmp_path / "a.exr").returncode == 0
+    assert cli_process("render", scene, "-o", tmp_path / "a.exr").returncode == 0
     for f in ("a.exr", "a.png"):
         assert (tmp_path / f).stat().st_mode & 0o777 == 0o666 & ~_umask()
 
@@ -255,25 +250,25 @@ def _umask() -> int:
     return mask
 
 
-def test_export_of_a_bad_scene_leaves_nothing_and_bad_outputs_are_refused(tmp_path):
+def test_export_of_a_bad_scene_leaves_nothing_and_bad_outputs_are_refused(tmp_path, cli_process):
     bad = tmp_path / "flat.toml"
     bad.write_text(GOOD.replace('shape = "sphere"\ntessellation = 8',
                                 'shape = "mesh"\nvertices = [[0, 0, 0], [1, 0, 0], [2, 0, 0]]\nfaces = [[0, 1, 2]]'))
-    r = lightgap("export-mitsuba", bad, "-o", tmp_path / "out" / "flat.xml")
+    r = cli_process("export-mitsuba", bad, "-o", tmp_path / "out" / "flat.xml")
     assert r.returncode == 2 and "objects[0]" in r.stderr
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
     good = tmp_path / "s.toml"
     good.write_text(GOOD)
     for target in (tmp_path, tmp_path / "scene.txt"):
-        r = lightgap("export-mitsuba", good, "-o", target)
+        r = cli_process("export-mitsuba", good, "-o", target)
         assert r.returncode == 2 and ".xml" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_exported_xml_loads_after_import_reference(tmp_path):
+def test_exported_xml_loads_after_import_reference(tmp_path, cli_process):
     """In a fresh process, `import reference` is all mi.load_file needs."""
     good = tmp_path / "s.toml"
     good.write_text(GOOD)
-    assert lightgap("export-mitsuba", good, "-o", tmp_path / "s.xml").returncode == 0
+    assert cli_process("export-mitsuba", good, "-o", tmp_path / "s.xml").returncode == 0
     code = ("import reference, mitsuba as mi, numpy as np; "
             f"img = np.asarray(mi.render(mi.load_file({str(tmp_path / 's.xml')!r}), spp=4)); "
             "print(float(img.mean()))")
@@ -282,11 +277,11 @@ def test_exported_xml_loads_after_import_reference(tmp_path):
     assert float(r.stdout.strip().splitlines()[-1]) > 0.01
 
 
-def test_an_option_of_the_other_renderer_is_refused(tmp_path):
+def test_an_option_of_the_other_renderer_is_refused(tmp_path, cli_process):
     scene = tmp_path / "s.toml"
     scene.write_text(GOOD)
-    r = lightgap("render", scene, "--renderer", "phong", "--spp", "5", "-o", tmp_path / "a.exr")
+    r = cli_process("render", scene, "--renderer", "phong", "--spp", "5", "-o", tmp_path / "a.exr")
     assert r.returncode == 2 and "--spp" in r.stderr and "reference" in r.stderr
-    r = lightgap("render", scene, "--renderer", "reference", "--shading", "flat", "-o", tmp_path / "a.exr")
+    r = cli_process("render", scene, "--renderer", "reference", "--shading", "flat", "-o", tmp_path / "a.exr")
     assert r.returncode == 2 and "--shading" in r.stderr
     assert not (tmp_path / "a.exr").exists()

@@ -24,54 +24,9 @@ from reports.cli import main
 ROOT = Path(__file__).resolve().parents[1]
 LIGHTGAP = str(Path(sys.executable).parent / "lightgap")
 
-TET_PLY = """ply
-format ascii 1.0
-element vertex 4
-property float x
-property float y
-property float z
-element face 4
-property list uchar int vertex_indices
-end_header
-0 1 0
--1 -0.5 0.8
-1 -0.5 0.8
-0 -0.5 -1
-3 0 1 2
-3 0 2 3
-3 0 3 1
-3 1 3 2
-"""
-
-TET = """description = "A tetrahedron from a PLY file over a floor, under a point light."
-
-[camera]
-eye = [0.0, 1.5, 4.0]
-target = [0.0, 0.0, 0.0]
-resolution = [32, 24]
-
-[[lights]]
-position = [1.0, 3.0, 2.0, 1.0]
-attenuation = [0.0, 0.0, 1.0]
-diffuse = [6.0, 6.0, 6.0]
-
-[materials.clay]
-diffuse = [0.7, 0.4, 0.3]
-
-[[objects]]
-shape = "mesh"
-file = "meshes/tet.ply"
-material = "clay"
-
-[[objects]]
-shape = "plane"
-material = "clay"
-scale = 3.0
-translate = [0.0, -0.5, 0.0]
-
-[reference]
-spp = 16
-"""
+SCENES = Path(__file__).parent / "scenes"  # the test scenes (conftest: scene_text, tiny)
+TET_PLY = (SCENES / "cluster-tet.ply").read_text()
+TET = (SCENES / "cluster-tet.toml").read_text()
 
 
 @pytest.fixture(scope="module")

@@ -8,40 +8,14 @@ import pytest
 
 from reports.cli import main
 
-TINY = """
-name = "tiny"
-description = "A 48×32 test scene: a sphere on a plane, one positional light."
-[camera]
-eye = [0.0, 1.0, 4.0]
-target = [0.0, 0.4, 0.0]
-resolution = [48, 32]
-[[lights]]
-position = [2.0, 4.0, 3.0, 1.0]
-[materials.red]
-diffuse = [0.7, 0.1, 0.1]
-specular = [0.3, 0.3, 0.3]
-shininess = 20
-[[objects]]
-shape = "sphere"
-material = "red"
-translate = [0.0, 0.5, 0.0]
-scale = 0.5
-tessellation = 10
-[[objects]]
-shape = "plane"
-scale = 2.0
-[reference]
-spp = 16
-[[sweeps]]
-key = "objects[0].tessellation"
-values = [6, 12]
-"""
+# the shared tiny scene (conftest) with one sweep
+SWEEP = '\n[[sweeps]]\nkey = "objects[0].tessellation"\nvalues = [6, 12]\n'
 
 
 @pytest.fixture
-def tiny(tmp_path) -> Path:
+def tiny(tmp_path, tiny_text) -> Path:
     p = tmp_path / "tiny.toml"
-    p.write_text(TINY)
+    p.write_text(tiny_text + SWEEP)
     return p
 
 
@@ -195,7 +169,7 @@ def test_shorten_cuts_at_a_word_with_an_ellipsis():
 # -- sweeps of reference.spp above the plan's reference (F17) --------------------------------
 
 
-def test_spp_sweep_leaves_out_counts_above_the_reference(tiny):
+def test_spp_sweep_leaves_out_counts_above_the_reference(tiny_text):
     import numpy as np
 
     import scenes
@@ -203,8 +177,7 @@ def test_spp_sweep_leaves_out_counts_above_the_reference(tiny):
     from reports.sweeps import sweep_curves
     from scenes import Frame
 
-    scene = scenes.parse(TINY.replace('key = "objects[0].tessellation"\nvalues = [6, 12]',
-                                      'key = "reference.spp"\nvalues = [2, 4, 64, 128]\nseeds = 2'))
+    scene = scenes.parse(tiny_text + '[[sweeps]]\nkey = "reference.spp"\nvalues = [2, 4, 64, 128]\nseeds = 2\n')
     plan = Plan.make(scene, quick=True)
     assert plan.ref_spp == 16
     asked = []
@@ -220,8 +193,7 @@ def test_spp_sweep_leaves_out_counts_above_the_reference(tiny):
                             np.full((32, 48, 3), 0.5), None, notes)
     assert curve.values == [2, 4] and max(asked) <= plan.ref_spp
     assert "64, 128 spp left out" in curve.note and "--quick" in curve.note and "no band" in curve.note
-    only_high = scenes.parse(TINY.replace('key = "objects[0].tessellation"\nvalues = [6, 12]',
-                                          'key = "reference.spp"\nvalues = [64, 128]'))
+    only_high = scenes.parse(tiny_text + '[[sweeps]]\nkey = "reference.spp"\nvalues = [64, 128]\n')
     assert sweep_curves(only_high, plan, None, None, None, notes) == []
     assert "not plotted" in notes[-1]
 

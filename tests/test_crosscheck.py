@@ -20,6 +20,7 @@ visibility effect the local model has no counterpart for) stays under a pixel.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -35,126 +36,13 @@ SUPERSAMPLING = 8
 ALPHA = 0.01
 PASS_RATIO = 0.9975
 
-HEAD = """
-[camera]
-eye = [0.4, 0.6, 5.0]
-target = [0.0, 0.0, 0.0]
-fov = {fov}
-resolution = [{w}, {h}]
-[light_model]
-ambient = [0.0, 0.0, 0.0]
-local_viewer = {local}
-specular = "{form}"
-[render]
-shading = "phong"
-[reference]
-bsdf = "gl"
-max_depth = 2
-"""
-
-SCENES = {
-    "directional-blinn-infinite-wide": (
-        dict(fov=35.0, w=72, h=40, local="false", form="blinn"), """
-[[lights]]
-position = [-1.0, 0.8, 1.0, 0.0]
-diffuse = [0.9, 0.8, 0.7]
-specular = [0.9, 0.8, 0.7]
-[materials.m]
-diffuse = [0.7, 0.3, 0.2]
-specular = [0.4, 0.4, 0.4]
-shininess = 12.0
-[[objects]]
-shape = "sphere"
-material = "m"
-tessellation = 64
-translate = [0.6, 0.25, 0.0]
-"""),
-    "point-phong-local-tall": (
-        dict(fov=45.0, w=40, h=64, local="true", form="phong"), """
-[[lights]]
-position = [2.0, 2.5, 3.0, 1.0]
-attenuation = [0.0, 0.0, 1.0]
-diffuse = [6.0, 6.0, 6.0]
-specular = [6.0, 6.0, 6.0]
-[materials.m]
-diffuse = [0.2, 0.5, 0.8]
-specular = [0.3, 0.3, 0.3]
-shininess = 8.0
-[[objects]]
-shape = "sphere"
-material = "m"
-tessellation = 64
-translate = [-0.3, 0.5, 0.0]
-scale = [1.0, 1.3, 1.0]
-"""),
-    "spot-blinn-local": (
-        dict(fov=40.0, w=64, h=48, local="true", form="blinn"), """
-[[lights]]
-position = [1.0, 3.0, 3.0, 1.0]
-attenuation = [0.0, 0.0, 1.0]
-diffuse = [12.0, 12.0, 12.0]
-specular = [12.0, 12.0, 12.0]
-spot_direction = [-0.25, -0.75, -0.75]
-spot_exponent = 6.0
-spot_cutoff = 60.0
-[materials.m]
-diffuse = [0.8, 0.8, 0.3]
-specular = [0.2, 0.2, 0.2]
-shininess = 6.0
-[[objects]]
-shape = "sphere"
-material = "m"
-tessellation = 64
-translate = [0.3, -0.2, 0.0]
-"""),
-    "headlight-cube-phong-infinite": (
-        dict(fov=40.0, w=56, h=44, local="false", form="phong"), """
-[[lights]]
-position = [0.8, 0.6, 0.0, 1.0]
-space = "camera"
-attenuation = [0.0, 0.0, 1.0]
-diffuse = [20.0, 20.0, 20.0]
-specular = [20.0, 20.0, 20.0]
-[materials.m]
-diffuse = [0.6, 0.6, 0.6]
-specular = [0.3, 0.2, 0.1]
-shininess = 4.0
-[[objects]]
-shape = "cube"
-material = "m"
-translate = [-0.4, 0.2, 0.0]
-rotate = [[30.0, 0.0, 1.0, 0.0], [20.0, 1.0, 0.0, 0.0]]
-scale = 0.8
-"""),
-    "two-lights-cylinder-blinn": (
-        dict(fov=38.0, w=48, h=60, local="false", form="blinn"), """
-[[lights]]
-position = [1.0, 0.3, 0.5, 0.0]
-diffuse = [0.6, 0.2, 0.2]
-specular = [0.6, 0.2, 0.2]
-[[lights]]
-position = [-3.0, 2.0, 2.0, 1.0]
-attenuation = [0.0, 0.0, 1.0]
-diffuse = [0.3, 3.0, 6.0]
-specular = [0.3, 3.0, 6.0]
-[materials.m]
-diffuse = [0.7, 0.7, 0.7]
-specular = [0.3, 0.3, 0.3]
-shininess = 10.0
-[[objects]]
-shape = "cylinder"
-material = "m"
-translate = [0.2, -0.3, 0.0]
-rotate = [[25.0, 1.0, 0.0, 1.0]]
-scale = [0.9, 1.2, 0.9]
-tessellation = 48
-"""),
-}
+# Each scene: a camera, lights and one object, lit per pixel with the gl BSDF, direct light only
+CROSSCHECK = Path(__file__).parent / "scenes" / "crosscheck"
+SCENES = sorted(p.stem for p in CROSSCHECK.glob("*.toml"))
 
 
 def load(name):
-    params, body = SCENES[name]
-    return scenes.parse(HEAD.format(**params) + body)
+    return scenes.load(CROSSCHECK / f"{name}.toml")
 
 
 def interior(mask):

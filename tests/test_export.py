@@ -4,6 +4,8 @@ built-in plugins and says what that changes."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -14,53 +16,8 @@ mi = scenes.runtime.mitsuba()
 import reference  # noqa: E402
 from reference.export import export_mitsuba  # noqa: E402
 
-SCENE = """
-name = "export-check"
-[camera]
-eye = [0.0, 1.5, 4.5]
-target = [0.0, 0.3, 0.0]
-resolution = [48, 36]
-[light_model]
-ambient = [0.0, 0.0, 0.0]
-[[lights]]
-position = [1.5, 3.0, 2.0, 1.0]
-attenuation = [0.0, 0.0, 1.0]
-diffuse = [8.0, 8.0, 8.0]
-specular = [8.0, 8.0, 8.0]
-[[lights]]
-position = [-1.0, 2.5, 1.0, 1.0]
-spot_direction = [0.4, -1.0, -0.4]
-spot_cutoff = 40.0
-spot_exponent = 4.0
-diffuse = [3.0, 2.0, 1.0]
-specular = [3.0, 2.0, 1.0]
-[materials.shiny]
-diffuse = [0.6, 0.3, 0.2]
-specular = [0.3, 0.3, 0.3]
-shininess = 20.0
-[materials.floor]
-diffuse = [0.5, 0.5, 0.5]
-[materials.glow]
-diffuse = [0.0, 0.0, 0.0]
-emission = [0.5, 1.0, 0.5]
-[[objects]]
-shape = "sphere"
-material = "shiny"
-translate = [0.0, 0.8, 0.0]
-scale = 0.8
-tessellation = 24
-[[objects]]
-shape = "plane"
-material = "floor"
-scale = 3.0
-[[objects]]
-shape = "cube"
-material = "glow"
-translate = [1.4, 0.3, 0.5]
-scale = 0.3
-[reference]
-spp = 64
-"""
+SCENES = Path(__file__).parent / "scenes"  # the test scenes (conftest: scene_text, tiny)
+SCENE = (SCENES / "export-check.toml").read_text()
 
 
 @pytest.fixture(scope="module")

@@ -29,44 +29,8 @@ SUITE = Path(__file__).parent.parent / "scenes" / "suite"
 LECTURE = (SUITE / "shaders" / "lecture-diffuse.vert", SUITE / "shaders" / "lecture-diffuse.frag")
 BLINN = (SHADERS / "blinn_phong.vert", SHADERS / "blinn_phong.frag")
 
-# One light, a sphere with a highlight and a floor; per-pixel shading.
-SCENE = """
-[camera]
-eye = [0.0, 1.0, 4.0]
-target = [0.0, -0.2, 0.0]
-resolution = [128, 96]
-
-[light_model]
-ambient = [0.1, 0.1, 0.12]
-
-[[lights]]
-position = [-1.0, 1.5, 1.2, 0.0]
-ambient = [0.05, 0.05, 0.05]
-diffuse = [0.9, 0.85, 0.8]
-specular = [0.8, 0.8, 0.8]
-
-[materials.plastic]
-ambient = [0.3, 0.2, 0.2]
-diffuse = [0.6, 0.35, 0.3]
-specular = [0.5, 0.5, 0.5]
-shininess = 30.0
-emission = [0.02, 0.0, 0.03]
-
-[[objects]]
-shape = "sphere"
-material = "plastic"
-tessellation = 32
-scale = 0.8
-
-[[objects]]
-shape = "plane"
-material = "plastic"
-translate = [0.0, -0.8, 0.0]
-scale = 3.0
-
-[render]
-shading = "phong"
-"""
+SCENES = Path(__file__).parent / "scenes"  # the test scenes (conftest: scene_text, tiny)
+SCENE = (SCENES / "glsl-plastic.toml").read_text()  # one light, a sphere with a highlight, a floor; per pixel
 
 
 def scene(text: str = SCENE, **render) -> scenes.Scene:
@@ -261,25 +225,20 @@ def test_scene_shader_table(tmp_path):
 # -- errors: exit 2, FILE:LINE ---------------------------------------------------------------
 
 
-def run_cli(capsys, *argv) -> tuple[int, str]:
-    code = cli.main(list(argv))
-    return code, capsys.readouterr().err
-
-
 @pytest.mark.parametrize("vert, frag, expected", [
     ("broken_vertex.vert", "blinn_phong.frag", r"broken_vertex\.vert:5: error: .*normal"),
     ("blinn_phong.vert", "broken_fragment.frag", r"broken_fragment\.frag:7: error: .*shade"),
     ("blinn_phong.vert", "unlinked.frag", r"blinn_phong\.vert \+ .*unlinked\.frag: link error: .*colour_from_vertex"),
     ("blinn_phong.vert", "silent.frag", r"silent\.frag: the fragment shader writes no colour"),
 ])
-def test_broken_programs_exit_2_with_file_and_line(tmp_path, capsys, vert, frag, expected):
+def test_broken_programs_exit_2_with_file_and_line(tmp_path, cli_run, vert, frag, expected):
     import re
 
     path = tmp_path / "scene.toml"
     path.write_text(SCENE)
     out = tmp_path / "out.exr"
-    code, err = run_cli(capsys, "render", str(path), "--renderer", "opengl",
-                        "--shader", str(SHADERS / vert), str(SHADERS / frag), "-o", str(out))
+    code, _, err = cli_run("render", path, "--renderer", "opengl", "--shader", SHADERS / vert, SHADERS / frag,
+                           "-o", out)
     assert code == 2
     assert re.search(expected, err), err
     assert "Traceback" not in err and not out.exists()
@@ -302,22 +261,20 @@ def test_info_log_forms():
     assert glsl.info_lines("something odd\n", "c.frag") == ["c.frag: something odd"]
 
 
-def test_shader_option_belongs_to_opengl(tmp_path, capsys):
-    code, err = run_cli(capsys, "render", "shading-modes", "--shader", str(BLINN[0]), str(BLINN[1]),
-                        "-o", str(tmp_path / "x.exr"))
+def test_shader_option_belongs_to_opengl(tmp_path, cli_run):
+    code, _, err = cli_run("render", "shading-modes", "--shader", *BLINN, "-o", tmp_path / "x.exr")
     assert code == 2 and "--renderer opengl" in err
 
 
-def test_a_scene_shader_is_said_to_be_ignored_by_phong(tmp_path, capsys):
-    code, err = run_cli(capsys, "render", "glsl-lecture-diffuse", "-o", str(tmp_path / "x.exr"))
+def test_a_scene_shader_is_said_to_be_ignored_by_phong(tmp_path, cli_run):
+    code, _, err = cli_run("render", "glsl-lecture-diffuse", "-o", tmp_path / "x.exr")
     assert code == 0 and "[render] shader is drawn by --renderer opengl only" in err
 
 
-def test_render_cli_draws_the_program(tmp_path, capsys):
+def test_render_cli_draws_the_program(tmp_path, cli_run):
     path = tmp_path / "scene.toml"
     path.write_text(SCENE)
-    code, _ = run_cli(capsys, "render", str(path), "--renderer", "opengl", "--shader", str(BLINN[0]),
-                      str(BLINN[1]), "-o", str(tmp_path / "x.exr"))
+    code = cli_run("render", path, "--renderer", "opengl", "--shader", *BLINN, "-o", tmp_path / "x.exr").code
     assert code == 0 and (tmp_path / "x.exr").exists() and (tmp_path / "x.png").exists()
 
 

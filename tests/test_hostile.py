@@ -29,23 +29,11 @@ from scenes import SceneError, budget, meshfiles
 from scenes.budget import BudgetError
 
 ROOT = Path(__file__).resolve().parents[1]
-LIGHTGAP = Path(sys.executable).parent / "lightgap"
 BOUNDED = settings(max_examples=150, deadline=2000, database=None,
                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 
-MINIMAL = """\
-[camera]
-eye = [0.0, 0.0, 5.0]
-target = [0.0, 0.0, 0.0]
-
-[[objects]]
-shape = "sphere"
-"""
-
-
-def lightgap(*args, timeout=60, env=None, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([str(LIGHTGAP), *map(str, args)], capture_output=True, text=True, timeout=timeout,
-                          cwd=cwd, env=dict(os.environ, PYTHONWARNINGS="ignore", **(env or {})))
+SCENES = Path(__file__).parent / "scenes"  # the test scenes (conftest: scene_text, tiny)
+MINIMAL = (SCENES / "minimal.toml").read_text()
 
 
 def refused(out: subprocess.CompletedProcess, *says: str) -> str:
@@ -80,9 +68,9 @@ def error_of(text: str, tmp_path: Path | None = None) -> SceneError:
 
 
 @pytest.mark.parametrize("nest", ["[" * 5000 + "]" * 5000, "{a = " * 3000 + "1" + "}" * 3000])
-def test_deep_nesting_is_a_scene_error(tmp_path, nest):
+def test_deep_nesting_is_a_scene_error(tmp_path, nest, cli_process):
     path = scene_file(tmp_path, MINIMAL + f"\n[render]\nshading = {nest}\n")
-    line = refused(lightgap("validate", path), str(path), "nested too deeply")
+    line = refused(cli_process("validate", path), str(path), "nested too deeply")
     assert ":9:" in line  # the line of the nesting
 
 
@@ -92,9 +80,9 @@ def test_nesting_just_below_the_parsers_limit_is_a_scene_error(tmp_path):
         assert e.key.startswith("sweeps[0]") or "nested" in e.problem
 
 
-def test_an_integer_of_5000_digits(tmp_path):
+def test_an_integer_of_5000_digits(tmp_path, cli_process):
     path = scene_file(tmp_path, MINIMAL + "[render]\nshadow_map_size = " + "9" * 5000 + "\n")
-    line = refused(lightgap("validate", path), "4300 digits", ":8:")
+    line = refused(cli_process("validate", path), "4300 digits", ":8:")
     assert len(line) < 400  # the number itself is not printed
 
 
@@ -124,18 +112,18 @@ def test_an_empty_key_is_named_as_such():
 # -- odd files ----------------------------------------------------------------------
 
 
-def test_a_fifo_as_the_scene_does_not_hang(tmp_path):
+def test_a_fifo_as_the_scene_does_not_hang(tmp_path, cli_process):
     fifo = tmp_path / "scene.toml"
     os.mkfifo(fifo)
     t0 = time.perf_counter()
-    refused(lightgap("validate", fifo, timeout=30), "named pipe (FIFO)", "regular file")
+    refused(cli_process("validate", fifo, timeout=30), "named pipe (FIFO)", "regular file")
     assert time.perf_counter() - t0 < 30
 
 
-def test_a_fifo_as_a_mesh_file_does_not_hang(tmp_path):
+def test_a_fifo_as_a_mesh_file_does_not_hang(tmp_path, cli_process):
     os.mkfifo(tmp_path / "m.ply")
     path = scene_file(tmp_path, MINIMAL.replace('shape = "sphere"', 'shape = "mesh"\nfile = "m.ply"'))
-    refused(lightgap("validate", path, timeout=30), "objects[0].file", "named pipe")
+    refused(cli_process("validate", path, timeout=30), "objects[0].file", "named pipe")
 
 
 @pytest.mark.parametrize("make, says", [
@@ -248,10 +236,10 @@ def mesh_scene(tmp_path: Path, name: str) -> Path:
 
 
 @pytest.mark.parametrize("fmt", ["binary_little_endian", "ascii"])
-def test_a_ply_claiming_a_billion_vertices_is_refused_at_once(tmp_path, fmt):
+def test_a_ply_claiming_a_billion_vertices_is_refused_at_once(tmp_path, fmt, cli_process):
     (tmp_path / "big.ply").write_bytes(ply_header(fmt, 10**9, 1))
     t0 = time.perf_counter()
-    out = lightgap("validate", mesh_scene(tmp_path, "big.ply"), timeout=60)
+    out = cli_process("validate", mesh_scene(tmp_path, "big.ply"), timeout=60)
     refused(out, "big.ply", "1,000,000,000 vertices")
     assert time.perf_counter() - t0 < 30
 
@@ -324,10 +312,10 @@ def test_the_readers_agree_with_pyvista(tmp_path):
 
 
 @pytest.mark.parametrize("shape", ["teapot", "sphere", "cube"])
-def test_tessellation_2048_is_refused_by_the_triangle_budget(tmp_path, shape):
+def test_tessellation_2048_is_refused_by_the_triangle_budget(tmp_path, shape, cli_process):
     path = scene_file(tmp_path, MINIMAL.replace('shape = "sphere"', f'shape = "{shape}"\ntessellation = 2048'))
     t0 = time.perf_counter()
-    refused(lightgap("validate", path), "objects[0].tessellation", "triangles", "budget")
+    refused(cli_process("validate", path), "objects[0].tessellation", "triangles", "budget")
     assert time.perf_counter() - t0 < 30
 
 
@@ -363,13 +351,13 @@ def test_supersampling_past_mitsubas_ray_count():
         budget.check(big(8192, "[render]\nsupersampling = 16\n"), "phong")
 
 
-def test_max_memory_on_the_command_line(tmp_path):
+def test_max_memory_on_the_command_line(tmp_path, cli_process):
     path = scene_file(tmp_path, MINIMAL.replace("[camera]\n", "[camera]\nresolution = [2048, 2048]\n"))
-    line = refused(lightgap("render", path, "-o", tmp_path / "x.exr", "--max-memory", "100M"),
+    line = refused(cli_process("render", path, "-o", tmp_path / "x.exr", "--max-memory", "100M"),
                    "phong would need about", "105 MB", "--max-memory")
     assert "camera.resolution" in line
-    refused(lightgap("render", path, "-o", tmp_path / "x.exr", env={budget.ENV: "100M"}), "LIGHTGAP_MAX_MEMORY")
-    refused(lightgap("render", path, "-o", tmp_path / "x.exr", env={budget.ENV: "lots"}),
+    refused(cli_process("render", path, "-o", tmp_path / "x.exr", env={budget.ENV: "100M"}), "LIGHTGAP_MAX_MEMORY")
+    refused(cli_process("render", path, "-o", tmp_path / "x.exr", env={budget.ENV: "lots"}),
             "LIGHTGAP_MAX_MEMORY=lots: is not a size", "4G")
     assert not (tmp_path / "x.exr").exists()
 
@@ -483,11 +471,11 @@ def test_opengl_past_the_drivers_framebuffer_limit():
     assert "lower camera.resolution or render.supersampling" in info.value.message()
 
 
-def test_opengl_at_16384_squared_is_a_clear_error(tmp_path):
+def test_opengl_at_16384_squared_is_a_clear_error(tmp_path, cli_process):
     """Within GL_MAX_RENDERBUFFER_SIZE, but more than llvmpipe allocates (its colour
     buffers stop at 2 GiB): "framebuffer incomplete" becomes a one-line exit 2."""
     path = scene_file(tmp_path, MINIMAL.replace("[camera]\n", "[camera]\nresolution = [16384, 16384]\n"))
-    out = lightgap("render", path, "--renderer", "opengl", "-o", tmp_path / "x.exr", timeout=300)
+    out = cli_process("render", path, "--renderer", "opengl", "-o", tmp_path / "x.exr", timeout=300)
     refused(out, "camera.resolution", "lower camera.resolution or render.supersampling")
     assert not (tmp_path / "x.exr").exists()
 
@@ -495,13 +483,13 @@ def test_opengl_at_16384_squared_is_a_clear_error(tmp_path):
 # -- the terminal ------------------------------------------------------------------
 
 
-def test_control_characters_from_a_scene_never_reach_the_terminal(tmp_path):
+def test_control_characters_from_a_scene_never_reach_the_terminal(tmp_path, cli_process):
     forged = 'name = "x\\u001b[2J\\nok     forged.toml  (1 objects)"\n'
     path = scene_file(tmp_path, forged + MINIMAL)
-    line = refused(lightgap("validate", path), "control characters", "\\x1b[2J\\nok")
+    line = refused(cli_process("validate", path), "control characters", "\\x1b[2J\\nok")
     assert "\x1b" not in line
     path = scene_file(tmp_path, MINIMAL.replace('shape = "sphere"', 'shape = "mesh"\nfile = "a\\u001b]0;t\\u0007.ply"'))
-    out = lightgap("validate", path)
+    out = cli_process("validate", path)
     line = refused(out, "\\x1b]0;t\\x07.ply")
     assert "\x1b" not in out.stderr and "\x07" not in out.stderr
 
@@ -577,7 +565,7 @@ def test_the_old_report_comes_back_when_the_new_one_fails_to_arrive(tmp_path, mo
     out = report_dir(tmp_path / "rep", "old")
     tmp = outdir.temp_dir_for(out)
     (tmp / "index.html").write_text("new")
-    monkeypatch.setattr(outdir, "_exchange", lambda a, b: False)  # a file system without RENAME_EXCHANGE
+    monkeypatch.setattr(outdir, "exchange", lambda a, b: False)  # a file system without RENAME_EXCHANGE
     real = os.replace
 
     def second_rename_fails(src, dst):
@@ -601,7 +589,7 @@ def test_the_exchange_replaces_a_report_in_one_step(tmp_path):
     out = report_dir(tmp_path / "rep", "old")
     tmp = outdir.temp_dir_for(out)
     (tmp / "index.html").write_text("new")
-    assert outdir._exchange(tmp, tmp)  # renameat2 is there (Linux)
+    assert outdir.exchange(tmp, tmp)  # renameat2 is there (Linux)
     outdir.replace_dir(tmp, out)
     assert (out / "index.html").read_text() == "new" and sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
 

@@ -21,14 +21,8 @@ from scenes import DEFAULT_MATERIAL, SceneError
 from scenes.loader import with_value
 from scenes.model import Sweep
 
-MINIMAL = """\
-[camera]
-eye = [0.0, 0.0, 5.0]
-target = [0.0, 0.0, 0.0]
-
-[[objects]]
-shape = "sphere"
-"""
+SCENES = Path(__file__).parent / "scenes"  # the test scenes (conftest: scene_text, tiny)
+MINIMAL = (SCENES / "minimal.toml").read_text()
 
 
 def write(tmp_path: Path, text: str, name: str = "scene.toml") -> Path:

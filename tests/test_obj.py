@@ -4,7 +4,6 @@ OBJ becomes, and `scene-from` giving the same render."""
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -30,19 +29,6 @@ def mesh(folder: Path, text: str, name: str = "m.obj", **kw) -> O.ObjMesh:
 def triangles(m: O.ObjMesh) -> np.ndarray:
     """Each triangle as its 3 positions (T, 3, 3): independent of how vertices are numbered."""
     return m.positions[m.faces]
-
-
-def cli(*argv) -> tuple[int, str]:
-    from reports.cli import main
-
-    import contextlib
-    import io
-
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        code = main([str(a) for a in argv])
-    return code, err.getvalue()
 
 
 SQUARE_V = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n"
@@ -187,7 +173,7 @@ def test_the_fast_and_the_slow_path_agree_on_a_bigger_file(tmp_path, form):
     assert np.isin(a.positions, p).all()
 
 
-def test_unsupported_statements_are_noted_once_never_dropped_silently(tmp_path):
+def test_unsupported_statements_are_noted_once_never_dropped_silently(tmp_path, cli_run):
     write(tmp_path, "m.mtl", "newmtl a\nKd 1 1 1\nmap_Kd tex.png\nbump b.png\nmap_Kd tex2.png\n")
     p = write(tmp_path, "m.obj", "mtllib m.mtl\n" + SQUARE_V + "vt 0 0\ncstype bezier\ncurv 0 1 1 2\n"
               "l 1 2\nl 2 3\nusemtl a\nf 1 2 3\n")
@@ -199,7 +185,7 @@ def test_unsupported_statements_are_noted_once_never_dropped_silently(tmp_path):
         assert sum(word in s for s in said) == 1, (word, said)
     assert any("`l` (line elements) is not read: 2 line(s), first at line 9" in s for s in said)
     assert len(scene.objects) == 1
-    code, err = cli("validate", p)
+    code, _, err = cli_run("validate", p)
     assert code == 0 and err.count("warning: ") == len(said) and "`cstype`" in err  # on the terminal
     assert "`cstype`" in scene.source  # and in the scene's comments (scene-from)
 
@@ -240,12 +226,12 @@ def test_the_mtl_table_maps_as_documented(tmp_path, body, values):
     assert _mtl(tmp_path, body).values == values
 
 
-@pytest.mark.parametrize("body, note", [
-    ("Ns 500\n", "Ns 500 clamped to OpenGL's 128"),
-    ("illum 7\n", "illum 7 approximated as illum 2"),
-    ("Ni 1.5\n", "Ni is not part of the model"),
-    ("Tf 1 1 1\n", "Tf is not part of the model"),
-])
+# an MTL statement the model cannot follow → the note it gets
+CANNOT_FOLLOW = {"Ns 500\n": "Ns 500 clamped to OpenGL's 128", "illum 7\n": "illum 7 approximated as illum 2",
+                 "Ni 1.5\n": "Ni is not part of the model", "Tf 1 1 1\n": "Tf is not part of the model"}
+
+
+@pytest.mark.parametrize("body, note", CANNOT_FOLLOW.items())
 def test_what_the_model_cannot_follow_is_a_note(tmp_path, body, note):
     assert note in "; ".join(_mtl(tmp_path, body).notes)
 
@@ -279,29 +265,29 @@ def test_the_mtl_table_is_in_the_scene_format_document():
     ("mtllib m.mtl\n" + SQUARE_V + "usemtl red\nf 1 2 3\n", "newmtl red\nKd 0.5 -1 0.5\n", "m.mtl:2", "Kd -1 is negative"),
     ("mtllib m.mtl\n" + SQUARE_V + "usemtl red\nf 1 2 3\n", "newmtl red\nd 1.5\n", "m.mtl:2", "d 1.5 is out of range"),
 ])
-def test_bad_input_is_exit_2_with_file_and_line(tmp_path, obj, mtl, where, words):
+def test_bad_input_is_exit_2_with_file_and_line(tmp_path, obj, mtl, where, words, cli_run):
     p = write(tmp_path, "bad.obj", obj)
     if mtl is not None:
         write(tmp_path, "m.mtl", mtl)
     where = f"{tmp_path}/{where}" + (":" if ":" in where else ": ")
     for verb in (["validate", p], ["render", p, "-o", tmp_path / "x.exr"]):
-        code, err = cli(*verb)
+        code, _, err = cli_run(*verb)
         assert code == 2, err
         assert where in err and words in err, err
         assert "allowed:" in err and "Traceback" not in err
     assert not (tmp_path / "x.exr").exists()
 
 
-def test_a_toml_scene_with_a_bad_obj_is_exit_2_with_the_obj_line(tmp_path):
+def test_a_toml_scene_with_a_bad_obj_is_exit_2_with_the_obj_line(tmp_path, cli_run):
     write(tmp_path, "bad.obj", SQUARE_V + "f 1 2 7\n")
     write(tmp_path, "s.toml", '[camera]\neye = [0, 0, 3]\ntarget = [0, 0, 0]\n[[objects]]\nshape = "mesh"\nfile = "bad.obj"\n')
-    code, err = cli("validate", tmp_path / "s.toml")
+    code, _, err = cli_run("validate", tmp_path / "s.toml")
     assert code == 2 and f"{tmp_path / 's.toml'}: objects[0].file: {tmp_path / 'bad.obj'}:5: face vertex index 7" in err
 
 
-def test_materials_file_only_with_an_obj(tmp_path):
+def test_materials_file_only_with_an_obj(tmp_path, cli_run):
     write(tmp_path, "s.toml", '[camera]\neye = [0, 0, 3]\ntarget = [0, 0, 0]\n[[objects]]\nshape = "sphere"\nmaterials = "file"\n')
-    code, err = cli("validate", tmp_path / "s.toml")
+    code, _, err = cli_run("validate", tmp_path / "s.toml")
     assert code == 2 and "objects[0].materials" in err and ".obj" in err
 
 
@@ -386,13 +372,13 @@ def test_a_toml_scene_around_the_obj_overrides_camera_lights_and_materials(tmp_p
     assert s.material_of(s.objects[1]).diffuse == (0.1, 0.1, 0.8)  # the MTL's "blue"
 
 
-def test_scene_from_writes_a_scene_that_renders_identically_to_the_obj(tmp_path):
+def test_scene_from_writes_a_scene_that_renders_identically_to_the_obj(tmp_path, cli_run):
     import phong
     import reference
 
     obj = _two_group_obj(tmp_path, emissive=True)
     out = tmp_path / "out" / "scene.toml"
-    code, err = cli("scene-from", obj, "-o", out)
+    code, _, err = cli_run("scene-from", obj, "-o", out)
     assert code == 0, err
     text = out.read_text()
     assert 'file = "../m.obj"' in text and 'materials = "file"' in text and "# " in text
@@ -401,18 +387,18 @@ def test_scene_from_writes_a_scene_that_renders_identically_to_the_obj(tmp_path)
     for render in (lambda s: phong.render(s), lambda s: reference.render(s, spp=4, seed=3)):
         fa, fb = render(a), render(b)
         assert fa.rgb.max() > 0 and np.array_equal(fa.rgba, fb.rgba)
-    code, err = cli("scene-from", obj, "-o", out)
+    code, _, err = cli_run("scene-from", obj, "-o", out)
     assert code == 2 and "exists" in err  # never over a file of yours without --force
 
 
-def test_every_verb_takes_an_obj_and_folders_list_them(tmp_path):
+def test_every_verb_takes_an_obj_and_folders_list_them(tmp_path, cli_run):
     from reports.compare import scene_paths
 
     obj = _two_group_obj(tmp_path)
-    assert cli("validate", obj)[0] == 0
-    code, err = cli("render", obj, "--renderer", "phong", "-o", tmp_path / "r.exr")
+    assert cli_run("validate", obj).code == 0
+    code, _, err = cli_run("render", obj, "--renderer", "phong", "-o", tmp_path / "r.exr")
     assert code == 0 and (tmp_path / "r.exr").is_file(), err
-    code, err = cli("export-mitsuba", obj, "-o", tmp_path / "x.xml")
+    code, _, err = cli_run("export-mitsuba", obj, "-o", tmp_path / "x.xml")
     assert code == 0 and (tmp_path / "x.xml").is_file(), err
     assert scene_paths([str(tmp_path)]) == [obj]
     # An OBJ that a TOML in the folder uses as its mesh is not a scene of its own.
@@ -430,7 +416,7 @@ def test_the_suite_has_the_cornell_box_obj_and_the_package_ships_it():
 
 
 def test_a_report_page_keeps_the_obj_and_its_mtl_beside_its_scene_file(tmp_path):
-    from reports.html import _copy_mesh_files
+    from reports.html import copy_mesh_files
 
     (tmp_path / "model").mkdir()
     scene = scenes.load(_two_group_obj(tmp_path / "model"))
@@ -438,14 +424,14 @@ def test_a_report_page_keeps_the_obj_and_its_mtl_beside_its_scene_file(tmp_path)
     page.mkdir()
     (page / "scene.toml").write_text(scene.source)  # what the page writes
     notes: list = []
-    _copy_mesh_files(scene, page, notes)
+    copy_mesh_files(scene, page, notes)
     assert not notes and (page / "m.obj").is_file() and (page / "m.mtl").is_file()
     again = scenes.load(page / "scene.toml")
     assert again.materials == scene.materials and len(again.objects) == len(scene.objects)
 
 
-def test_check_takes_an_obj(tmp_path):
+def test_check_takes_an_obj(tmp_path, cli_run):
     obj = _two_group_obj(tmp_path)
-    code, err = cli("check", obj, "--baseline", tmp_path / "base", "--update")
+    code, _, err = cli_run("check", obj, "--baseline", tmp_path / "base", "--update")
     assert code == 0, err
     assert (tmp_path / "base" / "m.phong.exr").is_file() and (tmp_path / "base" / "m.reference.exr").is_file()

@@ -14,6 +14,8 @@ import reference
 from reference.render import sampler_count, valid_floor
 from reference.translate import direct_light_is_exact
 
+SCENES = Path(__file__).parent / "scenes"  # the test scenes (conftest: scene_text, tiny)
+
 
 def scene(body: str, *, res=(40, 32), eye=(0.0, 0.0, 5.0), target=(0.0, 0.0, 0.0), fov=40.0, extra=""):
     head = f"""
@@ -120,22 +122,10 @@ def test_point_light_falls_off_inverse_square():
 def test_spot_profile_is_s_to_the_exponent_with_a_hard_cutoff():
     """A spot straight down at a floor: L(x) = ρ·d·s^e·cosθ/r² with s = cosθ inside the
     cone, 0 outside."""
-    h, e, cutoff = 2.0, 5.0, 30.0
-    body = f"""
-[[lights]]
-position = [0.0, {h}, 0.0, 1.0]
-spot_direction = [0.0, -1.0, 0.0]
-spot_exponent = {e}
-spot_cutoff = {cutoff}
-diffuse = [1.0, 1.0, 1.0]
-[materials.floor]
-diffuse = [1.0, 1.0, 1.0]
-[[objects]]
-shape = "plane"
-material = "floor"
-scale = 5.0
-"""
-    s = scene(body, res=(64, 64), eye=(0.0, 6.0, 0.001), target=(0.0, 0.0, 0.0), fov=60.0)
+    s = scenes.load(SCENES / "spot-floor.toml")
+    spot = s.lights[0]
+    h, e, cutoff = spot.position[1], spot.spot_exponent, spot.spot_cutoff
+    assert (h, e, cutoff) == (2.0, 5.0, 30.0) and s.camera.resolution == (64, 64)
     f = reference.render(s, spp=16, max_depth=2)
     # the ray through each pixel centre meets the floor at (x, 0, z)
     cam = s.camera
@@ -388,32 +378,7 @@ def test_one_sample_a_pixel_has_no_error_estimate():
 
 # -- a sound reference for any scene ------------------------------------------------
 
-GOLD = """
-[[lights]]
-position = [1.5, 3.0, 2.0, 1.0]
-attenuation = [0.0, 0.0, 1.0]
-diffuse = [8.0, 8.0, 8.0]
-[materials.gold]
-diffuse = [0.8, 0.6, 0.2]
-specular = [0.9, 0.8, 0.4]
-shininess = 20.0
-[[objects]]
-shape = "plane"
-material = "gold"
-scale = 3.0
-[[objects]]
-shape = "sphere"
-material = "gold"
-tessellation = 6
-translate = [-0.8, 0.6, 0.0]
-scale = 0.6
-[[objects]]
-shape = "torus"
-material = "gold"
-tessellation = 8
-translate = [0.8, 0.3, 0.3]
-scale = 0.6
-"""
+GOLD = (SCENES / "gold-objects.toml").read_text()
 
 
 def gold_scene(body=GOLD):
@@ -504,12 +469,12 @@ def test_the_loaded_scene_is_kept_while_the_scene_does_not_change():
 
     s = scene(SPHERE)
     a = reference.render(s, spp=8, seed=3)
-    kept = render_module._LOADED[0][1]
+    kept = render_module.kept()[0]
     reference.render(s, spp=16, seed=4)
-    assert render_module._LOADED[0][1] is kept and len(render_module._LOADED) == 1
+    assert render_module.kept()[0] is kept and len(render_module.kept()) == 1
     render_module.forget()
     b = reference.render(s, spp=8, seed=3)
     np.testing.assert_array_equal(a.rgba, b.rgba)
-    assert render_module._LOADED[0][1] is not kept
+    assert render_module.kept()[0] is not kept
     other = reference.render(scene(SPHERE.replace("0.7, 0.5, 0.3", "0.1, 0.5, 0.3")), spp=8, seed=3)
-    assert len(render_module._LOADED) == 1 and abs(other.rgb.mean() - a.rgb.mean()) > 1e-3
+    assert len(render_module.kept()) == 1 and abs(other.rgb.mean() - a.rgb.mean()) > 1e-3

@@ -211,13 +211,7 @@ def test_failure_writes_artifacts(tmp_path):
 # -- lightgap check ------------------------------------------------------------------------
 
 
-def _cli(*argv) -> int:
-    from reports.cli import main
-
-    return main(list(argv))
-
-
-def test_cli_check_update_then_pass_then_drift(tmp_path, capsys, monkeypatch):
+def test_cli_check_update_then_pass_then_drift(tmp_path, cli_run, monkeypatch):
     monkeypatch.chdir(tmp_path)
     src = SUITE[DISCRIMINATION_SCENE].read_text()
     scene_dir = tmp_path / "scenes"
@@ -225,30 +219,29 @@ def test_cli_check_update_then_pass_then_drift(tmp_path, capsys, monkeypatch):
     small_text = src.replace("resolution = [160, 120]", "resolution = [48, 36]")
     assert small_text != src
     (scene_dir / "mine.toml").write_text(small_text)
-    assert _cli("check", str(scene_dir), "--baseline", "base", "--update") == 0
+    assert cli_run("check", scene_dir, "--baseline", "base", "--update").code == 0
     assert sorted(p.name for p in (tmp_path / "base").iterdir()) == ["mine.phong.exr", "mine.reference.exr"]
-    capsys.readouterr()
-    assert _cli("check", str(scene_dir / "mine.toml"), "--baseline", "base") == 0
-    assert "all 2 checks pass" in capsys.readouterr().out
+    code, out, _ = cli_run("check", scene_dir / "mine.toml", "--baseline", "base")
+    assert code == 0 and "all 2 checks pass" in out
     (scene_dir / "mine.toml").write_text(small_text.replace(
         "position = [1.0, 1.2, 1.5, 0.0]", "position = [1.0, 1.2, 1.5, 0.0]\ndiffuse = [1.02, 1.02, 1.02]"))
-    assert _cli("check", str(scene_dir), "--baseline", "base") == 1
-    out = capsys.readouterr().out
+    code, out, _ = cli_run("check", scene_dir, "--baseline", "base")
+    assert code == 1
     assert "DRIFT" in out and "mine" in out
     assert (tmp_path / "base-drift" / "mine.phong.diff.png").is_file()  # beside the baseline folder
     assert not (tmp_path / "out").exists()
 
 
-def test_cli_check_missing_baseline_and_bad_names(tmp_path, capsys):
+def test_cli_check_missing_baseline_and_bad_names(tmp_path, cli_run):
     scene = tmp_path / "one.toml"
     scene.write_text('[camera]\neye = [0, 0, 3]\ntarget = [0, 0, 0]\nresolution = [8, 6]\n'
                      '[[objects]]\nshape = "sphere"\n')
-    assert _cli("check", str(scene), "--baseline", str(tmp_path / "none")) == 1
-    assert "MISSING" in capsys.readouterr().out
-    assert _cli("check", str(tmp_path / "nope"), "--baseline", str(tmp_path)) == 2
-    assert "no such scene" in capsys.readouterr().err
+    code, out, _ = cli_run("check", scene, "--baseline", tmp_path / "none")
+    assert code == 1 and "MISSING" in out
+    code, _, err = cli_run("check", tmp_path / "nope", "--baseline", tmp_path)
+    assert code == 2 and "no such scene" in err
     (tmp_path / "bad.toml").write_text("[camera]\neye = [0, 0, 3]\n")
-    assert _cli("check", str(tmp_path / "bad.toml"), "--baseline", str(tmp_path)) == 2
+    assert cli_run("check", tmp_path / "bad.toml", "--baseline", tmp_path).code == 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -18,33 +18,8 @@ ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--d
         "--disable-sync", "--no-first-run"]
 ARTIFACTS = Path(__file__).resolve().parents[1] / "out" / "test-artifacts"
 
-SCENE = """
-name = "script-scene"
-description = "Escaping: <script>window.__pwned = 1</script> & <b>not bold</b>."
-[camera]
-eye = [0.0, 1.2, 4.0]
-target = [0.0, 0.4, 0.0]
-resolution = [64, 48]
-[[lights]]
-position = [2.0, 4.0, 3.0, 1.0]
-spot_direction = [-0.4, -0.8, -0.6]
-spot_cutoff = 40.0
-[materials.blue]
-diffuse = [0.1, 0.2, 0.7]
-specular = [0.4, 0.4, 0.4]
-shininess = 40
-[[objects]]
-shape = "sphere"
-material = "blue"
-translate = [0.0, 0.5, 0.0]
-scale = 0.5
-tessellation = 12
-[[objects]]
-shape = "plane"
-scale = 2.0
-[reference]
-spp = 16
-"""
+SCENES = Path(__file__).parent / "scenes"  # the test scenes (conftest: scene_text, tiny)
+SCENE = (SCENES / "script-scene.toml").read_text()
 
 # `make test` installs Debian's chromium first (make browser): a missing browser is a
 # failure of the set-up, never a reason to skip.
