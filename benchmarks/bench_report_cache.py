@@ -8,8 +8,9 @@ Both runs are the real command line in fresh processes, side by side in one run,
 into the same output folder under out/ and with one cache folder of their own
 (`LIGHTGAP_CACHE` set to a new temporary folder, so the first run is cold however
 warm the user's cache is). Printed: each run's wall time, the ratio, the number
-of scenes and how many of the second run's references came from the cache (read
-from the scenes' results.json). Without SCENE arguments: the built-in suite, as
+of scenes, how many of the second run's references came from the cache (read
+from the scenes' results.json), and each run's analysis stages summed over the
+scenes (from the pages' "Stages:" lines: reference, chain, speed, sweeps …). Without SCENE arguments: the built-in suite, as
 `make report` renders it. The set-up of a fresh clone (`make setup`: the virtual
 environment, libLLVM) is not timed here.
 """
@@ -52,6 +53,23 @@ def _cached(out: Path) -> tuple[int, int]:
     return hits, total
 
 
+def _stages(out: Path) -> dict:
+    """Seconds per analysis stage, summed over the scenes' pages ("Stages: reference 7.27 s,
+    local 67.6 ms, …"), largest first."""
+    import re
+
+    total: dict[str, float] = {}
+    for page in sorted(out.glob("*/index.html")):
+        m = re.search(r"Stages: ([^<]*)\.", page.read_text(encoding="utf-8"))
+        for name, value, unit in re.findall(r"([\w–-]+) ([\d.]+) (ms|s)\b", m.group(1) if m else ""):
+            total[name] = total.get(name, 0.0) + float(value) * (1e-3 if unit == "ms" else 1.0)
+    return dict(sorted(total.items(), key=lambda kv: -kv[1]))
+
+
+def _say_stages(which: str, stages: dict) -> None:
+    print(f"{which}: stages summed over the scenes: " + ", ".join(f"{k} {v:.1f} s" for k, v in stages.items()))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenes", nargs="*")
@@ -72,7 +90,9 @@ def main() -> int:
         env = dict(os.environ, LIGHTGAP_CACHE=cache)
         env.pop("LIGHTGAP_NO_CACHE", None)
         first = _run(cmd, env)
+        stages_first = _stages(Path(args.output))
         second = _run(cmd, env)
+        stages_second = _stages(Path(args.output))
     hits, total = _cached(Path(args.output))
     print(f"first run (empty cache)  {first:8.1f} s   goal ≤ {GOAL_FIRST_S:.0f} s   "
           f"{'met' if first <= GOAL_FIRST_S else 'NOT met'}")
@@ -80,6 +100,8 @@ def main() -> int:
           f"{'met' if second <= GOAL_SECOND_S else 'NOT met'}")
     print(f"second / first           {second / first:8.2f}×   references from the cache in the second run: "
           f"{hits} of {total} scenes")
+    _say_stages("first run", stages_first)
+    _say_stages("second run", stages_second)
     load = os.getloadavg()
     print(f"load average while it ran: {load[0]:.2f} (1 min), {os.cpu_count()} cores")
     return 0
