@@ -2,7 +2,7 @@
 orchestrator of one scene's analysis.
 
 `analyze(scene, plan)` renders the reference (two independent halves), the local
-image and, by `sections`, the chain of `lighting-model.md` §3 with its steps and
+image and, by `sections`, the chain of `docs/lighting-model.md` §3 with its steps and
 their noise (`reports.chain`, the reference budgeted in rounds), the best-fit
 ambient scale (`reports.bestfit`), the speed–accuracy sweep of local
 configurations and of the path tracer's sample counts with the Pareto front

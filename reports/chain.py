@@ -1,4 +1,4 @@
-"""The chain of `lighting-model.md` §3: the local model's image turned into the
+"""The chain of `docs/lighting-model.md` §3: the local model's image turned into the
 reference one cause at a time, and each step measured.
 
 | step | from → to                                                   | cause                                    |

@@ -98,6 +98,12 @@ def base(scene_text):
     return scenes.parse(scene_text("stand-in"))
 
 
+@pytest.fixture(scope="module")
+def plain(base):
+    """The base scene's analysis: no factor but the three every scene has."""
+    return run(base)
+
+
 def run(scene):
     return analyze(scene, PLAN, renderers=STAND_INS, sections=("chain",))
 
@@ -135,8 +141,8 @@ def test_the_steps_add_up_to_the_end_error_minus_the_start(base, which):
     assert bars["start"][1] + sum(d for _, d in bars["steps"]) == pytest.approx(bars["end"][1], abs=1e-12)
 
 
-def test_an_absent_factor_makes_no_step(base):
-    a = run(base)
+def test_an_absent_factor_makes_no_step(plain):
+    a = plain
     assert [s.cause for s in a.steps] == list(ALWAYS)
     said = dict(a.factors)
     assert "per pixel already" in said["interpolation"]
@@ -158,9 +164,9 @@ def test_a_factor_that_changes_no_pixel_makes_no_step(base):
 
 
 @pytest.mark.parametrize("which", FACTORS)
-def test_each_factor_alone_changes_only_its_own_step(base, which):
+def test_each_factor_alone_changes_only_its_own_step(base, plain, which):
     set_factor, cause = FACTORS[which]
-    before, after = by_cause(run(base)), by_cause(run(set_factor(base)))
+    before, after = by_cause(plain), by_cause(run(set_factor(base)))
     assert set(after) == set(before) | {cause} and cause not in before
     # its own step changes its own band and nothing else
     assert changed_bands(after[cause]) == {which}
