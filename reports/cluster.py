@@ -407,7 +407,7 @@ class Session:
     def renderers(self):
         import dataclasses
 
-        from .analysis import Renderers
+        from .plan import Renderers
 
         routed = {"local": self.local, "reference": self.reference, "opengl": self.opengl}
         return Renderers(**{f.name: routed[f.name] for f in dataclasses.fields(Renderers) if f.name in routed})
@@ -510,7 +510,8 @@ def analyse_on(session: Session):
     """The batch report's analysis of one scene on the cluster: the renders as tasks
     (under the gate's shared side), then the speed section alone on one worker."""
     def analyse(scene, plan):
-        from .analysis import analyze, seen_bright_emitters
+        from .analysis import analyze
+        from .masks import seen_bright_emitters  # the analysis' mask, passed to the speed task
 
         with session.gate.shared():
             a = analyze(scene, plan, renderers=session.renderers(), sections=("chain", "sweeps"))
