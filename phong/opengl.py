@@ -52,7 +52,7 @@ import warnings
 import numpy as np
 
 from scenes import Frame
-from scenes.model import Light, Material, Scene
+from scenes.model import Light, Material, Scene, check_options
 
 from . import glsl
 from .egl import GL
@@ -64,7 +64,6 @@ __all__ = ["render", "context_info", "Unsupported", "ShaderError"]
 
 ShaderError = glsl.ShaderError
 
-SUPPORTED_SHADINGS = ("flat", "smooth", "phong")
 _SHADE_MODEL = {"flat": GL.GL_FLAT, "smooth": GL.GL_SMOOTH, "phong": GL.GL_SMOOTH}
 _CULL_FACE = {"back": GL.GL_BACK, "front": GL.GL_FRONT}
 # Object ids are written as red = (index + 1) / _ID_SCALE into the float buffer: exact.
@@ -318,17 +317,10 @@ def render(scene: Scene, *, shading: str | None = None, supersampling: int | Non
     from scenes import budget, geometry
 
     t0 = time.perf_counter()
-    if shading is not None and shading not in SUPPORTED_SHADINGS:
-        raise ValueError(f"opengl: shading={shading!r}; allowed: {', '.join(SUPPORTED_SHADINGS)}")
+    check_options(shading=shading, supersampling=supersampling, cull=cull, shadows=shadows)
     n = scene.render.supersampling if supersampling is None else int(supersampling)
-    if n < 1:
-        raise ValueError(f"opengl: supersampling={n}; allowed: an integer ≥ 1")
     cull = scene.render.cull if cull is None else cull
-    if cull not in ("none", *_CULL_FACE):
-        raise ValueError(f"opengl: cull={cull!r}; allowed: none, back, front")
     shadows = scene.render.shadows if shadows is None else shadows
-    if shadows not in ("none", "map"):
-        raise ValueError(f"opengl: shadows={shadows!r}; allowed: none, map")
     if shader is None and scene.render.shader is not None:
         shader = (scene.render.shader.vertex, scene.render.shader.fragment)
     shader = shader or None  # False: fixed function and the built-ins, whatever the scene names

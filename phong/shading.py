@@ -44,7 +44,7 @@ import numpy as np
 
 from scenes import geometry
 from scenes.frame import Frame
-from scenes.model import CULLS, SHADINGS, SHADOWS, Scene, replace
+from scenes.model import SHADINGS, Scene, check_options, replace
 from scenes.runtime import mitsuba
 
 from . import lighting, raster, shadowmap
@@ -471,15 +471,7 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
     (16 bytes a pixel instead of 84): a layer not asked for is not computed.
     """
     t_start = time.perf_counter()
-    if shading is not None and shading not in SHADINGS:
-        raise ValueError(f"shading={shading!r}: allowed: {', '.join(SHADINGS)}")
-    if shadows is not None and shadows not in SHADOWS:
-        raise ValueError(f"shadows={shadows!r}: allowed: {', '.join(SHADOWS)}")
-    if cull is not None and cull not in CULLS:
-        raise ValueError(f"cull={cull!r}: allowed: {', '.join(CULLS)}")
-    if supersampling is not None and (isinstance(supersampling, bool) or not isinstance(supersampling, int)
-                                      or supersampling < 1):
-        raise ValueError(f"supersampling={supersampling!r}: allowed: an integer ≥ 1")
+    check_options(shading=shading, shadows=shadows, cull=cull, supersampling=supersampling)
     wanted = _wanted_layers(layers)
     r = scene.render
     r = replace(r, **{k: v for k, v in dict(shading=shading, shadows=shadows, supersampling=supersampling,

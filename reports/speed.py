@@ -144,7 +144,7 @@ def sweep(scene: Scene, plan, R, measure: Callable, *, flip: Callable | None = N
     key = None
     if reference is not None and speedcache.enabled():
         key = speedcache.key(scene, plan, reference, floor)
-        hit = None if speedcache.retime() else speedcache.read(key)
+        hit = None if speedcache.retime() else speedcache.read(key, Point)
         if hit is not None:
             points, summary, context = hit
             return points, f"{summary}; {speedcache.reused_note(context)}", context

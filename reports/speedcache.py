@@ -115,18 +115,17 @@ def _checksum(body: dict) -> str:
     return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
 
 
-def read(key_: str):
+def read(key_: str, point):
     """(points, headline, context) stored under `key_`, or None; a bad entry is
-    warned about and removed."""
-    from .speed import Point
-
+    warned about and removed. `point`: the record a stored point becomes
+    (`reports.speed.Point`, passed in: this module does not import `reports.speed`)."""
     p = _path(key_)
     try:
         data = json.loads(p.read_text(encoding="utf-8"))
         body = data["body"]
         if data.get("sha256") != _checksum(body) or body.get("schema") != SCHEMA or body.get("key") != key_:
             raise ValueError("its checksum, schema or key does not match")
-        points = [Point(**{**d, "time_spread": tuple(d["time_spread"])}) for d in body["points"]]
+        points = [point(**{**d, "time_spread": tuple(d["time_spread"])}) for d in body["points"]]
         context = dict(body["context"], reused={"timed_on": body["timed_on"], "entry": str(p)})
         return points, body["headline"], context
     except FileNotFoundError:

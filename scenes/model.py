@@ -49,10 +49,14 @@ class Range:
     lo_open: bool = False  # lo itself is not allowed
     excluded: tuple = ()  # values inside [lo, hi] that are not allowed
 
-    def contains(self, v) -> bool:
-        if self.integer and (isinstance(v, bool) or not isinstance(v, int)):
+    def _typed(self, v) -> bool:
+        if isinstance(v, (bool, np.bool_)):
             return False
-        if not self.integer and not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)):
+        return isinstance(v, (int, np.integer)) if self.integer else \
+            isinstance(v, (int, float, np.integer, np.floating)) and bool(np.isfinite(v))
+
+    def contains(self, v) -> bool:
+        if not self._typed(v):
             return False
         if self.lo is not None and (v < self.lo or (self.lo_open and v == self.lo)):
             return False
@@ -60,8 +64,11 @@ class Range:
 
     def problem(self, v) -> str | None:
         """None when `v` is allowed, else what is wrong with it ("0 is out of range")."""
-        return None if self.contains(v) else f"{v:g} is out of range" if isinstance(v, (int, float)) else \
-            f"{v!r} is not a number"
+        if self.contains(v):
+            return None
+        if not self._typed(v):
+            return f"expected {'an integer' if self.integer else 'a finite number'}, got {v!r}"
+        return f"{v:g} is out of range"
 
     def check(self, name: str, v):
         """`v` when allowed; else ValueError "name: v is out of range; allowed: …"."""
@@ -79,6 +86,23 @@ RANGES = {
     "target_error": Range(0.0, 1.0, False, "a relative error in (0, 1]", lo_open=True),
     "time_budget": Range(0.0, None, False, "a number of seconds > 0", lo_open=True),
 }
+CHOICES = {"shading": SHADINGS, "shadows": SHADOWS, "cull": CULLS, "bsdf": BSDFS}  # a render keyword's
+
+
+def check_options(**options) -> None:
+    """ValueError for the first render keyword (None: the scene's own) outside its
+    choices (`CHOICES`) or range (`RANGES`), said as the loader says it:
+    'shading: "gouraud" is not one of them; allowed: "flat", "smooth", "phong"'."""
+    from .errors import did_you_mean
+
+    for name, v in options.items():
+        if v is None:
+            continue
+        if name in CHOICES and v not in CHOICES[name]:
+            raise ValueError(f'{name}: "{v}" is not one of them{did_you_mean(str(v), CHOICES[name])}; allowed: '
+                             + ", ".join(f'"{c}"' for c in CHOICES[name]))
+        if name in RANGES:
+            RANGES[name].check(name, v)
 
 
 def look_at(eye, target, up) -> np.ndarray:

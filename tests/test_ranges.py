@@ -96,3 +96,21 @@ def test_the_spot_factor_is_the_same_on_drjit_and_numpy():
         ref = spot_factor(s.astype(np.float64), e, float(c))
         np.testing.assert_allclose(jit, ref, rtol=2e-5, atol=1e-30)
         assert ((jit > 0) == (ref > 0)).all()
+
+
+def test_the_renderers_say_their_options_as_the_loader_does():
+    import phong
+    from phong import opengl
+
+    scene = scenes.parse(SCENE.format(key="spp", value=4))
+    with pytest.raises(ValueError, match=r'^shading: "gouraud" is not one of them; allowed: "flat", "smooth", "phong"$'):
+        phong.render(scene, shading="gouraud")
+    with pytest.raises(ValueError, match=r"^supersampling: 17 is out of range; allowed: an integer in \[1, 16\]$"):
+        phong.render(scene, supersampling=17)
+    with pytest.raises(ValueError, match=r'^cull: "side" is not one of them; allowed: "none", "back", "front"$'):
+        opengl.render(scene, cull="side")
+    with pytest.raises(ValueError, match=r"^supersampling: expected an integer, got True"):
+        opengl.render(scene, supersampling=True)
+    with pytest.raises(scenes.SceneError) as e:  # the scene file says the same range
+        scenes.parse(SCENE.format(key="spp", value=4).replace("[reference]", "[render]\nsupersampling = 17\n[reference]"))
+    assert e.value.problem == "17 is out of range" and e.value.allowed == RANGES["supersampling"].allowed
