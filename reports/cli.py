@@ -435,7 +435,10 @@ def main(argv: list[str] | None = None) -> int:
     def say(message, category, filename, lineno, file=None, line=None):
         print(f"lightgap {args.verb}: warning: {printable(str(message))}", file=sys.stderr)
 
+    shown, env = warnings.showwarning, {k: v for k, v in os.environ.items() if k.startswith("LIGHTGAP_")}
     warnings.showwarning = say  # one line each, not Python's file:line and source
+    # The options below reach worker processes through the environment; they last as long
+    # as the command (main() called twice in one process does not inherit the first's).
     if getattr(args, "max_memory", None):
         os.environ[budget.ENV] = str(args.max_memory)  # workers started from here inherit it
     if getattr(args, "no_cache", False):
@@ -466,6 +469,10 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     finally:
         sys.stdout, sys.stderr = streams
+        warnings.showwarning = shown
+        for k in [k for k in os.environ if k.startswith("LIGHTGAP_") and k not in env]:
+            del os.environ[k]
+        os.environ.update(env)
 
 
 class _Escaping:

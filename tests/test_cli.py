@@ -285,3 +285,18 @@ def test_an_option_of_the_other_renderer_is_refused(tmp_path, cli_process):
     r = cli_process("render", scene, "--renderer", "reference", "--shading", "flat", "-o", tmp_path / "a.exr")
     assert r.returncode == 2 and "--shading" in r.stderr
     assert not (tmp_path / "a.exr").exists()
+
+
+def test_options_passed_through_the_environment_last_only_as_long_as_the_command(tmp_path, monkeypatch):
+    """--max-memory, --no-cache, --spectral … reach worker processes through LIGHTGAP_*
+    variables; a second command in the same process must not inherit the first's."""
+    import os
+
+    from reports.cli import main
+
+    for k in ("LIGHTGAP_MAX_MEMORY", "LIGHTGAP_NO_CACHE", "LIGHTGAP_SPECTRAL"):
+        monkeypatch.delenv(k, raising=False)
+    rc = main(["render", "two-directional-lights", "--renderer", "reference", "--spp", "4", "--max-memory", "8G",
+               "--no-cache", "--spectral", "off", "-o", str(tmp_path / "a.exr")])
+    assert rc == 0 and (tmp_path / "a.exr").is_file()
+    assert not {"LIGHTGAP_MAX_MEMORY", "LIGHTGAP_NO_CACHE", "LIGHTGAP_SPECTRAL"} & set(os.environ)
