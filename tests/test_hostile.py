@@ -373,11 +373,14 @@ small = scenes.parse(text.replace("resolution = [", "resolution = [16, 12] #"))
 render = {"phong": lambda s: phong.render(s, shading="phong"),
           "opengl": lambda s: phong.render(s, backend="opengl"),
           "reference": lambda s: reference.render(s, spp=spp, max_depth=2)}[kind]
+def status(field):  # kB in /proc/self/status
+    return next(int(l.split()[1]) * 1024 for l in open("/proc/self/status") if l.startswith(field + ":"))
 render(small)  # imports, compiled kernels: not the frame's
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+with open("/proc/self/clear_refs", "w") as f:
+    f.write("5")  # reset the high-water mark (VmHWM) to the current resident size
+base = status("VmRSS")
 render(scene)
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-print(peak - base, budget.estimate(scene, kind).total)
+print(status("VmHWM") - base, budget.estimate(scene, kind).total)
 """
 
 
