@@ -156,7 +156,7 @@ def reused_note(context: dict) -> str:
     r = context.get("reused")
     if not r:
         return ""
-    return (f"timed on {r['timed_on']} on this machine; reused from the cache — `--retime` to measure again")
+    return f"timed on {r['timed_on']} on this machine; reused from the cache — run with --retime to measure again"
 
 
 def entries() -> list:

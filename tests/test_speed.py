@@ -465,7 +465,7 @@ def test_a_second_sweep_reuses_the_stored_timings_and_says_so(cached_sweep):
     assert [(p.label, p.time_s, p.time_spread, p.error, p.cold_s, p.flagged) for p in p2] == \
         [(p.label, p.time_s, p.time_spread, p.error, p.cold_s, p.flagged) for p in p1]
     assert s2.startswith(s1) and s2.endswith(
-        f"timed on {c2['reused']['timed_on']} on this machine; reused from the cache — `--retime` to measure again")
+        f"timed on {c2['reused']['timed_on']} on this machine; reused from the cache — run with --retime to measure again")
     assert c2["load_text"] == c1["load_text"] and c2["protocol"] == c1["protocol"]
     assert speedcache.reused_note(c1) == ""
     # the description, the name and the path are not part of the key
