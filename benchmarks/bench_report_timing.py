@@ -9,7 +9,8 @@ For each scene, two fresh processes:
 - **report**: `reports.analysis.analyze(scene, sections=("speed",))`, the report's
   own path (the converged reference, the first local frame, then every
   configuration timed by `reports.timing`'s protocol): each point's median and
-  spread, and the scene's cold first frame;
+  spread, and the scene's cold first frame (timed afresh: `LIGHTGAP_RETIME=1`, so
+  never the stored timings of `reports.speedcache`);
 - **fresh**: the scene loaded again, every configuration rebuilt
   (`reports.speed.local_configurations`, the ladder's sample counts) and timed by
   a plain loop that does not use `reports.timing`: 3 untimed calls, then the
@@ -58,6 +59,7 @@ def report_worker(job: dict) -> dict:
     scene = _scene(job)
     from reports import analysis
 
+    os.environ["LIGHTGAP_RETIME"] = "1"  # timed in this run, never this machine's stored timings
     a = analysis.analyze(scene, _plan(scene, job), sections=("speed",))
     failed = [n for n in a.notes if "failed" in n]
     return {"points": [p.to_json() for p in a.speed], "failed": failed, "load": a.speed_load.get("load_text", ""),
