@@ -7,6 +7,7 @@ wrappers passed in by the `Renderers` hook, on a clock that the wrappers move.""
 import itertools
 import json
 import math
+import os
 
 import pytest
 
@@ -219,13 +220,17 @@ def counted():
         charge((id(s), "reference", kw.get("spp"), kw.get("bsdf"), kw.get("max_depth")))
         return reference.render(s, **kw)
 
-    saved = timing.clock
+    saved, no_cache = timing.clock, os.environ.get("LIGHTGAP_NO_CACHE")
     timing.clock = fake
+    os.environ["LIGHTGAP_NO_CACHE"] = "1"  # timed here, on the fake clock: never stored (reports.speedcache)
     try:
         a = analysis.analyze(scene, analysis.Plan.make(scene, spp=16), sections=("speed",),
                              renderers=analysis.Renderers(local, ref))
     finally:
         timing.clock = saved
+        os.environ.pop("LIGHTGAP_NO_CACHE")
+        if no_cache is not None:
+            os.environ["LIGHTGAP_NO_CACHE"] = no_cache
     return scene, a, seen, log
 
 
