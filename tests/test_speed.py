@@ -557,3 +557,16 @@ def test_lightgap_cache_lists_and_clears_the_stored_timings(cached_sweep, capsys
     assert speedcache.entries() == [] and not list((tmp_path / "cache" / "speed").iterdir())
     _, _, c, n = cached_sweep()
     assert n > 0 and "reused" not in c
+
+
+def test_compare_reuses_the_timings_and_retime_measures_again(tiny, tmp_path, cli_run, monkeypatch):
+    """The command line: a second compare says its timings were reused; --retime times again."""
+    monkeypatch.setenv("LIGHTGAP_CACHE", str(tmp_path / "cache"))
+    for var in ("LIGHTGAP_NO_CACHE", "LIGHTGAP_RETIME"):
+        monkeypatch.delenv(var, raising=False)
+    said = [cli_run("compare", tiny, "--quick", "-o", tmp_path / "out", *extra) for extra in ([], [], ["--retime"])]
+    assert [r.code for r in said] == [0, 0, 0], [r.err for r in said]
+    lines = [next(x for x in r.out.splitlines() if x.strip().startswith("speed–accuracy:")) for r in said]
+    assert "reused from the cache" not in lines[0] and "reused from the cache" not in lines[2]
+    assert lines[1].endswith("on this machine; reused from the cache — run with --retime to measure again")
+    assert "LIGHTGAP_RETIME" not in os.environ  # the option lasts as long as its command
