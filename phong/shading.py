@@ -37,7 +37,6 @@ are found once per scene, like the BVH), and a layer nobody asked for
 from __future__ import annotations
 
 import time
-import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -199,11 +198,14 @@ class SceneState:
         return self._jit
 
 
-_states: "weakref.WeakKeyDictionary[Scene, SceneState]" = weakref.WeakKeyDictionary()
+# By identity, not by the scene's content: a state holds compiled and recorded kernels,
+# and replacing one of an equal scene's would free them while Dr.Jit may still use them.
+# The state holds its scene, so the id stays that scene's.
+_states: dict[int, SceneState] = {}
 
 
 def scene_state(scene: Scene) -> SceneState:
-    st = _states.get(scene)
+    st = _states.get(id(scene))
     if st is not None and st.scene is scene:
         return st
     g = geometry.build(scene)
@@ -227,7 +229,7 @@ def scene_state(scene: Scene) -> SceneState:
         back_row=np.array([row(scene.back_material_of(o)) for o in scene.objects]),
         transparent=np.array([scene.material_of(o).transparent for o in scene.objects]),
         lights=[EyeLight.of(li, V) for li in scene.lights])
-    _states[scene] = st
+    _states[id(scene)] = st
     return st
 
 

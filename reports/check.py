@@ -230,8 +230,6 @@ def resized(scene: Scene, width: int) -> Scene:
     the stored regression references are rendered at)."""
     from scenes.model import replace
 
-    # A record replace, not scenes.loader.with_value: with_value re-reads the scene's
-    # source text, so it would undo a variant's own change (a sweep value).
     w, h = scene.camera.resolution
     return scene.replace(camera=replace(scene.camera, resolution=(width, max(1, round(width * h / w)))))
 

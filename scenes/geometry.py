@@ -402,9 +402,26 @@ def to_world(obj: Object, p: np.ndarray, n: np.ndarray, f: np.ndarray):
     return p_world, n_world, f
 
 
-@functools.lru_cache(maxsize=16)
 def build(scene: Scene) -> SceneGeometry:
-    """Every object's triangles in world space, in scene order."""
+    """Every object's triangles in world space, in scene order (cached by the scene's
+    content and the size and time of its mesh files: an edited file is read again)."""
+    return _build(scene, _file_stamps(scene))
+
+
+def _file_stamps(scene: Scene) -> tuple:
+    stamps = []
+    for obj in scene.objects:
+        if obj.file is not None:
+            try:
+                st = Path(obj.file).stat()
+                stamps.append((str(obj.file), st.st_mtime_ns, st.st_size))
+            except OSError:
+                stamps.append((str(obj.file), None, None))  # object_mesh says what is wrong
+    return tuple(stamps)
+
+
+@functools.lru_cache(maxsize=16)
+def _build(scene: Scene, stamps: tuple) -> SceneGeometry:
     meshes = []
     for i, obj in enumerate(scene.objects):
         p, n, f = object_mesh(obj, scene_file=scene.path, key=f"objects[{i}]")

@@ -19,7 +19,7 @@ import numpy as np
 from .errors import SceneError, did_you_mean
 from .model import (
     BSDFS, CULLS, LIGHT_SPACES, MAX_LIGHTS, RANGES, SHADINGS, SHADOWS, SHAPES, SPECULAR_FORMS,
-    Camera, Light, LightModel, Material, Object, Reference, Render, Scene, Shader, Sweep,
+    Camera, Light, LightModel, Material, Object, Reference, Render, Scene, Shader, Sweep, replace,
 )
 
 MAX_RESOLUTION = 16384  # per side; more is surely a typo
@@ -653,11 +653,50 @@ def _set_key(raw: dict, path: str, value: Any, ctx: _Ctx | None = None, where: s
 
 
 def with_value(scene: Scene, key: str, value: Any) -> Scene:
-    """The scene with one key path set to a value, validated as a file would be
-    (a sweep's variant)."""
+    """The scene with one key path set to a value, validated as a file would be (a
+    sweep's variant) — the one way to make a variant by key path. The value is checked
+    by parsing the scene's TOML with it, then set on `scene` itself, so changes made
+    with `Scene.replace` before are kept; where the key path does not map onto one
+    field of the records (an OBJ expanded into its groups), the parsed scene is the
+    variant."""
     raw = scene.raw if scene.raw else _toml(scene.source, scene.path)
-    s = _from_dict(_set_key(raw, key, value), file=scene.path, text_=scene.source, sweeps=False)
-    return s.replace(name=scene.name, sweeps=())
+    parsed = _from_dict(_set_key(raw, key, value), file=scene.path, text_=scene.source, sweeps=False)
+    try:
+        return _set_field(scene, _path(key), _get_field(parsed, _path(key))).replace(sweeps=())
+    except (AttributeError, IndexError, KeyError, TypeError):
+        return parsed.replace(name=scene.name, sweeps=())
+
+
+def _path(key: str) -> list:
+    """'objects[0].tessellation' → ['objects', 0, 'tessellation']."""
+    out: list = []
+    for part in key.split("."):
+        name, _, rest = part.partition("[")
+        out.append(name)
+        if rest:
+            out.append(int(rest.rstrip("]")))
+    return out
+
+
+def _get_field(record, path: list):
+    for step in path:
+        record = record[step] if isinstance(step, int) or isinstance(record, dict) else getattr(record, step)
+    return record
+
+
+def _set_field(record, path: list, value):
+    """`record` with the field at `path` replaced (records by `dataclasses.replace`,
+    tuples and dicts copied)."""
+    if not path:
+        return value
+    step, rest = path[0], path[1:]
+    if isinstance(step, int):
+        items = list(record)
+        items[step] = _set_field(items[step], rest, value)
+        return tuple(items)
+    if isinstance(record, dict):
+        return {**record, step: _set_field(record[step], rest, value)}
+    return replace(record, **{step: _set_field(getattr(record, step), rest, value)})
 
 
 def split_spectra(d: dict) -> dict:

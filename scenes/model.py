@@ -397,8 +397,30 @@ class Scene:
         `dataclasses.replace` (e.g. `scene.replace(render=replace(scene.render, ...))`)."""
         return dataclasses.replace(self, **changes)
 
-    def __hash__(self) -> int:  # materials is a dict; identity is enough for caches
-        return id(self)
+    def __hash__(self) -> int:
+        """By content, consistent with `==` (which compares every field but `raw`):
+        the materials dict is hashed as its sorted items. Computed once."""
+        h = self.__dict__.get("_hash")
+        if h is None:
+            fields = tuple(getattr(self, f.name) for f in dataclasses.fields(self)
+                           if f.compare and f.name != "materials")
+            h = hash(_hashable((fields, tuple(sorted(self.materials.items())))))
+            object.__setattr__(self, "_hash", h)
+        return h
+
+
+def _hashable(x):
+    """`x` with lists (a sweep's values may be colours) as tuples, for hashing."""
+    if isinstance(x, list):
+        return tuple(_hashable(v) for v in x)
+    if isinstance(x, tuple):
+        return tuple(_hashable(v) for v in x)
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        try:
+            return hash(x)
+        except TypeError:
+            return (type(x).__name__,) + tuple(_hashable(getattr(x, f.name)) for f in dataclasses.fields(x) if f.compare)
+    return x
 
 
 def replace(record, **changes):

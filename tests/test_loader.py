@@ -900,3 +900,26 @@ def test_a_variant_of_a_variant_keeps_both_changes():
     s = scenes.parse('[camera]\neye = [0, 0, 5]\ntarget = [0, 0, 0]\n[[objects]]\nshape = "sphere"\n')
     v = with_value(with_value(s, "objects[0].tessellation", 8), "camera.resolution", [64, 48])
     assert v.objects[0].tessellation == 8 and v.camera.resolution == (64, 48)
+
+
+def test_with_value_keeps_earlier_replace_changes_and_validates():
+    """One way to make a variant: with_value sets one key path on the scene it is
+    given (a `replace` made before survives), after checking the value as a file would."""
+    from scenes.loader import with_value
+    from scenes.model import replace
+
+    s = scenes.load(next(p for p in scenes.builtin_scenes() if p.stem == "stress-gouraud-highlight"))
+    small = s.replace(camera=replace(s.camera, resolution=(40, 30)))
+    v = with_value(small, "objects[0].tessellation", 24)
+    assert v.objects[0].tessellation == 24 and v.camera.resolution == (40, 30)
+    assert v.sweeps == () and v.name == s.name
+    with pytest.raises(SceneError, match="tessellation"):
+        with_value(small, "objects[0].tessellation", -3)
+
+
+def test_equal_scenes_hash_equal_and_variants_differ():
+    a = scenes.load(next(p for p in scenes.builtin_scenes() if p.stem == "foley-room"))
+    b = scenes.load(a.path)
+    assert a == b and hash(a) == hash(b) and len({a, b}) == 1
+    c = a.replace(description="other words")
+    assert c != a
