@@ -144,16 +144,8 @@ class StaticGL:
         if GL.glCheckFramebufferStatus(GL.GL_FRAMEBUFFER) != GL.GL_FRAMEBUFFER_COMPLETE:
             raise RuntimeError("static-buffer baseline: framebuffer incomplete")
         self.vbo, self.ibo = GL.glGenBuffers(2)
-        vertices = np.ascontiguousarray(np.hstack([g.positions, g.normals]), np.float32)
-        indices = np.ascontiguousarray(g.faces, np.uint32)
-        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, self.vbo)
-        GL.glBufferData(GL.GL_ARRAY_BUFFER, vertices.nbytes, vertices, GL.GL_STATIC_DRAW)
-        GL.glBindBuffer(GL.GL_ELEMENT_ARRAY_BUFFER, self.ibo)
-        GL.glBufferData(GL.GL_ELEMENT_ARRAY_BUFFER, indices.nbytes, indices, GL.GL_STATIC_DRAW)
-        self.meshes, first = [], 0
-        for m in g.meshes:
-            self.meshes.append((m, first, 3 * len(m.faces)))
-            first += 3 * len(m.faces)
+        ranges = opengl.upload(g, self.vbo, self.ibo, GL.GL_STATIC_DRAW)  # once
+        self.meshes = [(m, first, count) for m, (first, count) in zip(g.meshes, ranges)]
         self.pixels = np.empty((self.h, self.w, 4), np.uint8)
 
     def frame(self, shading: str, programs: list | None = None):

@@ -165,15 +165,21 @@ def _set_lighting(scene: Scene) -> None:
 
 
 def _upload(geom) -> list[tuple[int, int]]:
-    """Every vertex and index of the scene into one VBO and one IBO; returns
-    (first index, index count) of each mesh, in scene order."""
     ctx = _context()
+    return upload(geom, ctx.vbo, ctx.ibo, GL.GL_STREAM_DRAW)
+
+
+def upload(geom, vbo, ibo, usage) -> list[tuple[int, int]]:
+    """Every vertex and index of the scene into one VBO and one IBO (`usage`: the backend
+    re-uploads each frame, GL_STREAM_DRAW; the benchmark's baseline once, GL_STATIC_DRAW),
+    the vertex and normal arrays pointed at them; returns (first index, index count) of
+    each mesh, in scene order."""
     vertices = np.ascontiguousarray(np.hstack([geom.positions, geom.normals]), np.float32)
     indices = np.ascontiguousarray(geom.faces, np.uint32)
-    GL.glBindBuffer(GL.GL_ARRAY_BUFFER, ctx.vbo)
-    GL.glBufferData(GL.GL_ARRAY_BUFFER, vertices.nbytes, vertices, GL.GL_STREAM_DRAW)
-    GL.glBindBuffer(GL.GL_ELEMENT_ARRAY_BUFFER, ctx.ibo)
-    GL.glBufferData(GL.GL_ELEMENT_ARRAY_BUFFER, indices.nbytes, indices, GL.GL_STREAM_DRAW)
+    GL.glBindBuffer(GL.GL_ARRAY_BUFFER, vbo)
+    GL.glBufferData(GL.GL_ARRAY_BUFFER, vertices.nbytes, vertices, usage)
+    GL.glBindBuffer(GL.GL_ELEMENT_ARRAY_BUFFER, ibo)
+    GL.glBufferData(GL.GL_ELEMENT_ARRAY_BUFFER, indices.nbytes, indices, usage)
     stride = 6 * 4
     GL.glEnableClientState(GL.GL_VERTEX_ARRAY)
     GL.glVertexPointer(3, GL.GL_FLOAT, stride, ctypes.c_void_p(0))

@@ -22,7 +22,6 @@ from __future__ import annotations
 import contextlib
 import json
 import multiprocessing as mp
-import shutil
 import sys
 import textwrap
 import time
@@ -31,7 +30,7 @@ from pathlib import Path
 
 from . import cluster
 from .errors import UsageError
-from .outdir import OutputRefused, check_output, replace_dir, temp_dir_for
+from .outdir import OutputRefused, check_output, staged
 from .targets import load_scene, scene_paths, slug
 
 
@@ -191,52 +190,50 @@ def run_report(args) -> int:
             print(f"lightgap report: {e}", file=sys.stderr)
             return 2
         jobs, footer = len(session.workers()), {"cluster": session.describe()}
-    tmp = temp_dir_for(out)
     ctx = _context()
     summaries: dict[str, dict] = {}
+    running: list[tuple] = []
     try:
-        html.copy_assets(tmp)
-        pending = [] if session else list(targets)
-        if session:
-            summaries = cluster.report_scenes(session, targets, tmp, quick, scene_page=scene_page,
-                                               linked=linked)
-            footer = {"cluster": session.describe()}  # now with the workers that ran it
-        running: list[tuple] = []
-        bar = tqdm(total=len(pending), unit="scene", desc="report", file=sys.stderr, dynamic_ncols=True,
-                   disable=not pending)
-        while pending or running:
-            while pending and len(running) < jobs:
-                slug, what = pending.pop(0)
-                folder = tmp / slug
-                folder.mkdir(parents=True, exist_ok=True)
-                result = tmp / f".{slug}.result.json"
-                p = ctx.Process(target=_work, args=(what, str(folder), quick, str(result)), daemon=True)
-                p.start()
-                running.append((slug, what, folder, result, p, time.perf_counter()))
-            time.sleep(0.05)
-            for item in list(running):
-                slug, what, folder, result, p, started = item
-                if p.is_alive():
-                    continue
-                p.join()
-                running.remove(item)
-                s = _collect(slug, what, folder, result, p, quick, time.perf_counter() - started)
-                summaries[slug] = s
-                bar.set_postfix_str(f"{slug} {s['status']}")
-                bar.update(1)
-        bar.close()
-        ordered = [summaries[slug] for slug, _ in targets]
-        total = time.perf_counter() - t0
-        html.write_index(tmp, ordered, total_s=total, quick=quick, jobs=jobs, machine_=dict(html.machine(), **footer))
-        replace_dir(tmp, out)
+        with staged(out) as tmp:
+            html.copy_assets(tmp)
+            pending = [] if session else list(targets)
+            if session:
+                summaries = cluster.report_scenes(session, targets, tmp, quick, scene_page=scene_page,
+                                                   linked=linked)
+                footer = {"cluster": session.describe()}  # now with the workers that ran it
+            bar = tqdm(total=len(pending), unit="scene", desc="report", file=sys.stderr, dynamic_ncols=True,
+                       disable=not pending)
+            while pending or running:
+                while pending and len(running) < jobs:
+                    slug, what = pending.pop(0)
+                    folder = tmp / slug
+                    folder.mkdir(parents=True, exist_ok=True)
+                    result = tmp / f".{slug}.result.json"
+                    p = ctx.Process(target=_work, args=(what, str(folder), quick, str(result)), daemon=True)
+                    p.start()
+                    running.append((slug, what, folder, result, p, time.perf_counter()))
+                time.sleep(0.05)
+                for item in list(running):
+                    slug, what, folder, result, p, started = item
+                    if p.is_alive():
+                        continue
+                    p.join()
+                    running.remove(item)
+                    s = _collect(slug, what, folder, result, p, quick, time.perf_counter() - started)
+                    summaries[slug] = s
+                    bar.set_postfix_str(f"{slug} {s['status']}")
+                    bar.update(1)
+            bar.close()
+            ordered = [summaries[slug] for slug, _ in targets]
+            total = time.perf_counter() - t0
+            html.write_index(tmp, ordered, total_s=total, quick=quick, jobs=jobs,
+                             machine_=dict(html.machine(), **footer))
     except OutputRefused as e:  # something appeared at `out` while we rendered
-        shutil.rmtree(tmp, ignore_errors=True)
         print(f"lightgap report: {e}", file=sys.stderr)
         return 2
     except BaseException:
-        for item in locals().get("running", []):
+        for item in running:
             item[4].kill()
-        shutil.rmtree(tmp, ignore_errors=True)
         raise
     finally:
         if session is not None:

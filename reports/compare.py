@@ -11,7 +11,6 @@ replaced; any other folder or file at DIR is refused (exit status 2), never dele
 from __future__ import annotations
 
 import math
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -21,7 +20,7 @@ from . import metrics as M
 from .terminal import table
 # The output-folder safety (reports.outdir) and named scenes (reports.targets): their
 # names stay importable from here.
-from .outdir import MARKER, OutputRefused, check_output, replace_dir, temp_dir_for  # noqa: F401
+from .outdir import OutputRefused, check_output, staged
 from .targets import load_scene, scene_paths, slug  # noqa: F401
 
 
@@ -112,19 +111,14 @@ def run_compare(args) -> int:
                        (analyze(scene, plan, progress=lambda s: print(f"  {scene.name}: {s} …", file=sys.stderr)),
                         None))
         footer = {"cluster": session.describe()} if session else {}
-    tmp = temp_dir_for(out)
     try:
-        copy_assets(tmp)
-        write_scene(a, tmp, assets="assets", quick=plan.quick, took_s=time.perf_counter() - t0,
-                    machine_=dict(timed_on or machine(), **footer))
-        replace_dir(tmp, out)
+        with staged(out) as tmp:
+            copy_assets(tmp)
+            write_scene(a, tmp, assets="assets", quick=plan.quick, took_s=time.perf_counter() - t0,
+                        machine_=dict(timed_on or machine(), **footer))
     except OutputRefused as e:  # something appeared at `out` while we rendered
-        shutil.rmtree(tmp, ignore_errors=True)
         print(f"lightgap compare: {e}", file=sys.stderr)
         return 2
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     print(format_tables(a))
     from .program import format_line  # a GLSL program's grade, if any
 

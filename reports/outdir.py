@@ -19,6 +19,7 @@ new one never arrived.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import errno
 import os
@@ -236,3 +237,18 @@ def _replace_entries(tmp: Path, out: Path) -> None:
         os.replace(e.path, out / e.name)
     shutil.rmtree(aside, ignore_errors=True)
     shutil.rmtree(tmp, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def staged(out: Path):
+    """A temporary folder beside `out` to write a report into, swapped in whole when the
+    block ends (`replace_dir`); removed, and `out` left as it was, when the block raises.
+    `OutputRefused` comes out of it when something appeared at `out` meanwhile."""
+    tmp = temp_dir_for(out)
+    try:
+        yield tmp
+        replace_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+

@@ -111,7 +111,7 @@ def test_output_refuses_a_user_folder_and_a_file(tiny, tmp_path, capsys):
 
 
 def test_replace_dir_takes_a_new_path_an_empty_folder_or_a_previous_report(tmp_path):
-    from reports.compare import MARKER, OutputRefused, replace_dir, temp_dir_for
+    from reports.outdir import MARKER, OutputRefused, replace_dir, temp_dir_for
 
     def finished(out):
         tmp = temp_dir_for(out)
