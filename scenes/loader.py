@@ -1,372 +1,39 @@
 """TOML → `Scene`: parse, check every key against the format, fill nothing the
 scene model does not default itself.
 
-Each table has a schema: key → a checker that turns the TOML value into the model's
-type or raises `SceneError` with the key path and what is allowed. Keys that are
+Each table has a schema: key → a checker (`scenes.checks`) that turns the TOML value
+into the model's type or raises `SceneError` with the key path and what is allowed;
+the records of `scenes.model` declare both next to their fields. Keys that are
 left out are left out of the record's constructor, so the model's defaults apply.
 """
 
 from __future__ import annotations
 
-import math
-import reprlib
 import tomllib
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
+from .checks import Checker, integer, one_line, point, show, table_of, text
+from .checks import Ctx as _Ctx
+from .checks import key_name as _key_name
+from .checks import single as _single
+from .checks import type_name as _type_name
 from .errors import SceneError, did_you_mean
 from .model import (
-    BSDFS, CULLS, LIGHT_SPACES, MAX_LIGHTS, RANGES, SHADINGS, SHADOWS, SHAPES, SPECULAR_FORMS,
-    Camera, Light, LightModel, Material, Object, Reference, Render, Scene, Shader, Sweep, replace,
+    MAX_LIGHTS, Camera, Light, LightModel, Material, Object, Reference, Render, Scene, Sweep, replace,
 )
 
-MAX_RESOLUTION = 16384  # per side; more is surely a typo
-MAX_SHADOW_MAP = 16384
-MAX_TESSELLATION = 2048
 MAX_SWEEP_VALUES = 64
 SINGLE_MAX = 1e38  # about the largest single-precision number (3.4e38)
 MAX_DEPTH_RATIO = 1e30  # far / near: Mitsuba's projection and its inverse stay finite in single precision
-COORD_MAX = 1e19  # what a derived number may reach: its square stays finite in single precision
-#                   (the renderers' precision: Mitsuba, OpenGL)
 
-_repr = reprlib.Repr()  # a value in a message: short, whatever it is (deep, long, huge)
-_repr.maxlevel, _repr.maxstring, _repr.maxother, _repr.maxlong, _repr.maxlist = 3, 60, 60, 40, 6
-
-
-class _Ctx:
-    """Where we are: the file and the key path, for error messages."""
-
-    def __init__(self, file: Path | None):
-        self.file = file
-
-    def error(self, key: str, problem: str, allowed: str = "") -> SceneError:
-        return SceneError(problem, file=self.file, key=key, allowed=allowed)
-
-
-Checker = Callable[[_Ctx, str, Any], Any]
-
-
-def _type_name(v: Any) -> str:
-    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
-            list: "an array", dict: "a table"}.get(type(v), type(v).__name__)
-
-
-def show(v: Any) -> str:
-    """A value as a message shows it: its repr, shortened (nested arrays, long strings)."""
-    try:
-        return _repr.repr(v)
-    except (RecursionError, ValueError):
-        return f"<{_type_name(v)}>"
-
-
-def _key_name(k: str) -> str:
-    """A key as a message names it: an empty or odd key quoted, so it is seen."""
-    import re
-
-    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else f'"{k}"'
-
-
-def _number(ctx: _Ctx, key: str, v: Any, *, lo=None, hi=None, allowed="a number") -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ctx.error(key, f"expected a number, got {_type_name(v)} {show(v)}", allowed)
-    try:
-        v = float(v)
-    except OverflowError:  # an integer beyond the largest float (10**400)
-        raise ctx.error(key, f"{show(v)} is too large to be a number", allowed) from None
-    if not math.isfinite(v):
-        raise ctx.error(key, f"{v} is not a finite number", allowed)
-    if (lo is not None and v < lo) or (hi is not None and v > hi):
-        raise ctx.error(key, f"{v:g} is out of range", allowed)
-    return v
-
-
-def number(lo=None, hi=None, allowed=None, *, lo_open=False) -> Checker:
-    text = allowed or (
-        f"a number {'>' if lo_open else '≥'} {lo:g}" if hi is None and lo is not None
-        else f"a number in [{lo:g}, {hi:g}]" if lo is not None else "a finite number")
-
-    def check(ctx, key, v):
-        x = _number(ctx, key, v, lo=lo, hi=hi, allowed=text)
-        if lo_open and x <= lo:
-            raise ctx.error(key, f"{x:g} is out of range", text)
-        return x
-    return check
-
-
-def integer(lo: int, hi: int, allowed=None) -> Checker:
-    text = allowed or f"an integer in [{lo}, {hi}]"
-
-    def check(ctx, key, v):
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise ctx.error(key, f"expected an integer, got {_type_name(v)} {show(v)}", text)
-        if not lo <= v <= hi:
-            raise ctx.error(key, f"{v} is out of range", text)
-        return v
-    return check
-
-
-def boolean(ctx, key, v):
-    if not isinstance(v, bool):
-        raise ctx.error(key, f"expected true or false, got {_type_name(v)} {show(v)}", "true, false")
-    return v
-
-
-def text(ctx, key, v):
-    if not isinstance(v, str):
-        raise ctx.error(key, f"expected a string, got {_type_name(v)} {show(v)}", "a string")
-    return v
-
-
-def one_line(ctx, key, v):
-    """A name: a string with no control characters (no newline, no escape sequence),
-    since names are printed on the terminal and on pages."""
-    v = text(ctx, key, v)
-    if not v.isprintable():
-        raise ctx.error(key, f"{show(v)} contains control characters (a newline, tab or escape)",
-                        "a name on one line, without control characters")
-    return v
-
-
-def choice(options) -> Checker:
-    allowed = ", ".join(f'"{o}"' for o in options)
-
-    def check(ctx, key, v):
-        if not isinstance(v, str):
-            raise ctx.error(key, f"expected a string, got {_type_name(v)} {show(v)}", allowed)
-        if v not in options:
-            raise ctx.error(key, f'"{v}" is not one of them{did_you_mean(v, options)}', allowed)
-        return v
-    return check
-
-
-def vector(n: int | tuple[int, ...], *, lo=None, what="numbers") -> Checker:
-    lengths = (n,) if isinstance(n, int) else n
-    allowed = " or ".join(str(k) for k in lengths) + f" {what}"
-    if lo is not None:
-        allowed += f", each ≥ {lo:g}"
-
-    def check(ctx, key, v):
-        if not isinstance(v, list):
-            raise ctx.error(key, f"expected an array, got {_type_name(v)} {show(v)}", allowed)
-        if len(v) not in lengths:
-            raise ctx.error(key, f"has {len(v)} elements", allowed)
-        out = []
-        for i, x in enumerate(v):
-            x = _number(ctx, f"{key}[{i}]", x, allowed=allowed)
-            if lo is not None and x < lo:
-                raise ctx.error(f"{key}[{i}]", f"{x:g} is negative" if lo == 0 else
-                                f"{x:g} is out of range", allowed)
-            out.append(x)
-        return tuple(out)
-    return check
-
-
-color = vector(3, lo=0.0, what="non-negative numbers (linear RGB)")
-
-
-def spectrum_or(kind: str) -> Checker:
-    """A colour: an RGB triple, or a spectrum table (`scenes.spectra`: a reflectance or
-    a light's) whose RGB `spectra.split` puts in the field."""
-    def check(ctx, key, v):
-        if not isinstance(v, dict):
-            return color(ctx, key, v)
-        from . import spectra
-
-        return spectra.parse(v, kind=kind, key=key, scene_file=ctx.file)
-    return check
-
-
-reflectance = spectrum_or("reflectance")
-radiance = spectrum_or("light")
-
-
-def spectral_setting(ctx, key, v):
-    if isinstance(v, bool) or v == "auto":
-        return v
-    raise ctx.error(key, f"expected true, false or \"auto\", got {show(v)}", 'true, false, "auto" (when the scene gives a spectrum)')
-point = vector(3)
-
-
-def position(ctx, key, v):
-    p = vector((3, 4))(ctx, key, v)
-    if len(p) == 3:
-        p = (*p, 1.0)
-    if p[3] not in (0.0, 1.0):
-        # OpenGL accepts any w; the format keeps the two cases it names, and a
-        # homogeneous point is divided out here so the renderers see w ∈ {0, 1}.
-        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
-            p = tuple(float(x) for x in np.divide(p[:3], p[3])) + (1.0,)
-        _single(ctx, key, p[:3], "the position divided by w",
-                "a light position whose xyz / w is finite in single precision (|w| not tiny)")
-    if p[3] == 0.0 and p[:3] == (0.0, 0.0, 0.0):
-        raise ctx.error(key, "a directional light needs a direction (xyz is zero)",
-                        "a non-zero xyz when w = 0")
-    return p
-
-
-def _single(ctx: _Ctx, key: str, values, what: str, allowed: str) -> None:
-    """SceneError unless every value is finite in single precision (what the
-    renderers compute in: an input can be finite and its result overflow there)."""
-    a = np.asarray(values, np.float64)
-    if not np.all(np.abs(a) <= COORD_MAX):  # NaN fails too
-        raise ctx.error(key, f"{what} is not finite in single precision ({show(a.tolist())})",
-                        allowed + f" (magnitudes ≤ {COORD_MAX:.0e})")
-
-
-def direction(ctx, key, v):
-    d = point(ctx, key, v)
-    if d == (0.0, 0.0, 0.0):
-        raise ctx.error(key, "is the zero vector", "a non-zero direction")
-    return d
-
-
-def spot_cutoff(ctx, key, v):
-    c = _number(ctx, key, v, allowed="a number in [0, 90], or 180")
-    if not (0.0 <= c <= 90.0 or c == 180.0):
-        raise ctx.error(key, f"{c:g} is out of range (OpenGL raises GL_INVALID_VALUE)",
-                        "a number in [0, 90], or 180 (not a spot light)")
-    return c
-
-
-def resolution(ctx, key, v):
-    allowed = f"two integers [width, height], each in [1, {MAX_RESOLUTION}]"
-    if not isinstance(v, list) or len(v) != 2:
-        raise ctx.error(key, f"expected [width, height], got {show(v)}", allowed)
-    for i, x in enumerate(v):
-        if isinstance(x, bool) or not isinstance(x, int):
-            raise ctx.error(f"{key}[{i}]", f"expected an integer, got {_type_name(x)} {show(x)}", allowed)
-        if not 1 <= x <= MAX_RESOLUTION:
-            raise ctx.error(f"{key}[{i}]", f"{x} is out of range", allowed)
-    return (v[0], v[1])
-
-
-def scale(ctx, key, v):
-    allowed = "one number or three, none zero"
-    s = (_number(ctx, key, v, allowed=allowed),) * 3 if not isinstance(v, list) else \
-        vector(3, what="numbers, none zero")(ctx, key, v)
-    if any(x == 0.0 for x in s):
-        raise ctx.error(key, "a zero scale flattens the object (its normals are undefined)", allowed)
-    return s
-
-
-def rotations(ctx, key, v):
-    allowed = "an array of [angle, x, y, z] steps (glRotatef), with a non-zero axis"
-    if not isinstance(v, list):
-        raise ctx.error(key, f"expected an array, got {_type_name(v)} {show(v)}", allowed)
-    if len(v) == 4 and all(not isinstance(x, list) for x in v):
-        v = [v]  # a single step written without the outer brackets
-    steps = []
-    for i, step in enumerate(v):
-        r = vector(4)(ctx, f"{key}[{i}]", step)
-        if r[1:] == (0.0, 0.0, 0.0):
-            raise ctx.error(f"{key}[{i}]", "the rotation axis is zero", allowed)
-        steps.append(r)
-    return tuple(steps)
-
-
-def ranged(name: str) -> Checker:
-    """The checker of a render option whose range is `scenes.model.RANGES[name]` (the
-    command line and the renderers check the same range)."""
-    r = RANGES[name]
-    if not r.integer:
-        return number(r.lo, r.hi, r.allowed, lo_open=r.lo_open)
-    within = integer(r.lo, r.hi, r.allowed)
-
-    def check(ctx, key, v):
-        v = within(ctx, key, v)
-        if v in r.excluded:  # max_depth 0: Mitsuba's renders nothing; the reference's integrator refuses it
-            raise ctx.error(key, r.problem(v), r.allowed)
-        return v
-    return check
-
-
-def shader(ctx, key, v):
-    """`{ vertex = "x.vert", fragment = "x.frag" }`, files relative to the scene's folder."""
-    allowed = '{ vertex = "FILE.vert", fragment = "FILE.frag" }, paths relative to the scene file'
-    if not isinstance(v, dict):
-        raise ctx.error(key, f"expected a table, got {_type_name(v)} {v!r}", allowed)
-    for k in v:
-        if k not in ("vertex", "fragment"):
-            raise ctx.error(f"{key}.{k}", f"unknown key{did_you_mean(k, ('vertex', 'fragment'))}", "vertex, fragment")
-    base = ctx.file.parent if ctx.file is not None else Path.cwd()
-    paths = {}
-    for stage in ("vertex", "fragment"):
-        if stage not in v:
-            raise ctx.error(f"{key}.{stage}", "is required", allowed)
-        path = base / text(ctx, f"{key}.{stage}", v[stage])
-        if not path.is_file():
-            raise ctx.error(f"{key}.{stage}", f'"{v[stage]}" is not a file (looked for {path})',
-                            "a GLSL file, relative to the scene file")
-        paths[stage] = path
-    return Shader(**paths)
-
-
-def normals(ctx, key, v):
-    allowed = '"smooth", "faceted", or a crease angle in degrees in [0, 180]'
-    if isinstance(v, str):
-        if v not in ("smooth", "faceted"):
-            raise ctx.error(key, f'"{v}" is not one of them{did_you_mean(v, ("smooth", "faceted"))}', allowed)
-        return v
-    return _number(ctx, key, v, lo=0.0, hi=180.0, allowed=allowed)
-
-
-SCHEMAS: dict[str, dict[str, Checker]] = {
-    "camera": {
-        "eye": point, "target": point, "up": direction,
-        "fov": number(0.0, 179.0, "a number of degrees in (0, 179]", lo_open=True),
-        "resolution": resolution,
-        "near": number(0.0, None, "a number > 0", lo_open=True),
-        "far": number(0.0, None, "a number > 0", lo_open=True),
-        "background": color,
-    },
-    "light_model": {
-        "ambient": color, "local_viewer": boolean, "two_side": boolean,
-        "separate_specular": boolean, "specular": choice(SPECULAR_FORMS),
-    },
-    "lights": {
-        "position": position, "space": choice(LIGHT_SPACES),
-        "ambient": radiance, "diffuse": radiance, "specular": radiance,
-        "attenuation": vector(3, lo=0.0, what="numbers (constant, linear, quadratic)"),
-        "spot_direction": direction,
-        "spot_exponent": number(0.0, 128.0),
-        "spot_cutoff": spot_cutoff,
-        "radius": number(0.0),
-        "local_only": boolean,
-    },
-    "materials": {
-        "ambient": reflectance, "diffuse": reflectance, "specular": reflectance, "emission": radiance,
-        "shininess": number(0.0, 128.0),
-        "alpha": number(0.0, 1.0),
-        "back": one_line,
-    },
-    "objects": {
-        "shape": choice(SHAPES), "material": one_line, "name": one_line,
-        "translate": point, "rotate": rotations, "scale": scale,
-        "tessellation": integer(1, MAX_TESSELLATION),
-        "normals": normals, "shading": choice(SHADINGS), "cast_shadows": boolean,
-        "file": text, "vertices": None, "faces": None,  # checked with the object
-        "materials": choice(("file",)),  # an OBJ's own materials per usemtl group (scenes.obj)
-    },
-    "render": {
-        "shading": choice(SHADINGS), "shadows": choice(SHADOWS),
-        "shadow_map_size": integer(1, MAX_SHADOW_MAP),
-        "shadow_bias": number(0.0), "shadow_slope_bias": number(0.0),
-        "shadow_pcf": integer(1, 64),
-        "supersampling": ranged("supersampling"),
-        "cull": choice(CULLS),
-        "shader": shader,
-    },
-    "reference": {
-        "spp": ranged("spp"),
-        "max_depth": ranged("max_depth"),
-        "bsdf": choice(BSDFS),
-        "seed": ranged("seed"),
-        "target_error": ranged("target_error"),
-        "time_budget": ranged("time_budget"),
-        "spectral": spectral_setting,
-    },
+# Each table's keys and checkers, as the records declare them (`scenes.checks.setting`).
+SCHEMAS: dict[str, dict[str, Checker | None]] = {
+    "camera": table_of(Camera), "light_model": table_of(LightModel), "lights": table_of(Light),
+    "materials": table_of(Material), "objects": table_of(Object), "render": table_of(Render),
+    "reference": table_of(Reference),
 }
 TOP_LEVEL = ("name", "description", "camera", "light_model", "lights", "materials",
              "objects", "render", "reference", "sweeps")

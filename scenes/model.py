@@ -15,6 +15,9 @@ from typing import Literal
 
 import numpy as np
 
+from . import checks
+from .checks import setting
+
 Vec3 = tuple[float, float, float]
 Vec4 = tuple[float, float, float, float]
 
@@ -26,6 +29,8 @@ SPECULAR_FORMS = ("blinn", "phong")
 LIGHT_SPACES = ("world", "camera")
 BSDFS = ("physical", "gl")
 MAX_LIGHTS = 8  # GL_MAX_LIGHTS in every fixed-function implementation
+MAX_SHADOW_MAP = 16384
+MAX_TESSELLATION = 2048
 
 
 # -- the ranges of the render options --------------------------------------------
@@ -123,14 +128,15 @@ def look_at(eye, target, up) -> np.ndarray:
 class Camera:
     """gluLookAt(eye, target, up) and gluPerspective(fov, w/h, near, far)."""
 
-    eye: Vec3
-    target: Vec3
-    up: Vec3 = (0.0, 1.0, 0.0)
-    fov: float = 40.0  # vertical, degrees (gluPerspective's fovy)
-    resolution: tuple[int, int] = (320, 240)  # width, height
-    near: float = 0.1
-    far: float = 100.0
-    background: Vec3 = (0.0, 0.0, 0.0)  # linear RGB
+    eye: Vec3 = setting(checks.point)
+    target: Vec3 = setting(checks.point)
+    up: Vec3 = setting(checks.direction, (0.0, 1.0, 0.0))
+    fov: float = setting(checks.number(0.0, 179.0, "a number of degrees in (0, 179]", lo_open=True),
+                         40.0)  # vertical, degrees (gluPerspective's fovy)
+    resolution: tuple[int, int] = setting(checks.resolution, (320, 240))  # width, height
+    near: float = setting(checks.number(0.0, None, "a number > 0", lo_open=True), 0.1)
+    far: float = setting(checks.number(0.0, None, "a number > 0", lo_open=True), 100.0)
+    background: Vec3 = setting(checks.color, (0.0, 0.0, 0.0))  # linear RGB
 
     @property
     def width(self) -> int:
@@ -165,11 +171,11 @@ class Camera:
 class LightModel:
     """glLightModel."""
 
-    ambient: Vec3 = (0.2, 0.2, 0.2)  # GL_LIGHT_MODEL_AMBIENT
-    local_viewer: bool = False  # GL_LIGHT_MODEL_LOCAL_VIEWER
-    two_side: bool = False  # GL_LIGHT_MODEL_TWO_SIDE
-    separate_specular: bool = False  # GL_LIGHT_MODEL_COLOR_CONTROL = GL_SEPARATE_SPECULAR_COLOR
-    specular: Literal["blinn", "phong"] = "blinn"  # n·h (OpenGL) or r·v (the lecture)
+    ambient: Vec3 = setting(checks.color, (0.2, 0.2, 0.2))  # GL_LIGHT_MODEL_AMBIENT
+    local_viewer: bool = setting(checks.boolean, False)  # GL_LIGHT_MODEL_LOCAL_VIEWER
+    two_side: bool = setting(checks.boolean, False)  # GL_LIGHT_MODEL_TWO_SIDE
+    separate_specular: bool = setting(checks.boolean, False)  # GL_LIGHT_MODEL_COLOR_CONTROL = GL_SEPARATE_SPECULAR_COLOR
+    specular: Literal["blinn", "phong"] = setting(checks.choice(SPECULAR_FORMS), "blinn")  # n·h (OpenGL) or r·v (the lecture)
 
 
 @dataclass(frozen=True)
@@ -177,17 +183,18 @@ class Light:
     """glLight. A light the scene declares shines: diffuse and specular default to 1
     (OpenGL's defaults for GL_LIGHT0)."""
 
-    position: Vec4 = (0.0, 0.0, 1.0, 0.0)  # w = 0: directional, xyz towards the light
-    space: Literal["world", "camera"] = "world"
-    ambient: Vec3 = (0.0, 0.0, 0.0)
-    diffuse: Vec3 = (1.0, 1.0, 1.0)
-    specular: Vec3 = (1.0, 1.0, 1.0)
-    attenuation: Vec3 = (1.0, 0.0, 0.0)  # kc, kl, kq
-    spot_direction: Vec3 = (0.0, 0.0, -1.0)
-    spot_exponent: float = 0.0
-    spot_cutoff: float = 180.0
-    radius: float = 0.0  # reference only: > 0 is a spherical area light of the same power
-    local_only: bool = False  # the local model's stand-in for an emissive object, which is the
+    position: Vec4 = setting(checks.position, (0.0, 0.0, 1.0, 0.0))  # w = 0: directional, xyz towards the light
+    space: Literal["world", "camera"] = setting(checks.choice(LIGHT_SPACES), "world")
+    ambient: Vec3 = setting(checks.radiance, (0.0, 0.0, 0.0))
+    diffuse: Vec3 = setting(checks.radiance, (1.0, 1.0, 1.0))
+    specular: Vec3 = setting(checks.radiance, (1.0, 1.0, 1.0))
+    attenuation: Vec3 = setting(checks.vector(3, lo=0.0, what="numbers (constant, linear, quadratic)"),
+                                (1.0, 0.0, 0.0))  # kc, kl, kq
+    spot_direction: Vec3 = setting(checks.direction, (0.0, 0.0, -1.0))
+    spot_exponent: float = setting(checks.number(0.0, 128.0), 0.0)
+    spot_cutoff: float = setting(checks.spot_cutoff, 180.0)
+    radius: float = setting(checks.number(0.0), 0.0)  # reference only: > 0 is a spherical area light of the same power
+    local_only: bool = setting(checks.boolean, False)  # the local model's stand-in for an emissive object, which is the
     #                           reference's light: the reference leaves this light out
     spectra: tuple = ()  # (field, scenes.spectra.Spectrum) of colours given as spectra; the field holds its RGB
 
@@ -224,14 +231,14 @@ class Light:
 class Material:
     """glMaterial, front (and back through `back`)."""
 
-    name: str = "default"
-    ambient: Vec3 = (0.2, 0.2, 0.2)
-    diffuse: Vec3 = (0.8, 0.8, 0.8)
-    specular: Vec3 = (0.0, 0.0, 0.0)
-    shininess: float = 0.0
-    emission: Vec3 = (0.0, 0.0, 0.0)
-    alpha: float = 1.0
-    back: str | None = None  # name of the back-face material; None: itself
+    name: str = "default"  # the key of its [materials.NAME] table
+    ambient: Vec3 = setting(checks.reflectance, (0.2, 0.2, 0.2))
+    diffuse: Vec3 = setting(checks.reflectance, (0.8, 0.8, 0.8))
+    specular: Vec3 = setting(checks.reflectance, (0.0, 0.0, 0.0))
+    emission: Vec3 = setting(checks.radiance, (0.0, 0.0, 0.0))
+    shininess: float = setting(checks.number(0.0, 128.0), 0.0)
+    alpha: float = setting(checks.number(0.0, 1.0), 1.0)
+    back: str | None = setting(checks.one_line, None)  # name of the back-face material; None: itself
     spectra: tuple = ()  # (field, scenes.spectra.Spectrum) of colours given as spectra; the field holds its RGB
 
     def spectrum(self, name: str):
@@ -263,20 +270,21 @@ class Object:
     """One drawable: a built-in shape, a mesh file or an inline mesh, with its
     modelling transform (glTranslate · glRotate steps · glScale)."""
 
-    shape: str
-    material: str | None = None  # None: OpenGL's default material
-    translate: Vec3 = (0.0, 0.0, 0.0)
-    rotate: tuple[Vec4, ...] = ()  # glRotatef(angle_deg, x, y, z) steps, in order
-    scale: Vec3 = (1.0, 1.0, 1.0)
-    tessellation: int = 32
-    normals: str | float | None = None  # "smooth" | "faceted" | crease angle; None: the shape's own
-    shading: str | None = None  # overrides [render].shading
-    cast_shadows: bool = True
-    file: Path | None = None  # shape = "mesh": a file, absolute
-    vertices: tuple[Vec3, ...] | None = None  # shape = "mesh": inline
-    faces: tuple[tuple[int, ...], ...] | None = None
-    name: str = ""  # "objects[i]" unless given
-    materials: str | None = None  # "file": an OBJ's own materials, one object per usemtl group
+    shape: str = setting(checks.choice(SHAPES))
+    material: str | None = setting(checks.one_line, None)  # None: OpenGL's default material
+    name: str = setting(checks.one_line, "")  # "objects[i]" unless given
+    translate: Vec3 = setting(checks.point, (0.0, 0.0, 0.0))
+    rotate: tuple[Vec4, ...] = setting(checks.rotations, ())  # glRotatef(angle_deg, x, y, z) steps, in order
+    scale: Vec3 = setting(checks.scale, (1.0, 1.0, 1.0))
+    tessellation: int = setting(checks.integer(1, MAX_TESSELLATION), 32)
+    normals: str | float | None = setting(checks.normals, None)  # "smooth" | "faceted" | crease angle; None: the shape's own
+    shading: str | None = setting(checks.choice(SHADINGS), None)  # overrides [render].shading
+    cast_shadows: bool = setting(checks.boolean, True)
+    file: Path | None = setting(checks.text, None)  # shape = "mesh": a file, absolute
+    vertices: tuple[Vec3, ...] | None = setting(None, None)  # shape = "mesh": inline (checked with the object)
+    faces: tuple[tuple[int, ...], ...] | None = setting(None, None)
+    # "file": an OBJ's own materials, one object per usemtl group (scenes.obj)
+    materials: str | None = setting(checks.choice(("file",)), None)
     group: str | None = None  # the usemtl group this object draws ("" = faces before any usemtl); None: all
 
     @property
@@ -324,28 +332,29 @@ class Shader:
 class Render:
     """The local model's settings; command-line options override them."""
 
-    shading: Literal["flat", "smooth", "phong"] = "smooth"
-    shadows: Literal["none", "map"] = "none"
-    shadow_map_size: int = 1024
-    shadow_bias: float = 0.0005  # constant, light-space depth in [0, 1]
-    shadow_slope_bias: float = 1.0  # glPolygonOffset factor
-    shadow_pcf: int = 1  # filter width in texels; 1 = none
-    supersampling: int = 1  # n × n samples per pixel
-    cull: Literal["none", "back", "front"] = "none"
-    shader: Shader | None = None  # the opengl renderer draws with this program instead
+    shading: Literal["flat", "smooth", "phong"] = setting(checks.choice(SHADINGS), "smooth")
+    shadows: Literal["none", "map"] = setting(checks.choice(SHADOWS), "none")
+    shadow_map_size: int = setting(checks.integer(1, MAX_SHADOW_MAP), 1024)
+    shadow_bias: float = setting(checks.number(0.0), 0.0005)  # constant, light-space depth in [0, 1]
+    shadow_slope_bias: float = setting(checks.number(0.0), 1.0)  # glPolygonOffset factor
+    shadow_pcf: int = setting(checks.integer(1, 64), 1)  # filter width in texels; 1 = none
+    supersampling: int = setting(checks.ranged(RANGES["supersampling"]), 1)  # n × n samples per pixel
+    cull: Literal["none", "back", "front"] = setting(checks.choice(CULLS), "none")
+    shader: Shader | None = setting(checks.program(Shader), None)  # the opengl renderer draws with this program instead
 
 
 @dataclass(frozen=True)
 class Reference:
     """The path tracer's settings; command-line options override them."""
 
-    spp: int = 256
-    max_depth: int = -1  # -1: unbounded (Russian roulette); 2: direct light only
-    bsdf: Literal["physical", "gl"] = "physical"
-    seed: int = 0
-    target_error: float | None = None  # relative standard error of the mean; stop when met
-    time_budget: float | None = None  # seconds; stop when spent
-    spectral: str | bool = "auto"  # render spectrally: "auto" when the scene gives a spectrum (scenes.spectra)
+    spp: int = setting(checks.ranged(RANGES["spp"]), 256)
+    max_depth: int = setting(checks.ranged(RANGES["max_depth"]), -1)  # -1: unbounded (Russian roulette); 2: direct light only
+    bsdf: Literal["physical", "gl"] = setting(checks.choice(BSDFS), "physical")
+    seed: int = setting(checks.ranged(RANGES["seed"]), 0)
+    # relative standard error of the mean; stop when met
+    target_error: float | None = setting(checks.ranged(RANGES["target_error"]), None)
+    time_budget: float | None = setting(checks.ranged(RANGES["time_budget"]), None)  # seconds; stop when spent
+    spectral: str | bool = setting(checks.spectral_setting, "auto")  # render spectrally: "auto" when the scene gives a spectrum (scenes.spectra)
 
 
 @dataclass(frozen=True)

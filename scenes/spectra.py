@@ -43,7 +43,7 @@ GRID_NM = np.arange(360.0, 831.0)  # the observer's range, 1 nm
 COVER_NM = (400.0, 700.0)  # a spectrum must cover at least this
 MAX_SAMPLES = 100_000
 MAX_SPECTRUM_BYTES = 4 << 20
-MAX_RGB = 1e19  # what a colour may reach: its square stays finite in single precision (scenes.loader.COORD_MAX)
+MAX_RGB = 1e19  # what a colour may reach: its square stays finite in single precision (scenes.checks.COORD_MAX)
 REFLECTANCE_FIELDS = ("ambient", "diffuse", "specular")  # a material's; emission is a light
 KEYS = ("file", "wavelengths", "values", "illuminant", "scale")
 ALLOWED = ('a spectrum table: { file = "x.csv" } (nm, value per line), '
