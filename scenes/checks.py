@@ -41,6 +41,13 @@ class Ctx:
 Checker = Callable[[Ctx, str, Any], Any]
 
 
+def said(check: Checker, type_: str, allowed: str) -> Checker:
+    """`check`, carrying how the format's page names its type and what it allows
+    (`tools/gen_scene_format.py` writes them into docs/scene-format.md)."""
+    check.type, check.allowed = type_, allowed
+    return check
+
+
 def type_name(v: Any) -> str:
     return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
             list: "an array", dict: "a table"}.get(type(v), type(v).__name__)
@@ -85,7 +92,7 @@ def number(lo=None, hi=None, allowed=None, *, lo_open=False) -> Checker:
         if lo_open and x <= lo:
             raise ctx.error(key, f"{x:g} is out of range", text)
         return x
-    return check
+    return said(check, "number", text)
 
 
 def integer(lo: int, hi: int, allowed=None) -> Checker:
@@ -97,7 +104,7 @@ def integer(lo: int, hi: int, allowed=None) -> Checker:
         if not lo <= v <= hi:
             raise ctx.error(key, f"{v} is out of range", text)
         return v
-    return check
+    return said(check, "integer", text)
 
 
 def boolean(ctx, key, v):
@@ -131,7 +138,7 @@ def choice(options) -> Checker:
         if v not in options:
             raise ctx.error(key, f'"{v}" is not one of them{did_you_mean(v, options)}', allowed)
         return v
-    return check
+    return said(check, " | ".join(f'"{o}"' for o in options), allowed)
 
 
 def vector(n: int | tuple[int, ...], *, lo=None, what="numbers") -> Checker:
@@ -153,10 +160,11 @@ def vector(n: int | tuple[int, ...], *, lo=None, what="numbers") -> Checker:
                                 f"{x:g} is out of range", allowed)
             out.append(x)
         return tuple(out)
-    return check
+    return said(check, " or ".join(str(k) for k in lengths) + " numbers", allowed)
 
 
-color = vector(3, lo=0.0, what="non-negative numbers (linear RGB)")
+color = said(vector(3, lo=0.0, what="non-negative numbers (linear RGB)"), "colour",
+             "3 non-negative numbers (linear RGB)")
 
 
 def spectrum_or(kind: str) -> Checker:
@@ -168,7 +176,7 @@ def spectrum_or(kind: str) -> Checker:
         from . import spectra
 
         return spectra.parse(v, kind=kind, key=key, scene_file=ctx.file)
-    return check
+    return said(check, "colour or spectrum", f"3 non-negative numbers (linear RGB), or a {kind} spectrum table")
 
 
 reflectance = spectrum_or("reflectance")
@@ -179,7 +187,10 @@ def spectral_setting(ctx, key, v):
     if isinstance(v, bool) or v == "auto":
         return v
     raise ctx.error(key, f"expected true, false or \"auto\", got {show(v)}", 'true, false, "auto" (when the scene gives a spectrum)')
-point = vector(3)
+
+
+said(spectral_setting, '"auto" | boolean', 'true, false, "auto" (when the scene gives a spectrum)')
+point = said(vector(3), "point", "3 numbers")
 
 
 def position(ctx, key, v):
@@ -271,7 +282,7 @@ def ranged(r) -> Checker:
         if v in r.excluded:  # max_depth 0: Mitsuba's renders nothing; the reference's integrator refuses it
             raise ctx.error(key, r.problem(v), r.allowed)
         return v
-    return check
+    return said(check, "integer", r.allowed)
 
 
 def program(make) -> Checker:
@@ -279,7 +290,8 @@ def program(make) -> Checker:
     made into `make(vertex=…, fragment=…)` (`scenes.model.Shader`)."""
     def check(ctx, key, v):
         return make(**_program_files(ctx, key, v))
-    return check
+    return said(check, 'table { vertex = "x.vert", fragment = "x.frag" }',
+                "both keys, each an existing GLSL file, relative to the scene file")
 
 
 def _program_files(ctx, key, v) -> dict:
@@ -311,10 +323,26 @@ def normals(ctx, key, v):
     return to_number(ctx, key, v, lo=0.0, hi=180.0, allowed=allowed)
 
 
-def setting(check: Checker | None, default=dataclasses.MISSING):
-    """A record's field that a scene file sets, with the checker of its TOML value
-    (None: checked with the whole table, as an object's inline mesh)."""
-    return dataclasses.field(default=default, metadata={"check": check})
+# How the format's page names the plain checkers' types and what they allow.
+said(boolean, "boolean", "true, false")
+said(text, "string", "a string")
+said(one_line, "string", "a name on one line, without control characters")
+said(position, "3 or 4 numbers", "w = 0: towards the light, xyz non-zero; w = 1 (or 3 numbers): a point; "
+     "any other w is divided out")
+said(direction, "direction", "3 numbers, not all zero")
+said(spot_cutoff, "number, degrees", "a number in [0, 90], or 180 (not a spot light)")
+said(resolution, "2 integers [width, height]", f"each in [1, {MAX_RESOLUTION}]")
+said(scale, "number, or 3 numbers", "one number or three, none zero")
+said(rotations, "array of [angle, x, y, z]", "glRotatef steps, each with a non-zero axis")
+said(normals, '"smooth" | "faceted" | number', '"smooth", "faceted", or a crease angle in degrees in [0, 180]')
+
+
+def setting(check: Checker | None, default=dataclasses.MISSING, *, gl: str = "", doc: str = "", **page):
+    """A record's field that a scene file sets: the checker of its TOML value (None:
+    checked with the whole table, as an object's inline mesh), its OpenGL counterpart
+    (`gl`), what it means (`doc`), and what the format's page says instead of what the
+    checker or the default would (`page`: type, default_text, allowed)."""
+    return dataclasses.field(default=default, metadata={"check": check, "gl": gl, "doc": doc, **page})
 
 
 def table_of(record) -> dict[str, Checker | None]:

@@ -29,12 +29,11 @@ MAX_SWEEP_VALUES = 64
 SINGLE_MAX = 1e38  # about the largest single-precision number (3.4e38)
 MAX_DEPTH_RATIO = 1e30  # far / near: Mitsuba's projection and its inverse stay finite in single precision
 
-# Each table's keys and checkers, as the records declare them (`scenes.checks.setting`).
-SCHEMAS: dict[str, dict[str, Checker | None]] = {
-    "camera": table_of(Camera), "light_model": table_of(LightModel), "lights": table_of(Light),
-    "materials": table_of(Material), "objects": table_of(Object), "render": table_of(Render),
-    "reference": table_of(Reference),
-}
+# The record each table of the file fills, and the table's keys and checkers as the
+# record declares them (`scenes.checks.setting`).
+RECORDS = {"camera": Camera, "light_model": LightModel, "lights": Light, "materials": Material,
+           "objects": Object, "render": Render, "reference": Reference}
+SCHEMAS: dict[str, dict[str, Checker | None]] = {t: table_of(r) for t, r in RECORDS.items()}
 TOP_LEVEL = ("name", "description", "camera", "light_model", "lights", "materials",
              "objects", "render", "reference", "sweeps")
 SWEEP_KEYS = ("key", "values", "label", "seeds")

@@ -128,15 +128,24 @@ def look_at(eye, target, up) -> np.ndarray:
 class Camera:
     """gluLookAt(eye, target, up) and gluPerspective(fov, w/h, near, far)."""
 
-    eye: Vec3 = setting(checks.point)
-    target: Vec3 = setting(checks.point)
-    up: Vec3 = setting(checks.direction, (0.0, 1.0, 0.0))
-    fov: float = setting(checks.number(0.0, 179.0, "a number of degrees in (0, 179]", lo_open=True),
-                         40.0)  # vertical, degrees (gluPerspective's fovy)
-    resolution: tuple[int, int] = setting(checks.resolution, (320, 240))  # width, height
-    near: float = setting(checks.number(0.0, None, "a number > 0", lo_open=True), 0.1)
-    far: float = setting(checks.number(0.0, None, "a number > 0", lo_open=True), 100.0)
-    background: Vec3 = setting(checks.color, (0.0, 0.0, 0.0))  # linear RGB
+    eye: Vec3 = setting(checks.point, gl='`gluLookAt` eye')
+    target: Vec3 = setting(checks.point, gl='`gluLookAt` center', doc='≠ `eye`')
+    up: Vec3 = setting(checks.direction, (0.0, 1.0, 0.0), gl='`gluLookAt` up', doc='not parallel to `target − eye`')
+    fov: float = setting(checks.number(0.0, 179.0, "a number of degrees in (0, 179]", lo_open=True), 40.0,
+        gl='`gluPerspective` fovy',
+        doc='vertical, in degrees')
+    # width, height
+    resolution: tuple[int, int] = setting(checks.resolution, (320, 240),
+        gl='viewport',
+        doc='aspect = width / height')
+    near: float = setting(checks.number(0.0, None, "a number > 0", lo_open=True), 0.1,
+        gl='`gluPerspective` zNear',
+        doc='< `far`')
+    far: float = setting(checks.number(0.0, None, "a number > 0", lo_open=True), 100.0, gl='`gluPerspective` zFar')
+    # linear RGB
+    background: Vec3 = setting(checks.color, (0.0, 0.0, 0.0),
+        gl='`glClearColor`',
+        doc='the linear RGB of a pixel that sees nothing (alpha 0), in both renderers')
 
     @property
     def width(self) -> int:
@@ -171,11 +180,21 @@ class Camera:
 class LightModel:
     """glLightModel."""
 
-    ambient: Vec3 = setting(checks.color, (0.2, 0.2, 0.2))  # GL_LIGHT_MODEL_AMBIENT
-    local_viewer: bool = setting(checks.boolean, False)  # GL_LIGHT_MODEL_LOCAL_VIEWER
-    two_side: bool = setting(checks.boolean, False)  # GL_LIGHT_MODEL_TWO_SIDE
-    separate_specular: bool = setting(checks.boolean, False)  # GL_LIGHT_MODEL_COLOR_CONTROL = GL_SEPARATE_SPECULAR_COLOR
-    specular: Literal["blinn", "phong"] = setting(checks.choice(SPECULAR_FORMS), "blinn")  # n·h (OpenGL) or r·v (the lecture)
+    ambient: Vec3 = setting(checks.color, (0.2, 0.2, 0.2), gl='`GL_LIGHT_MODEL_AMBIENT`')  # GL_LIGHT_MODEL_AMBIENT
+    # GL_LIGHT_MODEL_LOCAL_VIEWER
+    local_viewer: bool = setting(checks.boolean, False,
+        gl='`GL_LIGHT_MODEL_LOCAL_VIEWER`',
+        doc='false: the half vector uses the view direction (0, 0, 1)')
+    # GL_LIGHT_MODEL_TWO_SIDE
+    two_side: bool = setting(checks.boolean, False,
+        gl='`GL_LIGHT_MODEL_TWO_SIDE`',
+        doc='back faces use the back material and −n')
+    # GL_LIGHT_MODEL_COLOR_CONTROL = GL_SEPARATE_SPECULAR_COLOR
+    separate_specular: bool = setting(checks.boolean, False,
+        gl='`GL_LIGHT_MODEL_COLOR_CONTROL` = `GL_SEPARATE_SPECULAR_COLOR`')
+    # n·h (OpenGL) or r·v (the lecture)
+    specular: Literal["blinn", "phong"] = setting(checks.choice(SPECULAR_FORMS), "blinn",
+        doc='`"blinn"`: (n·h)^s, which is what fixed-function OpenGL computes; `"phong"`: (r·v)^s, the lecture\'s form')
 
 
 @dataclass(frozen=True)
@@ -183,18 +202,32 @@ class Light:
     """glLight. A light the scene declares shines: diffuse and specular default to 1
     (OpenGL's defaults for GL_LIGHT0)."""
 
-    position: Vec4 = setting(checks.position, (0.0, 0.0, 1.0, 0.0))  # w = 0: directional, xyz towards the light
-    space: Literal["world", "camera"] = setting(checks.choice(LIGHT_SPACES), "world")
-    ambient: Vec3 = setting(checks.radiance, (0.0, 0.0, 0.0))
-    diffuse: Vec3 = setting(checks.radiance, (1.0, 1.0, 1.0))
-    specular: Vec3 = setting(checks.radiance, (1.0, 1.0, 1.0))
+    # w = 0: directional, xyz towards the light
+    position: Vec4 = setting(checks.position, (0.0, 0.0, 1.0, 0.0),
+        gl='`GL_POSITION`',
+        doc='default: directional, from +z; see below')
+    space: Literal["world", "camera"] = setting(checks.choice(LIGHT_SPACES), "world",
+        doc=('when the light is set: after the view transform (`"world"`), or before it (`"camera"`: fixed to the '
+             'camera, a headlight; position and spot direction are then in eye space)'))
+    ambient: Vec3 = setting(checks.radiance, (0.0, 0.0, 0.0), gl='`GL_AMBIENT`')
+    diffuse: Vec3 = setting(checks.radiance, (1.0, 1.0, 1.0), gl='`GL_DIFFUSE`')
+    specular: Vec3 = setting(checks.radiance, (1.0, 1.0, 1.0), gl='`GL_SPECULAR`')
     attenuation: Vec3 = setting(checks.vector(3, lo=0.0, what="numbers (constant, linear, quadratic)"),
-                                (1.0, 0.0, 0.0))  # kc, kl, kq
-    spot_direction: Vec3 = setting(checks.direction, (0.0, 0.0, -1.0))
-    spot_exponent: float = setting(checks.number(0.0, 128.0), 0.0)
-    spot_cutoff: float = setting(checks.spot_cutoff, 180.0)
-    radius: float = setting(checks.number(0.0), 0.0)  # reference only: > 0 is a spherical area light of the same power
-    local_only: bool = setting(checks.boolean, False)  # the local model's stand-in for an emissive object, which is the
+                                (1.0, 0.0, 0.0),  # kc, kl, kq
+        gl='`GL_CONSTANT_ATTENUATION`, `GL_LINEAR_ATTENUATION`, `GL_QUADRATIC_ATTENUATION`',
+        doc=('[kc, kl, kq]; the default is no fall-off; not all three 0 for a positional light '
+             '(OpenGL would divide by zero)'))
+    spot_direction: Vec3 = setting(checks.direction, (0.0, 0.0, -1.0), gl='`GL_SPOT_DIRECTION`')
+    spot_exponent: float = setting(checks.number(0.0, 128.0), 0.0, gl='`GL_SPOT_EXPONENT`')
+    spot_cutoff: float = setting(checks.spot_cutoff, 180.0, gl='`GL_SPOT_CUTOFF`', doc='180: not a spot light')
+    # reference only: > 0 is a spherical area light of the same power
+    radius: float = setting(checks.number(0.0), 0.0,
+        doc='*reference only*: a radius > 0 makes a spherical area light of the same power (soft shadows)')
+    # the local model's stand-in for an emissive object, which is the
+    local_only: bool = setting(checks.boolean, False,
+        doc=('*local model only*: the light stands in for an emissive object (say, a ceiling lamp drawn as an '
+             'emissive quad): the reference leaves the light out and is lit by that object instead, while the local '
+             'model, whose emission lights nothing, uses the light'))
     #                           reference's light: the reference leaves this light out
     spectra: tuple = ()  # (field, scenes.spectra.Spectrum) of colours given as spectra; the field holds its RGB
 
@@ -232,13 +265,19 @@ class Material:
     """glMaterial, front (and back through `back`)."""
 
     name: str = "default"  # the key of its [materials.NAME] table
-    ambient: Vec3 = setting(checks.reflectance, (0.2, 0.2, 0.2))
-    diffuse: Vec3 = setting(checks.reflectance, (0.8, 0.8, 0.8))
-    specular: Vec3 = setting(checks.reflectance, (0.0, 0.0, 0.0))
-    emission: Vec3 = setting(checks.radiance, (0.0, 0.0, 0.0))
-    shininess: float = setting(checks.number(0.0, 128.0), 0.0)
-    alpha: float = setting(checks.number(0.0, 1.0), 1.0)
-    back: str | None = setting(checks.one_line, None)  # name of the back-face material; None: itself
+    ambient: Vec3 = setting(checks.reflectance, (0.2, 0.2, 0.2), gl='`GL_AMBIENT`')
+    diffuse: Vec3 = setting(checks.reflectance, (0.8, 0.8, 0.8), gl='`GL_DIFFUSE`')
+    specular: Vec3 = setting(checks.reflectance, (0.0, 0.0, 0.0), gl='`GL_SPECULAR`')
+    emission: Vec3 = setting(checks.radiance, (0.0, 0.0, 0.0), gl='`GL_EMISSION`')
+    shininess: float = setting(checks.number(0.0, 128.0), 0.0, gl='`GL_SHININESS`')
+    alpha: float = setting(checks.number(0.0, 1.0), 1.0,
+        gl='the alpha of `GL_DIFFUSE`',
+        doc='below 1 the object is transparent: blended in the local model, an opacity mask in the reference')
+    # name of the back-face material; None: itself
+    back: str | None = setting(checks.one_line, None,
+        gl='the `GL_BACK` material under two-sided lighting',
+        doc='the name of a material in this file',
+        default_text='the material itself')
     spectra: tuple = ()  # (field, scenes.spectra.Spectrum) of colours given as spectra; the field holds its RGB
 
     def spectrum(self, name: str):
@@ -270,21 +309,58 @@ class Object:
     """One drawable: a built-in shape, a mesh file or an inline mesh, with its
     modelling transform (glTranslate · glRotate steps · glScale)."""
 
-    shape: str = setting(checks.choice(SHAPES))
-    material: str | None = setting(checks.one_line, None)  # None: OpenGL's default material
-    name: str = setting(checks.one_line, "")  # "objects[i]" unless given
-    translate: Vec3 = setting(checks.point, (0.0, 0.0, 0.0))
-    rotate: tuple[Vec4, ...] = setting(checks.rotations, ())  # glRotatef(angle_deg, x, y, z) steps, in order
-    scale: Vec3 = setting(checks.scale, (1.0, 1.0, 1.0))
-    tessellation: int = setting(checks.integer(1, MAX_TESSELLATION), 32)
-    normals: str | float | None = setting(checks.normals, None)  # "smooth" | "faceted" | crease angle; None: the shape's own
-    shading: str | None = setting(checks.choice(SHADINGS), None)  # overrides [render].shading
-    cast_shadows: bool = setting(checks.boolean, True)
-    file: Path | None = setting(checks.text, None)  # shape = "mesh": a file, absolute
-    vertices: tuple[Vec3, ...] | None = setting(None, None)  # shape = "mesh": inline (checked with the object)
-    faces: tuple[tuple[int, ...], ...] | None = setting(None, None)
+    shape: str = setting(checks.choice(SHAPES), doc='a built-in shape (see below) or a mesh')
+    # None: OpenGL's default material
+    material: str | None = setting(checks.one_line, None,
+        doc='a `[materials.NAME]` defined in this file',
+        default_text="OpenGL's default material")
+    # "objects[i]" unless given
+    name: str = setting(checks.one_line, "",
+        doc='*lightgap*: a label for reports',
+        default_text='`"objects[i]"`')
+    translate: Vec3 = setting(checks.point, (0.0, 0.0, 0.0), gl='`glTranslatef`')
+    # glRotatef(angle_deg, x, y, z) steps, in order
+    rotate: tuple[Vec4, ...] = setting(checks.rotations, (),
+        gl='`glRotatef`',
+        doc='steps, in the order written; one step may be written without the outer brackets; the axis is normalized')
+    scale: Vec3 = setting(checks.scale, (1.0, 1.0, 1.0),
+        gl='`glScalef`',
+        doc='one number scales all three axes; negative mirrors',
+        default_text='`1`')
+    tessellation: int = setting(checks.integer(1, MAX_TESSELLATION), 32,
+        doc='subdivisions of a built-in shape (see below); ignored for meshes')
+    # "smooth" | "faceted" | crease angle; None: the shape's own
+    normals: str | float | None = setting(checks.normals, None,
+        doc='how vertex normals are made',
+        default_text="the shape's natural normals (below)")
+    # overrides [render].shading
+    shading: str | None = setting(checks.choice(SHADINGS), None,
+        doc="this object's shading mode",
+        default_text='`[render].shading`')
+    cast_shadows: bool = setting(checks.boolean, True,
+        doc=("whether the object is drawn into the local model's shadow maps. The reference does not read it: every "
+             'surface there blocks light'))
+    # shape = "mesh": a file, absolute
+    file: Path | None = setting(checks.text, None,
+        doc='`shape = "mesh"` only: an OBJ, PLY or STL file, relative to the scene file\'s folder (or absolute)',
+        default_text='—',
+        allowed='an existing, readable file ending in `.obj`, `.ply` or `.stl` (any case)')
+    # shape = "mesh": inline (checked with the object)
+    vertices: tuple[Vec3, ...] | None = setting(None, None,
+        doc='`shape = "mesh"` only: an inline mesh',
+        default_text='—',
+        type='array of points',
+        allowed='non-empty')
+    faces: tuple[tuple[int, ...], ...] | None = setting(None, None,
+        doc='`shape = "mesh"` only: polygons of ≥ 3 indices into `vertices`, counter-clockwise seen from the front',
+        default_text='—',
+        type='array of index arrays',
+        allowed='each index in [0, len(vertices) − 1]')
     # "file": an OBJ's own materials, one object per usemtl group (scenes.obj)
-    materials: str | None = setting(checks.choice(("file",)), None)
+    materials: str | None = setting(checks.choice(("file",)), None,
+        doc=('*lightgap*, `shape = "mesh"` with an `.obj` file only: the OBJ\'s own materials, one per `usemtl` group,'
+             ' instead of one `material` (see [Wavefront OBJ](#wavefront-obj-and-mtl-lightgap))'),
+        default_text='—')
     group: str | None = None  # the usemtl group this object draws ("" = faces before any usemtl); None: all
 
     @property
@@ -332,29 +408,57 @@ class Shader:
 class Render:
     """The local model's settings; command-line options override them."""
 
-    shading: Literal["flat", "smooth", "phong"] = setting(checks.choice(SHADINGS), "smooth")
-    shadows: Literal["none", "map"] = setting(checks.choice(SHADOWS), "none")
-    shadow_map_size: int = setting(checks.integer(1, MAX_SHADOW_MAP), 1024)
-    shadow_bias: float = setting(checks.number(0.0), 0.0005)  # constant, light-space depth in [0, 1]
-    shadow_slope_bias: float = setting(checks.number(0.0), 1.0)  # glPolygonOffset factor
-    shadow_pcf: int = setting(checks.integer(1, 64), 1)  # filter width in texels; 1 = none
-    supersampling: int = setting(checks.ranged(RANGES["supersampling"]), 1)  # n × n samples per pixel
-    cull: Literal["none", "back", "front"] = setting(checks.choice(CULLS), "none")
-    shader: Shader | None = setting(checks.program(Shader), None)  # the opengl renderer draws with this program instead
+    shading: Literal["flat", "smooth", "phong"] = setting(checks.choice(SHADINGS), "smooth",
+        gl='`GL_FLAT`, `GL_SMOOTH`',
+        doc='the lighting at the provoking vertex (flat), Gouraud (smooth), or per-pixel (phong)')
+    shadows: Literal["none", "map"] = setting(checks.choice(SHADOWS), "none", doc='shadow maps (Williams 1978)')
+    shadow_map_size: int = setting(checks.integer(1, MAX_SHADOW_MAP), 1024, doc='texels per side')
+    # constant, light-space depth in [0, 1]
+    shadow_bias: float = setting(checks.number(0.0), 0.0005,
+        doc='constant bias, in light-space depth [0, 1]')
+    # glPolygonOffset factor
+    shadow_slope_bias: float = setting(checks.number(0.0), 1.0,
+        gl='`glPolygonOffset` factor',
+        doc='slope-scaled bias factor')
+    # filter width in texels; 1 = none
+    shadow_pcf: int = setting(checks.integer(1, 64), 1,
+        doc='percentage-closer filter width in texels; 1 = none')
+    # n × n samples per pixel
+    supersampling: int = setting(checks.ranged(RANGES["supersampling"]), 1,
+        doc='n × n samples per pixel')
+    cull: Literal["none", "back", "front"] = setting(checks.choice(CULLS), "none",
+        gl='`glCullFace`',
+        doc='facing by the signed area in window coordinates, counter-clockwise = front')
+    # the opengl renderer draws with this program instead
+    shader: Shader | None = setting(checks.program(Shader), None,
+        doc=('*lightgap*: a GLSL program the `opengl` renderer draws every object with (and `compare`/`report` grade '
+             'against the local model). See [docs/shaders.md](shaders.md)'),
+        default_text='—')
 
 
 @dataclass(frozen=True)
 class Reference:
     """The path tracer's settings; command-line options override them."""
 
-    spp: int = setting(checks.ranged(RANGES["spp"]), 256)
-    max_depth: int = setting(checks.ranged(RANGES["max_depth"]), -1)  # -1: unbounded (Russian roulette); 2: direct light only
-    bsdf: Literal["physical", "gl"] = setting(checks.choice(BSDFS), "physical")
-    seed: int = setting(checks.ranged(RANGES["seed"]), 0)
+    spp: int = setting(checks.ranged(RANGES["spp"]), 256,
+        doc='samples per pixel (the most, when a target error or time budget stops earlier)')
+    # -1: unbounded (Russian roulette); 2: direct light only
+    max_depth: int = setting(checks.ranged(RANGES["max_depth"]), -1,
+        doc='as Mitsuba counts: −1 unbounded (Russian roulette), 1 emitters only, 2 direct light only')
+    bsdf: Literal["physical", "gl"] = setting(checks.choice(BSDFS), "physical",
+        doc=('the energy-normalized BSDF, or the one that reproduces the local model under direct light ([lighting '
+             'model](lighting-model.md))'))
+    seed: int = setting(checks.ranged(RANGES["seed"]), 0, doc="the sampler's seed")
     # relative standard error of the mean; stop when met
-    target_error: float | None = setting(checks.ranged(RANGES["target_error"]), None)
-    time_budget: float | None = setting(checks.ranged(RANGES["time_budget"]), None)  # seconds; stop when spent
-    spectral: str | bool = setting(checks.spectral_setting, "auto")  # render spectrally: "auto" when the scene gives a spectrum (scenes.spectra)
+    target_error: float | None = setting(checks.ranged(RANGES["target_error"]), None,
+        doc='*lightgap*: stop once the relative standard error of the mean falls to this')
+    # seconds; stop when spent
+    time_budget: float | None = setting(checks.ranged(RANGES["time_budget"]), None,
+        doc='*lightgap*: stop once this much time, in seconds, is spent')
+    # render spectrally: "auto" when the scene gives a spectrum (scenes.spectra)
+    spectral: str | bool = setting(checks.spectral_setting, "auto",
+        doc=('*lightgap*: render spectrally (Mitsuba\'s `llvm_ad_spectral`, `cuda_ad_spectral` on a GPU); `"auto"`: '
+             'when the scene gives any colour as a spectrum. `--spectral auto\\|on\\|off` overrides it'))
 
 
 @dataclass(frozen=True)
