@@ -148,6 +148,7 @@ class _Source:
     add: object = 0.0
     frames: list = field(default_factory=list)
     reference: bool = False
+    full: bool = False  # global illumination: rendered with the reference's samples, not the direct images'
 
 
 def _measure_chain(sources: list, ref: Frame, exposures, mask) -> tuple[list, list]:
@@ -198,9 +199,10 @@ def run(scene: Scene, plan, R, local: Frame, halves: tuple, ref: Frame, *, mask,
     with clock("chain"):
         sources, factors = _sources(scene, plan, R, local, notes)
         direct_spp, r = plan.direct_spp, 0
+        ref_spp = sum(int(f.metadata.get("spp") or half) for f in halves[0] + halves[1])
         for src in sources:
             if src.render is not None:
-                src.frames.append(src.render(direct_spp, seed + DIRECT_SEEDS))
+                src.frames.append(src.render(ref_spp if src.full else direct_spp, seed + DIRECT_SEEDS))
     # The budget counts render time as the renders record it (metadata time_s, which
     # the reference cache keeps), not wall time: a second run that reads every
     # render from the cache takes the same rounds, and so hits the cache again.
@@ -209,7 +211,8 @@ def run(scene: Scene, plan, R, local: Frame, halves: tuple, ref: Frame, *, mask,
     while True:
         chain, steps = _measure_chain(sources, ref, M.flip_exposures(ref.rgb), mask)
         rounds.append({"round": r, "reference_spp": int(ref.metadata.get("spp") or plan.ref_spp),
-                       "direct_spp": sum(int(f.metadata.get("spp") or 0) for f in sources[-2].frames),
+                       "direct_spp": next((sum(int(f.metadata.get("spp") or 0) for f in src.frames)
+                                           for src in reversed(sources) if src.frames and not src.full), 0),
                        "unresolved": sum(not s.resolved for s in steps),
                        "render_s": round(spent, 2)})
         if _settled(chain, steps):
@@ -280,9 +283,9 @@ def _sources(scene, plan, R, local_scene_cfg, notes):
     sources: list[_Source] = []
     factors: list[tuple[str, str]] = []
 
-    def add(key, label, rgb=None, cause=None, detail="", render=None, plus=0.0):
+    def add(key, label, rgb=None, cause=None, detail="", render=None, plus=0.0, full=False):
         sources.append(_Source(key, label, cause, detail, None if rgb is None else np.asarray(rgb, np.float64),
-                               render, plus))
+                               render, plus, full=full))
 
     # 0: the scene's own local configuration, the very image the metrics measure.
     per_object = any(o.shading for o in scene.objects)
@@ -415,7 +418,7 @@ def _sources(scene, plan, R, local_scene_cfg, notes):
     if rgb_only:
         add("ref_full_rgb", "reference, full global illumination, RGB", None, "indirect vs ambient",
             "the constant ambient term A → interreflection and colour bleeding",
-            render=lambda spp, seed: R.reference(original, spp=spp, seed=seed, spectral=False))
+            render=lambda spp, seed: R.reference(original, spp=spp, seed=seed, spectral=False), full=True)
         sources.append(_Source("ref_full", "reference, spectral", "RGB vs spectral", SPECTRAL_STEP, reference=True))
         factors.append(("spectra", "the scene gives spectra: the reference renders spectrally, the truth every "
                         "step is measured against; the RGB reference before it multiplies RGB triples as the "
