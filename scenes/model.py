@@ -521,6 +521,12 @@ class Scene:
             object.__setattr__(self, "_hash", h)
         return h
 
+    def __getstate__(self) -> dict:
+        """Pickled without the remembered hash: string hashes differ between processes."""
+        state = dict(self.__dict__)
+        state.pop("_hash", None)
+        return state
+
 
 def _hashable(x):
     """`x` with lists (a sweep's values may be colours) as tuples, for hashing."""

@@ -406,11 +406,15 @@ from scenes.budget import BudgetError
 small = scenes.parse({small!r})
 phong.render(small)  # a render that fits runs under the limit
 big = scenes.parse({big!r})
+def status(field):  # bytes, from /proc/self/status
+    return next(int(l.split()[1]) * 1024 for l in open("/proc/self/status") if l.startswith(field + ":"))
+with open("/proc/self/clear_refs", "w") as f:
+    f.write("5")  # the high-water mark from here on
+before = status("VmRSS")
 try:
     phong.render(big)
 except BudgetError as e:
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    print("REFUSED", rss, e.message())
+    print("REFUSED", status("VmHWM") - before, e.message())
     sys.exit(0)
 print("RENDERED")
 """
@@ -418,15 +422,15 @@ print("RENDERED")
 
 def test_the_estimate_refuses_before_allocating_under_an_address_space_limit():
     """In a process limited to 4 GB of address space, a 4096² × 4² render (~67 GB) is
-    refused by the estimate: no MemoryError, no crash, and the process's peak stays
-    what the small render needed."""
+    refused by the estimate: no MemoryError, no crash, and refusing it allocates
+    nothing to speak of (the peak grows by less than 64 MB)."""
     small = MINIMAL.replace("[camera]\n", "[camera]\nresolution = [64, 48]\n")
     large = MINIMAL.replace("[camera]\n", "[camera]\nresolution = [4096, 4096]\n") + "[render]\nsupersampling = 4\n"
     code = RLIMIT_SCRIPT.format(limit=4 << 30, small=small, big=large)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert out.returncode == 0 and out.stdout.startswith("REFUSED"), out.stdout + out.stderr[-3000:]
-    _, rss, msg = out.stdout.split(" ", 2)
-    assert int(rss) < 1 << 30
+    _, grown, msg = out.stdout.split(" ", 2)
+    assert int(grown) < 64 << 20
     assert "address space left" in msg and budget.fmt(budget.estimate(scenes.parse(large), "phong").total) in msg
 
 

@@ -923,3 +923,14 @@ def test_equal_scenes_hash_equal_and_variants_differ():
     assert a == b and hash(a) == hash(b) and len({a, b}) == 1
     c = a.replace(description="other words")
     assert c != a
+
+
+def test_a_scene_pickles_the_same_before_and_after_it_is_hashed():
+    """The hash is remembered on the record but never pickled (string hashes differ
+    between processes, and a cluster keys a scene's files by its pickle)."""
+    import pickle
+
+    s = scenes.load(next(p for p in scenes.builtin_scenes() if p.stem == "foley-room"))
+    before = pickle.dumps(s)
+    hash(s)
+    assert pickle.dumps(s) == before and pickle.loads(before) == s
