@@ -277,11 +277,7 @@ def table(sizes, resolutions, repeat: int) -> list[dict]:
                 for lights in (1, 8):
                     sc = make_scene(size, lights, res, source)
                     tris = geometry.build(sc).triangle_count
-                    try:
-                        gl = StaticGL(sc)
-                    except Exception as e:  # no driver, no EGL
-                        print(f"# OpenGL baseline unavailable: {type(e).__name__}: {e}", file=sys.stderr)
-                        gl = None
+                    gl = _baseline(StaticGL, sc)
                     for shading in ("flat", "smooth", "phong"):
                         ms_all = best_ms(lambda: phong.render(sc, shading=shading), repeat)
                         ms_rgba = best_ms(lambda: phong.render(sc, shading=shading, layers=()), repeat)
@@ -295,6 +291,15 @@ def table(sizes, resolutions, repeat: int) -> list[dict]:
                     if gl:
                         gl.close()
     return rows
+
+
+def _baseline(kind, sc):
+    """The OpenGL baseline of `sc`, or None (said) where there is no driver or EGL."""
+    try:
+        return kind(sc)
+    except Exception as e:
+        print(f"# OpenGL baseline ({kind.__name__}) unavailable: {type(e).__name__}: {e}", file=sys.stderr)
+        return None
 
 
 SHADOW_FLOOR = """
@@ -325,11 +330,7 @@ def glsl_table(sizes, res: int, repeat: int) -> list[dict]:
             for shadows in (False, True):
                 sc = parse(scene_text(TESSELLATION[size], lights, res, res) + (SHADOW_FLOOR if shadows else ""))
                 tris = geometry.build(sc).triangle_count
-                try:
-                    gl = StaticGLSL(sc)
-                except Exception as e:  # no driver, no EGL
-                    print(f"# OpenGL GLSL baseline unavailable: {type(e).__name__}: {e}", file=sys.stderr)
-                    gl = None
+                gl = _baseline(StaticGLSL, sc)
                 for shading in (("smooth", "phong") if shadows else ("phong",)):
                     t = time.perf_counter()  # cold: the scene's shadow maps (first row) and the frame's recording
                     phong.render(sc, shading=shading, layers=())

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -51,6 +52,9 @@ def _best(fn, repeat):
 
 def worker(job: dict) -> dict:
     sys.path.insert(0, str(ROOT))
+    # RGB throughout: the export is RGB, and a spectral render runs in a worker process
+    # of its own (benchmarks/bench_spectral.py compares the two)
+    os.environ["LIGHTGAP_SPECTRAL"] = "off"
     import numpy as np
 
     import scenes
