@@ -30,12 +30,24 @@ def merge_frames(frames: list) -> Frame:
         meta["cached"] = all(bool(f.metadata.get("cached")) for f in frames)
     if any("converged" in f.metadata for f in frames):
         meta["converged"] = all(f.metadata.get("converged", True) for f in frames)
-    notes = [x for f in frames for x in (f.metadata.get("convergence_notes") or [])]
+    notes = _merged_notes([f.metadata.get("convergence_notes") or [] for f in frames])
     if notes:
-        meta["convergence_notes"] = list(dict.fromkeys(notes))
+        meta["convergence_notes"] = notes
     out = Frame(sum(wi * f.rgba.astype(np.float64) for wi, f in zip(w, frames)), layers, meta)
     out.metadata["relative_error"] = _relative_error(out)
     return out
+
+
+def _merged_notes(per_frame: list[list[str]]) -> list[str]:
+    """The renders' convergence notes, one per kind (the words before the first colon:
+    "fireflies", "did not converge" …): the first render's sentence, and in how many of
+    the merged renders it was said — not one sentence per half and round."""
+    kinds: dict[str, list[str]] = {}
+    for notes in per_frame:
+        for n in dict.fromkeys(str(x) for x in notes):
+            kinds.setdefault(n.split(":")[0], []).append(n)
+    return [said[0] + (f" (said of {len(said)} of the {len(per_frame)} renders merged)" if len(said) > 1 else "")
+            for said in kinds.values()]
 
 
 def mean_frame(a: Frame, b: Frame) -> Frame:

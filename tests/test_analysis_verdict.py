@@ -237,3 +237,20 @@ def test_a_second_analysis_takes_the_same_rounds_from_the_cache(tmp_path, monkey
     assert [x["reference_spp"] for x in second.rounds] == [x["reference_spp"] for x in first.rounds]
     assert not first.reference.metadata.get("cached") and second.reference.metadata.get("cached") is True
     assert [(t.cause, t.delta, t.noise) for t in second.steps] == [(t.cause, t.delta, t.noise) for t in first.steps]
+
+
+def test_merged_references_say_each_kind_of_convergence_note_once():
+    """Halves and rounds each carry their own firefly sentence; the merged reference
+    says it once, with in how many renders it was said."""
+    import numpy as np
+
+    from reports.estimate import merge_frames
+    from scenes import Frame
+
+    def frame(k):
+        return Frame(np.ones((4, 4, 4), np.float32), {"variance": np.full((4, 4, 3), 1e-4, np.float32)},
+                     {"spp": 8, "seed": k, "converged": False,
+                      "convergence_notes": [f"fireflies: {10 + k} pixels made by at most 4 of their samples"]})
+
+    notes = merge_frames([frame(k) for k in range(4)]).metadata["convergence_notes"]
+    assert len(notes) == 1 and notes[0].startswith("fireflies: 10 pixels") and "4 of the 4 renders" in notes[0]
