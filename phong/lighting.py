@@ -3,7 +3,7 @@
     color = e_m + a_m·A_global
           + Σ_i att_i·spot_i·[ a_m·a_li + max(n·L_i,0)·d_m·d_li + f_i·max(n·h_i,0)^s·s_m·s_li ]
 
-in eye space (camera at the origin, looking down −z), as `shared/docs/lighting-model.md`
+in eye space (camera at the origin, looking down −z), as `docs/lighting-model.md`
 §1 writes it. Flat, Gouraud and per-pixel shading differ only in *where* `light` runs
 (at the provoking vertex, at every vertex, at every fragment); the function is the same.
 

@@ -4,7 +4,7 @@
 `reference.cache.render(scene, ...)` → the same Frame, from the reference cache by content;
 `reference.export.export_mitsuba(scene, out_xml, portable=False)` → notes; after
 `import reference`, `mi.load_file` reads the exported XML (its plugins are registered).
-See lighting-model.md §2 for how OpenGL's terms map to physical ones.
+See docs/lighting-model.md §2 for how OpenGL's terms map to physical ones.
 """
 
 from . import bsdfs, emitters, integrator  # noqa: F401  (importing registers the Python plugins:

@@ -1,4 +1,4 @@
-"""The two BSDFs of the reference, as Mitsuba Python plugins (lighting-model.md §2).
+"""The two BSDFs of the reference, as Mitsuba Python plugins (docs/lighting-model.md §2).
 
 Both read the OpenGL material (d_m, s_m, shininess s) and the scene's specular
 form (Blinn's n·h or the lecture's r·v). Directions follow Mitsuba: in the local

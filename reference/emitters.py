@@ -1,4 +1,4 @@
-"""OpenGL's spot light as a Mitsuba Python emitter (lighting-model.md §2).
+"""OpenGL's spot light as a Mitsuba Python emitter (docs/lighting-model.md §2).
 
 Mitsuba's own `spot` fades smoothly between two angles; OpenGL's spot factor is
 

@@ -1,4 +1,4 @@
-"""Scene → Mitsuba: the dictionary `mi.load_dict` takes, as lighting-model.md §2 maps it.
+"""Scene → Mitsuba: the dictionary `mi.load_dict` takes, as docs/lighting-model.md §2 maps it.
 
 | scene                       | Mitsuba                                                        |
 |-----------------------------|----------------------------------------------------------------|

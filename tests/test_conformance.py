@@ -214,7 +214,7 @@ def test_scenes_cover_every_feature():
         scene = load(name)
         assert scene.render.shadows == "none", f"{name}: fixed function has no shadow maps"
         assert scene.light_model.specular == "blinn", f"{name}: fixed function computes n·h only"
-        # Mesa's corner (lighting-model.md §1, measured): with s = 0, a light that is
+        # Mesa's corner (docs/lighting-model.md §1, measured): with s = 0, a light that is
         # attenuated or has a spot cutoff (directional ones too) gets the specular
         # att·spot·(n·l)^(n·l) instead of att·spot.
         if any(light.attenuated or light.spot_cutoff != 180.0 for light in scene.lights):
@@ -267,7 +267,7 @@ material = "m"
 
 def test_opengl_closed_form_and_frame_conventions():
     """A directional light on a plane facing the camera: every term is constant, so
-    the whole quad has the colour of the equation (lighting-model.md §1), row 0 is
+    the whole quad has the colour of the equation (docs/lighting-model.md §1), row 0 is
     the top, the background keeps its colour with alpha 0, and the layers name
     what is seen."""
     scene = scenes.parse(FACING_PLANE)

@@ -2,7 +2,7 @@
 `SceneError` (file, key path, what is allowed) for every kind of bad input.
 
 The defaults are written out here as numbers, from the table in
-`lighting-model.md` §1 and OpenGL 2.1 tables 6.9–6.11, not read back from
+`docs/lighting-model.md` §1 and OpenGL 2.1 tables 6.9–6.11, not read back from
 `scenes.model`: a default changed there by mistake must fail here.
 """
 
@@ -224,7 +224,7 @@ def test_boundaries_are_allowed(tmp_path):
 
 # -- the format page's own example ------------------------------------------------
 
-# The big TOML block of shared/docs/scene-format.md, verbatim except for one line
+# The big TOML block of the format's original contract, verbatim except for one line
 # marked NOTE: its `back = "blue"` names a material the block never defines.
 FORMAT_EXAMPLE = '''\
 name = "teapot-flat"          # default: the file's stem
