@@ -28,6 +28,7 @@ from scenes.frame import srgb_encode
 from . import metrics as M
 from . import program as program_
 from . import results as results_
+from .timing import cpu_model
 
 TEMPLATES = Path(__file__).parent / "templates"
 ASSETS = ("style.css", "viewer.js", "sort.js")
@@ -36,16 +37,8 @@ KEY_METRICS = ("rmse", "flip", "ssim", "ciede2000")
 
 def machine() -> dict:
     """Which machine the times were measured on."""
-    cpu = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.lower().startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"platform": platform.platform(), "cpu": cpu or platform.processor() or "unknown CPU",
-            "cores": os.cpu_count() or 0, "python": platform.python_version()}
+    return {"platform": platform.platform(), "cpu": cpu_model(), "cores": os.cpu_count() or 0,
+            "python": platform.python_version()}
 
 
 def _env():

@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .timing import cpu_model
+
 SCHEMA = 1
 ROOT = Path(__file__).resolve().parents[1]
 CODE_DIRS = ("phong", "reference", "scenes", "reports")
@@ -48,16 +50,6 @@ def retime() -> bool:
     return os.environ.get("LIGHTGAP_RETIME", "") not in ("", "0")
 
 
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace").splitlines():
-            if line.split(":")[0].strip() in ("model name", "Hardware", "cpu model"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def machine() -> dict:
     """What makes this machine's timings its own."""
     import drjit as dr
@@ -66,7 +58,7 @@ def machine() -> dict:
         usable = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         usable = os.cpu_count()
-    return {"host": platform.node(), "cpu": _cpu_model(), "cores": os.cpu_count(), "usable_cores": usable,
+    return {"host": platform.node(), "cpu": cpu_model(), "cores": os.cpu_count(), "usable_cores": usable,
             "drjit_threads": int(dr.thread_count())}
 
 

@@ -27,9 +27,11 @@ from __future__ import annotations
 import gc
 import math
 import os
+import platform
 import statistics
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
 WARMUPS = 2  # untimed calls before the timed ones, at least (two, to see whether the times still fall)
@@ -163,3 +165,14 @@ def describe_protocol() -> str:
             "turns, one run of each round and round, with Python's garbage collector off); a time is the median of "
             f"those warm runs, its spread their min–max, flagged where the slowest is more than {SPREAD_FLAG:g}× "
             "the fastest")
+
+
+def cpu_model() -> str:
+    """The CPU's model name as the kernel reports it (the machine a timing was measured on)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace").splitlines():
+            if line.split(":")[0].strip() in ("model name", "Hardware", "cpu model"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
