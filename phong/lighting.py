@@ -274,6 +274,7 @@ class JitOps:
         mi = mitsuba()
         self.dr, self.Float, self.Vector3f, self.UInt32, self.Bool = dr, mi.Float, mi.Vector3f, mi.UInt32, mi.Bool
         self.Vector4f, self.Float64, self.Int32, self.Array3f64 = mi.Vector4f, mi.Float64, mi.Int32, mi.Array3f64
+        self.UInt64 = mi.UInt64
         self._consts: dict = {}
 
     def vectors(self, x):
@@ -328,10 +329,11 @@ class JitOps:
     def power(self, x, y):
         # x ≥ 0 here. exp2(y·log2 x) is undefined at x = 0: OpenGL (and NumPy) give 0^y = 0
         # for y > 0 and 0^0 = 1.
-        # Evaluated in double and rounded once, like libm's powf (NumPy's): float32
-        # exp2(y·log2 x) loses up to ~1e-5 at shininess 128.
-        dr, F64 = self.dr, self.Float64
-        p = self.Float(dr.exp2(F64(y) * dr.log2(F64(x))))
+        # In single precision, as a GPU (and Mesa's llvmpipe) evaluates pow: within about
+        # 1e-5 (relative) of libm's powf even at shininess 128, far below one 8-bit step;
+        # in double it costs half the per-pixel kernel with eight lights.
+        dr = self.dr
+        p = dr.exp2(y * dr.log2(x))
         return dr.select(x > 0, p, dr.select(y == 0, 1.0, 0.0))
 
     def clamp01(self, x):
