@@ -17,8 +17,14 @@ smooth shading that is the classic multipass: an ambient + emission pass and one
 additive pass per light, each clamped per vertex, the light passes masked by the
 shadow test per fragment, the sum clamped.
 
-The stages run in Dr.Jit (`phong.lighting.jit_ops`): the primary rays, the
-attribute gathers, the interpolation, the lighting and the frame's layers are one
+Visibility of opaque scenes is scan conversion (`phong.scanline`): per frame the
+triangles' edges, the spans of samples they cover, a depth test per sample; with
+transparent objects it is one ray a sample through Mitsuba's BVH (`phong.raster`),
+which also finds every transparent layer (`VISIBILITY = "rays"` uses rays for opaque
+scenes too; the tests hold the two to the same frames).
+
+The stages run in Dr.Jit (`phong.lighting.jit_ops`): the fragments' barycentrics,
+the attribute gathers, the interpolation, the lighting and the frame's layers are one
 kernel on the LLVM backend, and the frame comes back to NumPy once. Smooth shading
 adds one kernel before it, the vertex stage (every vertex, each side it can be seen
 from); flat shading a face stage (every triangle's provoking vertex) when there are
@@ -27,11 +33,11 @@ double, the depth compare, PCF) are part of the same kernel; the maps themselves
 the scene's, rendered on its first shadowed frame. Transparency (depth peeling) stays
 in NumPy.
 
-Per frame only what the frame needs runs: rays are made inside the kernel from the
-sample index (nothing per pixel is kept between frames), only samples in screen tiles
-that some visible triangle's bounding box touches are traced and shaded (the tiles
-are found once per scene, like the BVH), and a layer nobody asked for
-(`render(layers=…)`) is neither computed nor stored.
+Per frame only what the frame needs runs: nothing per pixel is kept between frames,
+per-pixel shading and shadow lookups run on the covered samples alone (found this
+frame), and a layer nobody asked for (`render(layers=…)`) is neither computed nor
+stored. (With rays, only samples in screen tiles that some visible triangle's
+bounding box touches are traced; those tiles are found once per scene, like the BVH.)
 """
 
 from __future__ import annotations
@@ -46,12 +52,13 @@ from scenes.frame import Frame
 from scenes.model import SHADINGS, Scene, check_options, replace
 from scenes.runtime import mitsuba
 
-from . import lighting, raster, shadowmap
+from . import lighting, raster, scanline, shadowmap
 from .lighting import EyeLight, MaterialTable, jit_ops, light
 
 F32 = np.float32
 LAYERS = ("emission", "ambient", "diffuse", "specular", "depth", "normal", "object")  # all, by default
 TERMS = ("emission", "ambient", "diffuse", "specular")  # the lighting terms before clamping
+VISIBILITY = "scanline"  # opaque scenes: "scanline" (`phong.scanline`) or "rays" (one ray a sample, `phong.raster`)
 TILE = 8  # side, in samples, of the screen tiles that decide which samples are traced
 COMPACT_BELOW = 0.9  # trace a subset of the samples only when it is smaller than this share …
 COMPACT_MAX = 1 << 20  # … and the frame has at most this many samples: a subset is shaded into arrays
@@ -84,6 +91,8 @@ class SceneState:
     _constants: dict = field(default_factory=dict)  # small per-scene Dr.Jit arrays made from NumPy
     _ray_scenes: dict = field(default_factory=dict)  # rays()' answers
     _frozen: dict = field(default_factory=dict)  # key → (frozen function, its inputs), or False
+    _scanlines: dict = field(default_factory=dict)  # (n, cull) → scanline.Scanline
+    _closed: np.ndarray | None = None
 
     def constant_array(self, values: np.ndarray):
         """`values` (small non-negative integers) as a Dr.Jit UInt32, made once."""
@@ -92,13 +101,14 @@ class SceneState:
             self._constants[key] = jit_ops().UInt32(np.asarray(values, np.uint32))
         return self._constants[key]
 
-    def replayed(self, key, body, opaque, subset) -> dict:
+    def replayed(self, key, body, extra: dict) -> dict:
         """`body()` — a dict of evaluated Dr.Jit arrays — recorded by `dr.freeze` on the
         first call with `key` and replayed, kernels only, without tracing, after that.
         To record it, it first runs as it is once (its result dropped), so that every
         constant, kernel and BVH it uses exists; then everything it reads that exists
         before it runs goes in as the frozen function's input: this scene's arrays,
-        the material table, the constants, the ray scene. The first frame pays one
+        the material table, the constants and `extra` (the visibility's own arrays: the
+        rasterizer's triangle list, or the ray scene). The first frame pays one
         warm frame more; every later one is a replay. Where Dr.Jit cannot record it,
         `body` runs as it is every time."""
         entry = self._frozen.get(key)
@@ -109,8 +119,7 @@ class SceneState:
             body()
             consts = dict(xp._consts)  # a snapshot: the frozen function's inputs keep one layout
             inputs = dict(j=self.jit(), table=self.table.jit(xp), consts=consts, mine=dict(self._constants),
-                          faces=opaque.face_ids_jit(), scene=opaque.scene, subset=subset[1:] if subset else None,
-                          maps=[m.jit(xp) for m in self.shadow_maps.values() if m is not None])
+                          extra=extra, maps=[m.jit(xp) for m in self.shadow_maps.values() if m is not None])
             # no warning when Dr.Jit records again (a dry run that fails): that is only slower
             entry = (xp.dr.freeze(lambda _inputs: body(), limit=2, warn_after=1 << 30), inputs)
             self._frozen[key] = entry
@@ -136,6 +145,25 @@ class SceneState:
         kept = np.ones(len(fo), bool) if cull == "none" else (
             ~self.facing_back if cull == "back" else self.facing_back)
         return np.flatnonzero(kept & (self.transparent[fo] if key == "transparent" else ~self.transparent[fo]))
+
+    def visible_faces(self, cull: str) -> np.ndarray:
+        """`face_ids("opaque", cull)` less the back faces of closed objects wholly beyond
+        the near plane (`phong.scanline`: they are never the nearest surface)."""
+        ids = self.face_ids("opaque", cull)
+        if cull != "none" or not len(ids):
+            return ids
+        if self._closed is None:
+            beyond = np.ones(len(self.scene.objects), bool)
+            np.logical_and.at(beyond, self.vertex_object, -self.p_eye[:, 2] > self.scene.camera.near)
+            self._closed = beyond & scanline.closed_objects(self.geom, self.scene.objects)
+        hidden = self._closed[self.geom.face_object[ids]] & self.facing_back[ids]
+        return ids[~hidden]
+
+    def scanline(self, n: int, cull: str) -> scanline.Scanline:
+        """The rasterizer of the opaque triangles for n × n supersampling (made once)."""
+        if (n, cull) not in self._scanlines:
+            self._scanlines[(n, cull)] = scanline.Scanline(self, self.visible_faces(cull), n)
+        return self._scanlines[(n, cull)]
 
     def rays(self, key: str, cull: str | None = None) -> raster.RayScene | None:
         """The Mitsuba scene of the triangles `face_ids(key, cull)` (made once)."""
@@ -488,8 +516,24 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
     # -- visibility: opaque surfaces, nearest first ----------------------------------
     S = cam.width * cam.height * n * n
     t_far = np.float32(cam.far - cam.near)
-    opaque = st.rays("opaque", r.cull)
     transparent = st.rays("transparent", r.cull)
+    modes = tuple(mode_of_object.tolist())
+    if transparent is None and VISIBILITY == "scanline":
+        sl = st.scanline(n, r.cull)
+        if sl.covered:
+            if use_shadows:  # the maps are the scene's: made on its first shadowed frame, outside the recording
+                for i in range(len(st.lights)):
+                    st.shadow_map(i)
+
+            def scanline_frame():
+                return _scanline_frame(st, sl, mode_of_object, wanted, S, use_shadows)
+
+            key = ("scanline", n, r.cull, modes, wanted, use_shadows)
+            a = {k: v.numpy() for k, v in st.replayed(key, scanline_frame, sl.inputs()).items()}
+            return _frame_of(st, r, a, wanted, S, t_start)
+        return _assemble_numpy(st, r, S, np.full(S, -1, np.int32), np.zeros((S, 3), F32),
+                               np.full(S, np.inf, F32), None, mode_of_object, use_shadows, wanted, t_start)
+    opaque = st.rays("opaque", r.cull)
     # Without transparency only the samples some opaque triangle may cover are traced.
     subset = st.samples(n, r.cull) if opaque is not None and transparent is None else None
     if subset is not None and not len(subset[0]):
@@ -502,8 +546,9 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
         def frame_jit():
             return _opaque_frame(st, opaque, n, t_far, subset, mode_of_object, wanted, S, use_shadows)
 
-        key = ("frame", n, r.cull, tuple(mode_of_object.tolist()), wanted, use_shadows)
-        a = {k: v.numpy() for k, v in st.replayed(key, frame_jit, opaque, subset).items()}
+        key = ("frame", n, r.cull, modes, wanted, use_shadows)
+        extra = dict(faces=opaque.face_ids_jit(), scene=opaque.scene, subset=subset[1:] if subset else None)
+        a = {k: v.numpy() for k, v in st.replayed(key, frame_jit, extra).items()}
         return _frame_of(st, r, a, wanted, S, t_start)
     if transparent is None:  # nothing opaque in view
         return _assemble_numpy(st, r, S, np.full(S, -1, np.int32), np.zeros((S, 3), F32),
@@ -542,6 +587,20 @@ def _opaque_frame(st, opaque, n: int, t_far, subset, mode_of_object, wanted, S: 
     frag = shade(st, fr, mode_of_object, shadow_factors(st, fr) if shadows else None,
                  any(k in TERMS for k in wanted))
     return _frame_arrays(st, fr, frag, t, wanted, n, S, subset[2] if compact else None)
+
+
+def _scanline_frame(st, sl, mode_of_object, wanted, S: int, shadows: bool) -> dict:
+    """Opaque surfaces by scan conversion (`phong.scanline`): their fragments, the
+    shadow-map lookups when `shadows`, shade, the frame's flat arrays (Dr.Jit). Per-pixel
+    shading and shadow-map lookups (costly per sample) run on the covered samples alone
+    and a second kernel spreads them over the frame; flat and smooth shading without
+    them run over every sample in one kernel."""
+    compact = shadows or SHADINGS.index("phong") in mode_of_object
+    face, b1, b2, hit, t, slot = sl.fragments(compact)
+    fr = Fragments(face, b1, b2, hit)
+    frag = shade(st, fr, mode_of_object, shadow_factors(st, fr) if shadows else None,
+                 any(k in TERMS for k in wanted))
+    return _frame_arrays(st, fr, frag, t, wanted, sl.n, S, slot)
 
 
 def _frame_of(st, r, a: dict, wanted, S: int, t_start) -> Frame:

@@ -510,6 +510,7 @@ def _whole_and_subset(sc, monkeypatch, **kw):
 
     from phong import shading
 
+    monkeypatch.setattr(shading, "VISIBILITY", "rays")  # the tile subsets are the ray tracer's
     with monkeypatch.context() as m:
         m.setattr(shading, "COMPACT_BELOW", 0.0)
         whole = phong.render(dataclasses.replace(sc), **kw)  # a new Scene: its own cached state
@@ -533,6 +534,111 @@ def test_tracing_a_subset_of_the_samples_loses_none(name, monkeypatch):
         np.testing.assert_array_equal(sub.rgba, whole.rgba)
         for k in whole.layers:
             np.testing.assert_array_equal(sub.layers[k], whole.layers[k])
+
+
+SCAN_SCENES = ["stress-near-plane", "shading-modes", "two-sided", "stress-clipping", "stress-degenerate-triangles",
+               "emissive-object", "teapot-shadow", "stress-fireflies", "foley-room", "stress-shadow-acne"]
+
+
+def _scanned_and_traced(sc, monkeypatch, **kw):
+    """The frame by scan conversion (the default) and by one ray a sample."""
+    import dataclasses
+
+    from phong import shading
+
+    scanned = phong.render(sc, **kw)
+    with monkeypatch.context() as m:
+        m.setattr(shading, "VISIBILITY", "rays")
+        traced = phong.render(dataclasses.replace(sc), **kw)
+    return scanned, traced
+
+
+def _assert_same_frame(scanned, traced):
+    """The same samples covered, showing the same surfaces in the same colours (to float
+    rounding: the barycentrics are worked out another way). What may differ: a sample
+    exactly on an edge (where Embree's test can miss both triangles — a crack — or
+    picks the other one), and the winner between two surfaces at the same depth (a box
+    standing on a floor: z-fighting, as in OpenGL)."""
+    cov_s, cov_t = scanned.alpha > 0, traced.alpha > 0
+    both = cov_s & cov_t
+    assert (cov_s != cov_t).sum() <= max(1, 1e-4 * cov_t.sum())
+    d_s, d_t = scanned.layers["depth"], traced.layers["depth"]
+    tie = np.abs(d_s - d_t) <= 2e-3 * np.maximum(d_t, 1.0)  # the rays start on the near plane, in world space
+    other = both & (scanned.layers["object"] != traced.layers["object"])
+    # another object only where two are at one depth, or where the ray slipped through an
+    # edge to what lies behind
+    assert (d_s[other] <= d_t[other] * (1 + 2e-3)).all()
+    assert (other & ~tie).sum() <= max(1, 1e-4 * cov_t.sum())
+    same = both & ~other
+    assert tie[same].mean() >= 0.999
+    off = np.abs(scanned.rgba - traced.rgba).max(axis=2) > 1e-4
+    assert off[same].sum() <= max(1, 5e-4 * same.sum())
+
+
+@pytest.mark.parametrize("name", SCAN_SCENES)
+def test_scan_conversion_sees_what_one_ray_a_sample_sees(name, monkeypatch):
+    """Visibility by scan conversion (`phong.scanline`) against one ray a sample
+    through Mitsuba's BVH (`phong.raster`): near-plane and frustum clipping, degenerate
+    triangles, two-sided and closed meshes, shadow maps, every shading mode."""
+    from pathlib import Path
+
+    import scenes
+
+    sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+    for shading in ("flat", "smooth", "phong"):
+        _assert_same_frame(*_scanned_and_traced(sc, monkeypatch, shading=shading))
+
+
+def test_scan_conversion_clips_and_supersamples_like_rays(monkeypatch):
+    """A small sphere off-centre, one across the frame's edge, one behind the eye, a
+    triangle through the eye plane; 1 and 3 × 3 samples a pixel; every cull mode."""
+    far = SPHERE_LAMBERT.replace('shape = "sphere"', 'shape = "sphere"\nscale = [0.3, 0.3, 0.3]\n'
+                                 'translate = [0.9, -0.6, 0.0]')
+    edge = SPHERE_LAMBERT.replace('shape = "sphere"', 'shape = "sphere"\ntranslate = [1.6, 0.0, 0.0]')
+    behind = far + '[[objects]]\nshape = "sphere"\nmaterial = "m"\ntranslate = [0.0, 0.0, 6.0]\n'
+    through = far + """[[objects]]
+shape = "mesh"
+material = "m"
+vertices = [[-0.2, -0.9, 5.0], [0.2, -0.9, 5.0], [0.0, -0.9, -2.0]]
+faces = [[0, 1, 2]]
+"""
+    for text in (far, edge, behind, through):
+        for n in (1, 3):
+            for cull in ("none", "back", "front"):
+                _assert_same_frame(*_scanned_and_traced(scene(text), monkeypatch, supersampling=n, cull=cull))
+
+
+def test_closed_meshes_are_known():
+    """A closed mesh shows only its front faces (`phong.scanline`): the sphere and the
+    cube are closed, a plane and a mesh with a triangle missing are not."""
+    from phong import scanline
+    from scenes import geometry
+
+    text = SPHERE_LAMBERT + """[[objects]]
+shape = "cube"
+material = "m"
+[[objects]]
+shape = "plane"
+material = "m"
+[[objects]]
+shape = "mesh"
+material = "m"
+vertices = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+faces = [[0, 2, 1], [0, 1, 3], [0, 3, 2]]
+[[objects]]
+shape = "mesh"
+material = "m"
+vertices = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+faces = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
+[[objects]]
+shape = "mesh"
+material = "m"
+vertices = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+faces = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 3, 2]]
+"""
+    sc = scene(text)
+    closed = scanline.closed_objects(geometry.build(sc), sc.objects)
+    assert closed.tolist() == [True, True, False, False, True, False]  # the last: one face turned
 
 
 def test_a_subset_is_traced_where_the_scene_covers_little(monkeypatch):

@@ -1,0 +1,285 @@
+"""Visibility by scan conversion in Dr.Jit: the nearest opaque surface at every sample.
+
+What `phong.raster` answers with one ray per sample through a BVH, this answers as a
+rasterizer does, per frame, in three stages (each a Dr.Jit kernel):
+
+1. *triangles*: each triangle's three edge vectors in eye space, e_k = p_(k+1) × p_(k+2)
+   (a sample's ray d is inside the triangle when every d·e_k ≥ 0, once the vectors
+   are turned to the side where the triangle lies in front of the eye), and the
+   rows of samples its projection spans. The vectors are worked out in double from
+   the single-precision vertices and rounded once, so the two triangles sharing an
+   edge get exactly opposite vectors: a sample on the edge belongs to one of them
+   or (exactly on it) to both, never to neither — no cracks.
+2. *rows*: per (triangle, row) the span of samples inside all three edges and
+   between the near and far planes. Each end comes from the edge's line and is then
+   settled by evaluating d·e_k at the samples beside it, the same arithmetic every
+   other triangle on that edge uses (d·e_k is monotonic along a row: the row's part
+   of it is one number). Where one step does not settle it (an edge nearly parallel
+   to the rows), the row keeps its bounding range and stage 3 tests its samples
+   against every edge.
+3. *samples*: per (triangle, sample) of the spans, 1/depth; each sample keeps the
+   largest (1/depth, −draw order) by an atomic maximum on 64 bits — the depth test
+   GL_LESS, which keeps the first-drawn of equal depths.
+
+Then, per sample, the winner's barycentrics along the sample's ray (b_k = d·e_k / Σ
+d·e_k, the perspective-correct ones) and its depth (det / Σ d·e_k), as
+`Fragments` for the shading stages. The rays are those of `phong.shading`'s camera
+(sample centres nudged by `raster.EDGE_NUDGE`), in eye space.
+
+A closed mesh (every edge shared by exactly two of its triangles, in opposite
+directions) that lies wholly beyond the near plane shows only its front faces:
+the first surface a ray from outside meets is one where it enters. Its back faces
+are left out of the rasterizer's triangles (what `glEnable(GL_CULL_FACE)` would do),
+which changes no sample.
+
+Per-scene work (made once, like the vertex buffers): the triangle list and how many
+rows and samples the stages will have (the stages' array sizes; the contents are
+worked out every frame).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .lighting import jit_ops
+from .raster import EDGE_NUDGE
+
+NONE = 0xFFFFFFFF
+ROW_SLACK = 1e-3  # rows whose centre lies this close (in pixels) outside a triangle's extent are scanned too
+
+
+def closed_objects(geom, objects) -> np.ndarray:
+    """Per object: its mesh is closed and consistently oriented (every directed edge
+    once, and its reverse once), vertices welded by position."""
+    out = np.zeros(len(objects), bool)
+    for m in geom.meshes:
+        if not len(m.faces):
+            continue
+        pos = np.ascontiguousarray(m.positions, np.float32)
+        _, weld = np.unique(pos.view(np.dtype((np.void, 12))).ravel(), return_inverse=True)
+        f = weld.ravel()[m.faces].astype(np.int64)
+        if (f[:, 0] == f[:, 1]).any() or (f[:, 1] == f[:, 2]).any() or (f[:, 2] == f[:, 0]).any():
+            continue  # a degenerate triangle: leave the mesh as it is
+        n = int(f.max()) + 1
+        a, b = f.ravel(), np.roll(f, -1, axis=1).ravel()
+        fwd, rev = np.sort(a * n + b), np.sort(b * n + a)
+        out[m.index] = bool((fwd[1:] != fwd[:-1]).all() and np.array_equal(fwd, rev))
+    return out
+
+
+class Scanline:
+    """The rasterizer of one scene's opaque triangles `face_ids` (global indices, in
+    draw order) for an (width·n) × (height·n) sample grid."""
+
+    def __init__(self, st, face_ids: np.ndarray, n: int):
+        xp = jit_ops()
+        cam = st.scene.camera
+        self.st, self.n = st, n
+        self.W, self.H = cam.width * n, cam.height * n
+        self.near, self.far = float(cam.near), float(cam.far)
+        tan_half = np.tan(np.radians(cam.fov) / 2.0)
+        self.sx, self.sy = np.float32(tan_half * cam.aspect), np.float32(tan_half)
+        self.face_ids = np.asarray(face_ids, np.uint32)
+        self.faces_jit = xp.UInt32(self.face_ids)
+        self.M = len(self.face_ids)
+        # The stages' sizes, from one run of the first two (the scene does not change).
+        self.T1 = self.T2 = self.covered = 0
+        if self.M:
+            tri = self._triangles()
+            self.T1 = total(tri["rows"])
+        if self.T1:
+            self.T2 = total(self._rows(tri)["count"])
+        if self.T2:
+            self.covered = total(xp.UInt32(self.nearest()[0] != 0))
+
+    def inputs(self) -> dict:
+        """What the frozen frame reads that exists before it (see `SceneState.replayed`)."""
+        return dict(faces=self.faces_jit)
+
+    # -- the sample rays ------------------------------------------------------------
+
+    def direction(self, col, row):
+        """The eye-space ray direction (x, y, −1) of sample (col, row), Int32/UInt32:
+        `phong.shading._camera_rays`' numbers before the camera's rotation."""
+        xp = jit_ops()
+        F64 = xp.Float64
+        c = lambda v: xp.constant(F64, float(v))  # noqa: E731
+        x = xp.Float((F64(col) + c(0.5 + EDGE_NUDGE[0])) * c(2.0 / self.W) - 1.0)
+        y = xp.Float(1.0 - (F64(row) + c(0.5 + EDGE_NUDGE[1])) * c(2.0 / self.H))
+        return xp.Vector3f(x * xp.scalar(self.sx), y * xp.scalar(self.sy), -1.0)
+
+    # -- stage 1: triangles -------------------------------------------------------------
+
+    def _triangles(self) -> dict:
+        xp = jit_ops()
+        dr, F64, V64 = xp.dr, xp.Float64, xp.Array3f64
+        j = self.st.jit()
+        i = dr.arange(xp.UInt32, self.M)
+        face = dr.gather(xp.UInt32, self.faces_jit, i)
+        p = [dr.gather(xp.Vector3f, j["p_eye"], dr.gather(xp.UInt32, j["faces"], 3 * face + k)) for k in range(3)]
+        q = [V64(v) for v in p]
+        cross = lambda a, b: V64(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x)  # noqa: E731
+        e = [cross(q[1], q[2]), cross(q[2], q[0]), cross(q[0], q[1])]
+        det = q[0].x * e[0].x + q[0].y * e[0].y + q[0].z * e[0].z
+        sgn = dr.select(det < 0, F64(-1.0), F64(1.0))
+        out = {f"e{k}": xp.Vector3f(e[k] * sgn) for k in range(3)}
+        out["det"] = xp.Float(det * sgn)
+        near, far = self.near, self.far
+        z = [-v.z for v in p]
+        inside = (z[0] > near) & (z[1] > near) & (z[2] > near) & (z[0] < far) & (z[1] < far) & (z[2] < far)
+        W, H = self.W, self.H
+        # window coordinates of the vertices (in samples, y down), for the rows spanned
+        xs = [(v.x / z_ / xp.scalar(self.sx) + 1.0) * (0.5 * W) for v, z_ in zip(p, z)]
+        ys = [(1.0 - v.y / z_ / xp.scalar(self.sy)) * (0.5 * H) for v, z_ in zip(p, z)]
+        lo = lambda a: dr.minimum(dr.minimum(a[0], a[1]), a[2])  # noqa: E731
+        hi = lambda a: dr.maximum(dr.maximum(a[0], a[1]), a[2])  # noqa: E731
+        y0 = dr.ceil(lo(ys) - (ROW_SLACK + 0.5 + EDGE_NUDGE[1]))
+        y1 = dr.floor(hi(ys) + (ROW_SLACK - 0.5 - EDGE_NUDGE[1]))
+        x0 = dr.ceil(lo(xs) - (1.5 + EDGE_NUDGE[0]))  # a sample's slack: the edges decide the span
+        x1 = dr.floor(hi(xs) + (0.5 - EDGE_NUDGE[0]))
+        y0 = dr.select(inside, dr.maximum(y0, 0.0), 0.0)
+        y1 = dr.select(inside, dr.minimum(y1, H - 1.0), H - 1.0)
+        x0 = dr.select(inside, dr.maximum(x0, 0.0), 0.0)
+        x1 = dr.select(inside, dr.minimum(x1, W - 1.0), W - 1.0)
+        some_near = (z[0] > near) | (z[1] > near) | (z[2] > near)
+        some_far = (z[0] < far) | (z[1] < far) | (z[2] < far)
+        keep = (det != 0) & some_near & some_far & (y1 >= y0) & (x1 >= x0)
+        out["rows"] = dr.select(keep, xp.UInt32(y1 - y0 + 1.0), 0)
+        out["y0"], out["x0"], out["x1"] = xp.Int32(dr.maximum(y0, 0.0)), xp.Int32(x0), xp.Int32(x1)
+        out["clip"] = ~inside  # the near and far planes bound its spans
+        dr.eval(*out.values())
+        return out
+
+    # -- stage 2: rows ----------------------------------------------------------------
+
+    def _rows(self, tri: dict) -> dict:
+        xp = jit_ops()
+        dr, Int32, Float = xp.dr, xp.Int32, xp.Float
+        t, r = expand(tri["rows"], self.T1)
+        g = lambda k, T: dr.gather(T, tri[k], t)  # noqa: E731
+        py = g("y0", Int32) + Int32(r)
+        bx0, bx1 = g("x0", Int32), g("x1", Int32)
+        lo, hi = bx0, bx1
+        test = xp.Bool(False)
+        es = [g(f"e{k}", xp.Vector3f) for k in range(3)]
+        dx = xp.scalar(np.float32(2.0 / self.W) * self.sx)
+        for e in es:
+            E = lambda px: dr.dot(self.direction(px, py), e)  # noqa: E731,B023
+            a = e.x * dx  # d·e grows by about this per sample along the row
+            c0 = E(Int32(0))
+            bound = -c0 / dr.select(a == 0, 1.0, a)
+            # a > 0: the first sample with E ≥ 0
+            first = Int32(dr.clip(dr.ceil(bound), Float(bx0), Float(bx1 + 1)))
+            before, at = (first > bx0) & (E(first - 1) >= 0), (first <= bx1) & (E(first) < 0)
+            first = dr.select(before, first - 1, dr.select(at, first + 1, first))
+            # settled when the sample before is outside and this one inside (E grows along the row)
+            ok_first = ((first <= bx0) | (E(first - 1) < 0)) & ((first > bx1) | (E(first) >= 0))
+            # a < 0: the last sample with E ≥ 0
+            last = Int32(dr.clip(dr.floor(bound), Float(bx0 - 1), Float(bx1)))
+            after, at = (last < bx1) & (E(last + 1) >= 0), (last >= bx0) & (E(last) < 0)
+            last = dr.select(after, last + 1, dr.select(at, last - 1, last))
+            ok_last = ((last >= bx1) | (E(last + 1) < 0)) & ((last < bx0) | (E(last) >= 0))
+            # An edge nearly parallel to the rows puts its line's estimate more than a
+            # sample off: that end is not settled; the row keeps the bounding range on that
+            # side and its samples are tested against every edge (stage 3).
+            lo = dr.select((a > 0) & ok_first, dr.maximum(lo, first), lo)
+            hi = dr.select((a < 0) & ok_last, dr.minimum(hi, last), hi)
+            test = test | ((a > 0) & ~ok_first) | ((a < 0) & ~ok_last)
+            hi = dr.select((a == 0) & (c0 < 0), lo - 1, hi)
+        # 1/depth = Σ d·e_k / det, affine along the row: i0 + px·i1
+        det = g("det", Float)
+        esum = es[0] + es[1] + es[2]
+        s0 = dr.dot(self.direction(Int32(0), py), esum)
+        i0, i1 = s0 / det, esum.x * dx / det
+        # a triangle the near or far plane cuts: its samples between them (1/far < 1/depth < 1/near)
+        clip = g("clip", xp.Bool)
+        safe = dr.select(i1 == 0, 1.0, i1)
+        b_near, b_far = (1.0 / self.near - i0) / safe, (1.0 / self.far - i0) / safe
+        up = i1 > 0  # 1/depth grows along the row
+        lo = dr.select(clip & up, dr.maximum(lo, Int32(dr.clip(dr.ceil(b_far), -1.0, self.W + 1.0))), lo)
+        hi = dr.select(clip & up, dr.minimum(hi, Int32(dr.clip(dr.floor(b_near), -1.0, self.W + 1.0))), hi)
+        lo = dr.select(clip & (i1 < 0), dr.maximum(lo, Int32(dr.clip(dr.ceil(b_near), -1.0, self.W + 1.0))), lo)
+        hi = dr.select(clip & (i1 < 0), dr.minimum(hi, Int32(dr.clip(dr.floor(b_far), -1.0, self.W + 1.0))), hi)
+        flat = clip & (i1 == 0) & ~((i0 > 1.0 / self.far) & (i0 < 1.0 / self.near))
+        hi = dr.select(flat, lo - 1, hi)
+        out = dict(tri=t, py=py, lo=lo, count=xp.UInt32(dr.maximum(hi - lo + 1, 0)), i0=i0, i1=i1, test=test)
+        dr.eval(*out.values())
+        return out
+
+    # -- stage 3: samples, and the frame's fragments --------------------------------------
+
+    def nearest(self):
+        """Per sample (row-major) the packed winner: (1/depth bits, −draw order), 0 for
+        none (UInt64, evaluated); and stage 1's arrays."""
+        xp = jit_ops()
+        dr, UInt64, UInt32 = xp.dr, xp.UInt64, xp.UInt32
+        buf = dr.zeros(UInt64, self.W * self.H)
+        tri = self._triangles()
+        if not self.T2:
+            return buf, tri
+        rows = self._rows(tri)
+        k, c = expand(rows["count"], self.T2)
+        px = dr.gather(xp.Int32, rows["lo"], k) + xp.Int32(c)
+        py = dr.gather(xp.Int32, rows["py"], k)
+        inv = dr.gather(xp.Float, rows["i0"], k) + xp.Float(px) * dr.gather(xp.Float, rows["i1"], k)
+        t = dr.gather(UInt32, rows["tri"], k)
+        key = (UInt64(dr.reinterpret_array(UInt32, inv)) << 32) | UInt64(NONE - t)
+        inside = inv > 0
+        test = dr.gather(xp.Bool, rows["test"], k)  # a row with an unsettled end: every edge, per sample
+        d = self.direction(px, py)
+        for e in ("e0", "e1", "e2"):
+            inside &= ~test | (dr.dot(d, dr.gather(xp.Vector3f, tri[e], t, test)) >= 0)
+        dr.scatter_reduce(dr.ReduceOp.Max, buf, key, UInt32(py) * self.W + UInt32(px), inside)
+        dr.eval(buf)
+        return buf, tri
+
+    def fragments(self, compact: bool):
+        """The frame's fragments: (face UInt32 global, b1, b2, active Bool, t = depth − near,
+        slot). With `compact` only the covered samples (their indices worked out this frame)
+        and `slot`, per sample its place among them or NONE; else every sample in order and
+        slot None."""
+        xp = jit_ops()
+        dr, UInt32 = xp.dr, xp.UInt32
+        buf, tri = self.nearest()
+        S = self.W * self.H
+        slot = None
+        if compact:  # the covered samples, in order: a scan of the coverage (the count is the scene's)
+            covered = buf != 0
+            place = dr.prefix_sum(UInt32(covered))
+            slot = dr.select(covered, place, NONE)
+            idx = dr.zeros(UInt32, self.covered)
+            dr.scatter(idx, dr.arange(UInt32, S), place, covered)
+            key = dr.gather(xp.UInt64, buf, idx)
+        else:
+            idx = dr.arange(UInt32, S)
+            key = buf
+        hit = key != 0
+        t = NONE - UInt32(key & 0xFFFFFFFF)
+        width = xp.constant(UInt32, self.W)
+        row = idx // width
+        d = self.direction(idx - row * width, row)
+        E = [dr.dot(d, dr.gather(xp.Vector3f, tri[f"e{k}"], t, hit)) for k in range(3)]
+        s = E[0] + E[1] + E[2]
+        rs = xp.safe_rcp(s)
+        depth = dr.gather(xp.Float, tri["det"], t, hit) * rs
+        face = dr.gather(UInt32, self.faces_jit, t, hit)
+        return face, E[1] * rs, E[2] * rs, hit, depth - self.near, slot
+
+
+def expand(counts, total: int):
+    """For each of `total` lanes, which element of `counts` it belongs to and its rank
+    there: element i owns lanes offset_i … offset_i + counts_i − 1 (offsets the exclusive
+    prefix sum). Two scans and a scatter: each non-empty element marks its first lane,
+    a running maximum carries the mark along."""
+    xp = jit_ops()
+    dr, UInt32 = xp.dr, xp.UInt32
+    off = dr.prefix_sum(counts)
+    mark = dr.zeros(UInt32, total)
+    dr.scatter(mark, dr.arange(UInt32, dr.width(counts)), off, counts > 0)  # distinct offsets: no conflicts
+    owner = dr.prefix_reduce(dr.ReduceOp.Max, mark, exclusive=False)
+    return owner, dr.arange(UInt32, total) - dr.gather(UInt32, off, owner)
+
+
+def total(counts) -> int:
+    """Σ counts, read back (the stages' sizes, once per scene)."""
+    return int(jit_ops().dr.sum(counts)[0])
