@@ -99,14 +99,8 @@ class Scanline:
     # -- the sample rays ------------------------------------------------------------
 
     def direction(self, col, row):
-        """The eye-space ray direction (x, y, −1) of sample (col, row), Int32/UInt32:
-        `phong.shading._camera_rays`' numbers before the camera's rotation."""
-        xp = jit_ops()
-        F64 = xp.Float64
-        c = lambda v: xp.constant(F64, float(v))  # noqa: E731
-        x = xp.Float((F64(col) + c(0.5 + EDGE_NUDGE[0])) * c(2.0 / self.W) - 1.0)
-        y = xp.Float(1.0 - (F64(row) + c(0.5 + EDGE_NUDGE[1])) * c(2.0 / self.H))
-        return xp.Vector3f(x * xp.scalar(self.sx), y * xp.scalar(self.sy), -1.0)
+        """The eye-space ray direction of sample (col, row) (`eye_direction`)."""
+        return eye_direction(self.st.scene.camera, self.n, col, row)
 
     # -- stage 1: triangles -------------------------------------------------------------
 
@@ -264,6 +258,21 @@ class Scanline:
         depth = dr.gather(xp.Float, tri["det"], t, hit) * rs
         face = dr.gather(UInt32, self.faces_jit, t, hit)
         return face, E[1] * rs, E[2] * rs, hit, depth - self.near, slot
+
+
+def eye_direction(cam, n: int, col, row):
+    """The eye-space direction (x, y, −1) of the ray through sample (col, row) (Int32 or
+    UInt32) of n × n supersampling: its centre, nudged by `raster.EDGE_NUDGE`, on the
+    image plane at distance 1 (`raster.camera_rays`' numbers, in Dr.Jit). The camera's
+    numbers are opaque, so one compiled kernel serves every camera."""
+    xp = jit_ops()
+    F64 = xp.Float64
+    W, H = cam.width * n, cam.height * n
+    c = lambda v: xp.constant(F64, float(v))  # noqa: E731
+    x = xp.Float((F64(col) + c(0.5 + EDGE_NUDGE[0])) * c(2.0 / W) - 1.0)
+    y = xp.Float(1.0 - (F64(row) + c(0.5 + EDGE_NUDGE[1])) * c(2.0 / H))
+    tan_half = np.tan(np.radians(cam.fov) / 2.0)
+    return xp.Vector3f(x * xp.scalar(np.float32(tan_half * cam.aspect)), y * xp.scalar(np.float32(tan_half)), -1.0)
 
 
 def expand(counts, total: int):

@@ -518,13 +518,12 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
     t_far = np.float32(cam.far - cam.near)
     transparent = st.rays("transparent", r.cull)
     modes = tuple(mode_of_object.tolist())
+    if use_shadows:  # the maps are the scene's: made on its first shadowed frame, outside the recording
+        for i in range(len(st.lights)):
+            st.shadow_map(i)
     if transparent is None and VISIBILITY == "scanline":
         sl = st.scanline(n, r.cull)
         if sl.covered:
-            if use_shadows:  # the maps are the scene's: made on its first shadowed frame, outside the recording
-                for i in range(len(st.lights)):
-                    st.shadow_map(i)
-
             def scanline_frame():
                 return _scanline_frame(st, sl, mode_of_object, wanted, S, use_shadows)
 
@@ -538,9 +537,6 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
     subset = st.samples(n, r.cull) if opaque is not None and transparent is None else None
     if subset is not None and not len(subset[0]):
         opaque = None
-    if use_shadows:  # the maps are the scene's: made on its first shadowed frame, outside the recording
-        for i in range(len(st.lights)):
-            st.shadow_map(i)
     if opaque is not None and transparent is None:
         # -- the whole frame in Dr.Jit (two or three kernels, replayed from the third frame), to NumPy once --
         def frame_jit():
@@ -633,19 +629,15 @@ def _camera_rays(cam, n: int, idx):
     as `raster.camera_rays` makes them: origin on the near plane, eye-space z = −1.
     The camera's numbers are opaque, so one compiled kernel serves every camera."""
     xp = jit_ops()
-    dr, F64, mi = xp.dr, xp.Float64, mitsuba()
+    dr, mi = xp.dr, mitsuba()
     W, H = cam.width * n, cam.height * n
     i = dr.arange(xp.UInt32, W * H) if idx is None else idx
     width = xp.constant(xp.UInt32, W)
     row = i // width
     col = i - row * width
-    op64 = lambda v: xp.constant(F64, float(v))  # noqa: E731
-    x = xp.Float((F64(col) + op64(0.5 + raster.EDGE_NUDGE[0])) * op64(2.0 / W) - 1.0)
-    y = xp.Float(1.0 - (F64(row) + op64(0.5 + raster.EDGE_NUDGE[1])) * op64(2.0 / H))
-    tan_half = np.tan(np.radians(cam.fov) / 2.0)
+    e = scanline.eye_direction(cam, n, col, row)
     R = np.linalg.inv(cam.eye_from_world())[:3, :3].astype(F32)
-    dx, dy = x * xp.scalar(np.float32(tan_half * cam.aspect)), y * xp.scalar(np.float32(tan_half))
-    d = xp.vec(R[:, 0]) * dx + xp.vec(R[:, 1]) * dy - xp.vec(R[:, 2])
+    d = xp.vec(R[:, 0]) * e.x + xp.vec(R[:, 1]) * e.y - xp.vec(R[:, 2])
     o = xp.vec(np.asarray(cam.eye, F32)) + xp.scalar(cam.near) * d
     return mi.Point3f(o), mi.Vector3f(d)
 
