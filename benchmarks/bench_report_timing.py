@@ -81,7 +81,7 @@ def fresh_worker(job: dict) -> dict:
     scene = _scene(job)
     import phong
     import reference
-    from reports import speed
+    from reports import program, speed
 
     plan = _plan(scene, job)
     out = {}
@@ -90,6 +90,12 @@ def fresh_worker(job: dict) -> dict:
         out[f"path tracer {spp} spp"] = _plain_warm_time(lambda: reference.render(scene, spp=spp, seed=next(seeds)))
     for label, variant, shading, _ in reversed(speed.local_configurations(scene, plan)):
         out[label] = _plain_warm_time(lambda: phong.render(variant, shading=shading))
+    shader = program.shader_for(scene)
+    if shader is not None:  # the scene's GLSL program, drawn by OpenGL as the report draws it
+        from phong import opengl
+
+        label = program.ProgramResult(str(shader[0]), str(shader[1]), "").label
+        out[label] = _plain_warm_time(lambda: opengl.render(scene, shader=shader))
     return {"times": out, "load": os.getloadavg()[0]}
 
 
