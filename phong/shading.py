@@ -559,7 +559,7 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
         dr.eval(fr.face, fr.b1, fr.b2, fr.active, t)
         hit = fr.active.numpy()
         face = np.where(hit, fr.face.numpy().astype(np.int32), -1)
-        b1, b2 = fr.b1.numpy(), fr.b2.numpy()
+        b1, b2 = np.where(hit, fr.b1.numpy(), 0.0), np.where(hit, fr.b2.numpy(), 0.0)  # a miss's are undefined
         bary = np.where(hit[:, None], np.stack([1.0 - b1 - b2, b1, b2], axis=1), 0.0).astype(F32)
         t_np = np.where(hit, t.numpy(), np.inf).astype(F32)
     else:
