@@ -39,6 +39,14 @@ from scenes.spot import spot_factor
 ATT_DENOMINATOR_MIN = 1e-6  # kc + kl·d + kq·d² below this is taken as this (att ≤ 1e6)
 DTYPE = np.float32
 
+# `JitOps.power`'s numbers: the smallest normal float, √2, 1/ln 2, the atanh series of
+# ln m (2/1, 2/3, 2/5, 2/7) and 2^f on [−½, ½] (Chebyshev fit, degree 5, 2.3e-7 relative).
+_FLT_MIN = float(np.finfo(np.float32).tiny)
+_SQRT2 = float(np.sqrt(2.0))
+_INV_LN2 = float(1.0 / np.log(2.0))
+_LN_ATANH = (2.0, 2.0 / 3.0, 2.0 / 5.0, 2.0 / 7.0)
+_EXP2_POLY = (1.000000052, 0.6931472001, 0.2402221174, 0.05550340681, 0.009670763129, 0.00133952798)
+
 
 # -- records -----------------------------------------------------------------------
 
@@ -159,7 +167,7 @@ def normalize(v: np.ndarray) -> np.ndarray:
 
 def _unit(xp, v):
     """v/|v| in either namespace; a zero vector stays zero."""
-    return v * xp.safe_rcp(xp.sqrt(xp.dot(v, v)))
+    return v * xp.safe_rsqrt(xp.dot(v, v))
 
 
 def cos_threshold(cutoff_deg: float) -> np.float32:
@@ -229,12 +237,21 @@ class NumpyOps:
         """1/x, and 0 where x is 0 (a zero vector stays zero, not NaN)."""
         return np.divide(DTYPE(1.0), x, out=np.zeros_like(x), where=x > 0)
 
+    @staticmethod
+    def safe_rsqrt(x):
+        """1/√x, and 0 where x is 0."""
+        return np.divide(DTYPE(1.0), np.sqrt(x), out=np.zeros_like(x), where=x > 0)
+
     where = staticmethod(np.where)
     maximum = staticmethod(np.maximum)
 
     @staticmethod
     def power(x, y):
         return np.power(x, y, dtype=DTYPE)
+
+    @staticmethod
+    def power_of(x, k: float):
+        return np.power(x, DTYPE(k), dtype=DTYPE)
 
     @staticmethod
     def clamp01(x):
@@ -311,6 +328,18 @@ class JitOps:
     def zeros3(self, n: int):
         return self.dr.zeros(self.Vector3f, n)
 
+    def row_col(self, i, width: int):
+        """(i // width, i % width) of UInt32 indices without an integer division (a
+        vector of those is a loop of scalar ones: ten times the rest of a small kernel):
+        the quotient in single precision, off by at most one, then mended. `width` is
+        opaque, so one kernel serves every width."""
+        dr, UInt32, Int32 = self.dr, self.UInt32, self.Int32
+        w = self.constant(UInt32, int(width))
+        row = UInt32(self.Float(i) * self.constant(self.Float, 1.0 / width))
+        col = Int32(i) - Int32(row * w)
+        row = dr.select(col < 0, row - 1, dr.select(col >= Int32(w), row + 1, row))
+        return row, i - row * w
+
     def dot(self, a, b):
         return self.dr.dot(a, b)
 
@@ -320,24 +349,86 @@ class JitOps:
     def safe_rcp(self, x):
         return self.dr.select(x > 0, 1.0 / x, 0.0)
 
+    def safe_rsqrt(self, x):
+        """1/√x, and 0 where x is 0: Dr.Jit's rsqrt (an estimate and a Newton step, about
+        1e-7 relative), not a square root and a division (each ten times an addition)."""
+        return self.dr.select(x > 0, self.dr.rsqrt(x), 0.0)
+
     def where(self, m, a, b):
         return self.dr.select(m, a, b)
 
+    # max, min and clip as a compare and a select: Dr.Jit's own (llvm.maximum, NaN-
+    # propagating) take six times as long on x86 — in the lighting and the rasterizer
+    # they were a third of the kernels. A NaN operand gives the other one (the guards
+    # keep NaN out; the frame arrays drop any non-finite value).
     def maximum(self, a, b):
-        return self.dr.maximum(a, b)
+        return self.dr.select(a > b, a, b)
+
+    def minimum(self, a, b):
+        return self.dr.select(a < b, a, b)
+
+    def clip(self, x, lo, hi):
+        return self.minimum(self.maximum(x, lo), hi)
 
     def power(self, x, y):
-        # x ≥ 0 here. exp2(y·log2 x) is undefined at x = 0: OpenGL (and NumPy) give 0^y = 0
-        # for y > 0 and 0^0 = 1.
-        # In single precision, as a GPU (and Mesa's llvmpipe) evaluates pow: within about
-        # 1e-5 (relative) of libm's powf even at shininess 128, far below one 8-bit step;
-        # in double it costs half the per-pixel kernel with eight lights.
+        """x^y for x ≥ 0 as `pow` on a GPU: exp2(y·log2 x) in single precision, with
+        0^y = 0 for y > 0 and 0^0 = 1 (OpenGL's and NumPy's answers; exp2(y·log2 0) is
+        undefined). log2 and exp2 are short polynomials on the reduced argument
+        (`_log2`, `_exp2`: within 3e-7 relative of libm's powf where the result is above
+        1e-30, whatever the exponent); Dr.Jit's own full-range log2 and exp2 cost about 100
+        operations a call: with eight lights they were two thirds of the per-pixel
+        kernel."""
         dr = self.dr
-        p = dr.exp2(y * dr.log2(x))
+        p = self._exp2(y * self._log2(self.maximum(x, _FLT_MIN)))
         return dr.select(x > 0, p, dr.select(y == 0, 1.0, 0.0))
 
+    def power_of(self, x, k: float):
+        """x^k for x ≥ 0 and a constant k: a whole k up to 128 (OpenGL's largest shininess)
+        by repeated squaring — at most 14 products where exp2(k·log2 x) takes about 45
+        operations, and nearer the exact power (6e-6 relative at k = 128, against 1.4e-5) —
+        any other k by `power`."""
+        if k != int(k) or not 0 <= k <= 128:
+            return self.power(x, self.scalar(k))
+        k = int(k)
+        out, sq = None, x
+        while True:
+            if k & 1:
+                out = sq if out is None else out * sq
+            k >>= 1
+            if not k:
+                break
+            sq = sq * sq
+        return self.dr.full(self.Float, 1.0, self.dr.width(x)) if out is None else out
+
+    def _log2(self, x):
+        """log2 of a positive normal float: x = m·2^e with m in [√½, √2), and
+        ln m = 2·atanh(u), u = (m − 1)/(m + 1), |u| ≤ 0.172, to u⁷ (truncation below 3e-8)."""
+        dr, Float, UInt32 = self.dr, self.Float, self.UInt32
+        bits = dr.reinterpret_array(UInt32, x)
+        m = dr.reinterpret_array(Float, (bits & 0x007FFFFF) | 0x3F800000)  # [1, 2)
+        e = Float(self.Int32(bits >> 23)) - 127.0
+        big = m > _SQRT2
+        m = dr.select(big, m * 0.5, m)
+        e = dr.select(big, e + 1.0, e)
+        u = (m - 1.0) / (m + 1.0)
+        u2 = u * u
+        return dr.fma(u * dr.fma(u2, dr.fma(u2, dr.fma(u2, _LN_ATANH[3], _LN_ATANH[2]), _LN_ATANH[1]),
+                                 _LN_ATANH[0]), _INV_LN2, e)
+
+    def _exp2(self, t):
+        """2^t: t = k + f with k = round(t) (clamped to [−127, 128]) and f in [−½, ½]; 2^f by a
+        degree-5 polynomial (2.3e-7 relative), 2^k by the exponent bits. Below 2^−126: 0, from 2^128: inf."""
+        dr, Float, Int32 = self.dr, self.Float, self.Int32
+        t = self.clip(t, -127.0, 128.0)
+        k = dr.round(t)
+        f = t - k
+        p = _EXP2_POLY[5]
+        for c in _EXP2_POLY[4::-1]:
+            p = dr.fma(p, f, c)
+        return p * dr.reinterpret_array(Float, self.UInt32(Int32(k) + 127) << 23)
+
     def clamp01(self, x):
-        return self.dr.clip(x, 0.0, 1.0)
+        return self.clip(x, 0.0, 1.0)
 
     def select_rows(self, b, x, y):
         return self.dr.select(b, x, y)
@@ -396,6 +487,13 @@ def light(p_eye, n_eye, table: MaterialTable, front, back, facing_back, lights: 
     specular = xp.zeros3(N)
     pairs = [] if per_light else None
 
+    # One shininess for every material (the usual case): its power as a constant exponent.
+    shine = np.unique(table.shininess)
+    if len(shine) == 1:
+        power = lambda x: xp.power_of(x, float(shine[0]))  # noqa: E731
+    else:
+        power = lambda x: xp.power(x, shininess)  # noqa: E731
+
     # The viewer: (0, 0, 1) at infinity, or the eye at the origin (local viewer).
     v = _unit(xp, -V) if model.local_viewer else xp.vec((0.0, 0.0, 1.0))
 
@@ -406,8 +504,10 @@ def light(p_eye, n_eye, table: MaterialTable, front, back, facing_back, lights: 
             L = xp.vec(normalize(P[None, :3].astype(DTYPE))[0])
         else:
             to_light = xp.vec((P[:3] / P[3]).astype(DTYPE)) - V
-            d = xp.sqrt(xp.dot(to_light, to_light))
-            L = to_light * xp.safe_rcp(d)
+            dd = xp.dot(to_light, to_light)
+            inv_d = xp.safe_rsqrt(dd)
+            L = to_light * inv_d
+            d = dd * inv_d  # |V → P|
             # -- attenuation (positional lights only) -----------------------------------
             kc, kl, kq = li.attenuation
             if (kc, kl, kq) != (1.0, 0.0, 0.0):
@@ -420,34 +520,43 @@ def light(p_eye, n_eye, table: MaterialTable, front, back, facing_back, lights: 
                                xp.scalar(cos_threshold(li.spot_cutoff)), xp)
             att_spot = cone if att_spot is None else att_spot * cone
 
-        # -- per-light ambient (scaled by attenuation and spot, not by shadow) ------------
-        a_i = a_m * xp.vec(li.ambient)
-        ambient = ambient + (a_i if att_spot is None else a_i * att_spot)
+        # -- per-light ambient (scaled by attenuation and spot, not by shadow); a light
+        #    with none (OpenGL's default) adds nothing ----------------------------------------
+        if any(li.ambient):
+            a_i = a_m * xp.vec(li.ambient)
+            ambient = ambient + (a_i if att_spot is None else a_i * att_spot)
 
-        # -- diffuse -----------------------------------------------------------------------
+        # -- diffuse: max(n·L, 0)·d_m·d_l ------------------------------------------------------
         nl = xp.dot(n, L)
-        d_i = (xp.maximum(nl, 0.0) * d_m) * xp.vec(li.diffuse)
+        w_d = xp.maximum(nl, 0.0)
 
-        # -- specular: Blinn's n·h (OpenGL) or Phong's r·v (the lecture) -------------------
-        if model.specular == "phong":
-            r = 2.0 * nl * n - L
-            cos_spec = xp.dot(r, v)
-        else:
-            cos_spec = xp.dot(n, _unit(xp, L + v))
-        f = nl > 0.0  # no highlight on the unlit side
-        spec = xp.where(f, xp.power(xp.maximum(cos_spec, 0.0), shininess), 0.0)
-        s_i = (spec * s_m) * xp.vec(li.specular)
+        # -- specular: f·max(n·h, 0)^s·s_m·s_l, Blinn's n·h (OpenGL) or Phong's r·v (the
+        #    lecture); a light with no specular colour has no highlight to work out -----------
+        w_s = None
+        if any(li.specular):
+            if model.specular == "phong":
+                r = 2.0 * nl * n - L
+                cos_spec = xp.dot(r, v)
+            else:
+                cos_spec = xp.dot(n, _unit(xp, L + v))
+            f = nl > 0.0  # no highlight on the unlit side
+            w_s = xp.where(f, power(xp.maximum(cos_spec, 0.0)), 0.0)
 
+        # The point's factors multiply first, the colours' product (d_m·d_l: one number
+        # for all points of a material) last: one vector product a term, not three.
         if att_spot is not None:
-            d_i = d_i * att_spot
-            s_i = s_i * att_spot
+            w_d = w_d * att_spot
+            w_s = None if w_s is None else w_s * att_spot
+        dl, sl = d_m * xp.vec(li.diffuse), s_m * xp.vec(li.specular)
         if pairs is not None:
-            pairs.append((d_i, s_i))
+            pairs.append((dl * w_d, xp.zeros3(N) if w_s is None else sl * w_s))
         if shadow is not None and shadow[i] is not None:
             lit = xp.field_in(shadow[i])
-            d_i, s_i = d_i * lit, s_i * lit
-        diffuse = diffuse + d_i
-        specular = specular + s_i
+            w_d = w_d * lit
+            w_s = None if w_s is None else w_s * lit
+        diffuse = diffuse + dl * w_d
+        if w_s is not None:
+            specular = specular + sl * w_s
 
     # -- clamping: each colour on its own (separate specular keeps a second colour) -------
     base = emission + ambient + diffuse

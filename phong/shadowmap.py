@@ -79,7 +79,7 @@ class View:
             c = lambda v: xp.constant(xp.Float64, float(v))  # noqa: E731
             if self.ortho:
                 return xp.Float((lam - c(n)) / c(f - n))
-            return xp.Float(c(f / (f - n)) - c(f * n) / (c(f - n) * xp.dr.maximum(lam, 1e-30)))
+            return xp.Float(c(f / (f - n)) - c(f * n) / (c(f - n) * xp.maximum(lam, 1e-30)))
         if self.ortho:
             return ((lam - n) / (f - n)).astype(np.float32)
         with np.errstate(divide="ignore"):
@@ -96,9 +96,7 @@ class View:
         c = lambda v: xp.constant(F64, float(v))  # noqa: E731
         S = self.size
         i = dr.arange(xp.UInt32, S * S)
-        size = xp.constant(xp.UInt32, S)
-        row = i // size
-        col = i - row * size
+        row, col = xp.row_col(i, S)
         x = xp.Float(2.0 * ((F64(col) + 0.5) + c(EDGE_NUDGE[0])) / c(S) - 1.0)  # `sample_grid`'s, texel centres
         y = xp.Float(1.0 - 2.0 * ((F64(row) + 0.5) + c(EDGE_NUDGE[1])) / c(S))
         hx, hy = self.half
@@ -146,13 +144,13 @@ class View:
         hx, hy = self.half
         n_, f_ = self.near, self.far
         if self.ortho:
-            num = dr.maximum(nx * 2.0 * c(hx) / c(S), ny * 2.0 * c(hy) / c(S))
+            num = xp.maximum(nx * 2.0 * c(hx) / c(S), ny * 2.0 * c(hy) / c(S))
             den = nz * c(f_ - n_)
         else:
             p_l = [rot([p0[0], p0[1], p0[2]], j) + c(M[j, 3]) for j in range(3)]
-            num = c(f_ * n_ * (2.0 / S)) * dr.maximum(nx * c(hx), ny * c(hy))
+            num = c(f_ * n_ * (2.0 / S)) * xp.maximum(nx * c(hx), ny * c(hy))
             den = c(f_ - n_) * dr.abs(ng[0] * p_l[0] + ng[1] * p_l[1] + ng[2] * p_l[2])
-        return dr.minimum(dr.select(den > 0, num / den, SLOPE_MAX), SLOPE_MAX)
+        return xp.minimum(dr.select(den > 0, num / den, SLOPE_MAX), SLOPE_MAX)
 
     def lit_jit(self, xp, p, rows, depth, base, pcf: int, active):
         """Fraction of the pcf × pcf comparisons that find world points `p` (three
