@@ -18,8 +18,9 @@ rasterizer does, per frame, in three stages (each a Dr.Jit kernel):
    to the rows), the row keeps its bounding range and stage 3 tests its samples
    against every edge.
 3. *samples*: per (triangle, sample) of the spans, 1/depth; each sample keeps the
-   largest (1/depth, −draw order) by an atomic maximum on 64 bits — the depth test
-   GL_LESS, which keeps the first-drawn of equal depths.
+   largest (1/depth, −draw order) on 64 bits — the depth test GL_LESS, which keeps the
+   first-drawn of equal depths: a plain scatter, then an atomic maximum for the
+   fragments it left out.
 
 Then, per sample, the winner's barycentrics along the sample's ray (b_k = d·e_k / Σ
 d·e_k, the perspective-correct ones) and its depth (det / Σ d·e_k), as
@@ -104,20 +105,28 @@ class Scanline:
 
     # -- stage 1: triangles -------------------------------------------------------------
 
-    def _triangles(self) -> dict:
+    def _triangles(self, normals: bool = False) -> dict:
         xp = jit_ops()
         dr, F64, V64 = xp.dr, xp.Float64, xp.Array3f64
         j = self.st.jit()
         i = dr.arange(xp.UInt32, self.M)
         face = dr.gather(xp.UInt32, self.faces_jit, i)
-        p = [dr.gather(xp.Vector3f, j["p_eye"], dr.gather(xp.UInt32, j["faces"], 3 * face + k)) for k in range(3)]
+        vi = [dr.gather(xp.UInt32, j["faces"], 3 * face + k) for k in range(3)]
+        p = [dr.gather(xp.Vector3f, j["p_eye"], v) for v in vi]
         q = [V64(v) for v in p]
         cross = lambda a, b: V64(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x)  # noqa: E731
         e = [cross(q[1], q[2]), cross(q[2], q[0]), cross(q[0], q[1])]
         det = q[0].x * e[0].x + q[0].y * e[0].y + q[0].z * e[0].z
         sgn = dr.select(det < 0, F64(-1.0), F64(1.0))
-        out = {f"e{k}": xp.Vector3f(e[k] * sgn) for k in range(3)}
+        e = [v * sgn for v in e]
+        out = {f"e{k}": xp.Vector3f(e[k]) for k in range(3)}
         out["det"] = xp.Float(det * sgn)
+        # the plane's normal Σ e_k: 1/depth = d·Σe / det along ray d
+        out["s"] = xp.Vector3f(e[0] + e[1] + e[2])
+        if normals:  # Σ_k (d·e_k)·n_k = N·d, rows N_i = Σ_k n_k,i·e_k: the normal along d, unnormalized
+            n = [V64(dr.gather(xp.Vector3f, j["n_eye"], v)) for v in vi]
+            for i, c in enumerate("xyz"):
+                out[f"n{c}"] = xp.Vector3f(getattr(n[0], c) * e[0] + getattr(n[1], c) * e[1] + getattr(n[2], c) * e[2])
         near, far = self.near, self.far
         z = [-v.z for v in p]
         inside = (z[0] > near) & (z[1] > near) & (z[2] > near) & (z[0] < far) & (z[1] < far) & (z[2] < far)
@@ -125,21 +134,21 @@ class Scanline:
         # window coordinates of the vertices (in samples, y down), for the rows spanned
         xs = [(v.x / z_ / xp.scalar(self.sx) + 1.0) * (0.5 * W) for v, z_ in zip(p, z)]
         ys = [(1.0 - v.y / z_ / xp.scalar(self.sy)) * (0.5 * H) for v, z_ in zip(p, z)]
-        lo = lambda a: dr.minimum(dr.minimum(a[0], a[1]), a[2])  # noqa: E731
-        hi = lambda a: dr.maximum(dr.maximum(a[0], a[1]), a[2])  # noqa: E731
+        lo = lambda a: xp.minimum(xp.minimum(a[0], a[1]), a[2])  # noqa: E731
+        hi = lambda a: xp.maximum(xp.maximum(a[0], a[1]), a[2])  # noqa: E731
         y0 = dr.ceil(lo(ys) - (ROW_SLACK + 0.5 + EDGE_NUDGE[1]))
         y1 = dr.floor(hi(ys) + (ROW_SLACK - 0.5 - EDGE_NUDGE[1]))
         x0 = dr.ceil(lo(xs) - (1.5 + EDGE_NUDGE[0]))  # a sample's slack: the edges decide the span
         x1 = dr.floor(hi(xs) + (0.5 - EDGE_NUDGE[0]))
-        y0 = dr.select(inside, dr.maximum(y0, 0.0), 0.0)
-        y1 = dr.select(inside, dr.minimum(y1, H - 1.0), H - 1.0)
-        x0 = dr.select(inside, dr.maximum(x0, 0.0), 0.0)
-        x1 = dr.select(inside, dr.minimum(x1, W - 1.0), W - 1.0)
+        y0 = dr.select(inside, xp.maximum(y0, 0.0), 0.0)
+        y1 = dr.select(inside, xp.minimum(y1, H - 1.0), H - 1.0)
+        x0 = dr.select(inside, xp.maximum(x0, 0.0), 0.0)
+        x1 = dr.select(inside, xp.minimum(x1, W - 1.0), W - 1.0)
         some_near = (z[0] > near) | (z[1] > near) | (z[2] > near)
         some_far = (z[0] < far) | (z[1] < far) | (z[2] < far)
         keep = (det != 0) & some_near & some_far & (y1 >= y0) & (x1 >= x0)
         out["rows"] = dr.select(keep, xp.UInt32(y1 - y0 + 1.0), 0)
-        out["y0"], out["x0"], out["x1"] = xp.Int32(dr.maximum(y0, 0.0)), xp.Int32(x0), xp.Int32(x1)
+        out["y0"], out["x0"], out["x1"] = xp.Int32(xp.maximum(y0, 0.0)), xp.Int32(x0), xp.Int32(x1)
         out["clip"] = ~inside  # the near and far planes bound its spans
         dr.eval(*out.values())
         return out
@@ -163,13 +172,13 @@ class Scanline:
             c0 = E(Int32(0))
             bound = -c0 / dr.select(a == 0, 1.0, a)
             # a > 0: the first sample with E ≥ 0
-            first = Int32(dr.clip(dr.ceil(bound), Float(bx0), Float(bx1 + 1)))
+            first = Int32(xp.clip(dr.ceil(bound), Float(bx0), Float(bx1 + 1)))
             before, at = (first > bx0) & (E(first - 1) >= 0), (first <= bx1) & (E(first) < 0)
             first = dr.select(before, first - 1, dr.select(at, first + 1, first))
             # settled when the sample before is outside and this one inside (E grows along the row)
             ok_first = ((first <= bx0) | (E(first - 1) < 0)) & ((first > bx1) | (E(first) >= 0))
             # a < 0: the last sample with E ≥ 0
-            last = Int32(dr.clip(dr.floor(bound), Float(bx0 - 1), Float(bx1)))
+            last = Int32(xp.clip(dr.floor(bound), Float(bx0 - 1), Float(bx1)))
             after, at = (last < bx1) & (E(last + 1) >= 0), (last >= bx0) & (E(last) < 0)
             last = dr.select(after, last + 1, dr.select(at, last - 1, last))
             ok_last = ((last >= bx1) | (E(last + 1) < 0)) & ((last < bx0) | (E(last) >= 0))
@@ -190,10 +199,10 @@ class Scanline:
         safe = dr.select(i1 == 0, 1.0, i1)
         b_near, b_far = (1.0 / self.near - i0) / safe, (1.0 / self.far - i0) / safe
         up = i1 > 0  # 1/depth grows along the row
-        lo = dr.select(clip & up, dr.maximum(lo, Int32(dr.clip(dr.ceil(b_far), -1.0, self.W + 1.0))), lo)
-        hi = dr.select(clip & up, dr.minimum(hi, Int32(dr.clip(dr.floor(b_near), -1.0, self.W + 1.0))), hi)
-        lo = dr.select(clip & (i1 < 0), dr.maximum(lo, Int32(dr.clip(dr.ceil(b_near), -1.0, self.W + 1.0))), lo)
-        hi = dr.select(clip & (i1 < 0), dr.minimum(hi, Int32(dr.clip(dr.floor(b_far), -1.0, self.W + 1.0))), hi)
+        lo = dr.select(clip & up, dr.maximum(lo, Int32(xp.clip(dr.ceil(b_far), -1.0, self.W + 1.0))), lo)
+        hi = dr.select(clip & up, dr.minimum(hi, Int32(xp.clip(dr.floor(b_near), -1.0, self.W + 1.0))), hi)
+        lo = dr.select(clip & (i1 < 0), dr.maximum(lo, Int32(xp.clip(dr.ceil(b_near), -1.0, self.W + 1.0))), lo)
+        hi = dr.select(clip & (i1 < 0), dr.minimum(hi, Int32(xp.clip(dr.floor(b_far), -1.0, self.W + 1.0))), hi)
         flat = clip & (i1 == 0) & ~((i0 > 1.0 / self.far) & (i0 < 1.0 / self.near))
         hi = dr.select(flat, lo - 1, hi)
         out = dict(tri=t, py=py, lo=lo, count=xp.UInt32(dr.maximum(hi - lo + 1, 0)), i0=i0, i1=i1, test=test)
@@ -202,13 +211,14 @@ class Scanline:
 
     # -- stage 3: samples, and the frame's fragments --------------------------------------
 
-    def nearest(self):
+    def nearest(self, normals: bool = False):
         """Per sample (row-major) the packed winner: (1/depth bits, −draw order), 0 for
-        none (UInt64, evaluated); and stage 1's arrays."""
+        none (UInt64, evaluated); and stage 1's arrays (with `normals`, the triangles'
+        normal planes too)."""
         xp = jit_ops()
         dr, UInt64, UInt32 = xp.dr, xp.UInt64, xp.UInt32
         buf = dr.zeros(UInt64, self.W * self.H)
-        tri = self._triangles()
+        tri = self._triangles(normals)
         if not self.T2:
             return buf, tri
         rows = self._rows(tri)
@@ -223,18 +233,34 @@ class Scanline:
         d = self.direction(px, py)
         for e in ("e0", "e1", "e2"):
             inside &= ~test | (dr.dot(d, dr.gather(xp.Vector3f, tri[e], t, test)) >= 0)
-        dr.scatter_reduce(dr.ReduceOp.Max, buf, key, UInt32(py) * self.W + UInt32(px), inside)
+        # The depth test in two passes. First a plain vector scatter of the keys: a sample
+        # several fragments hit (overlapping triangles, a shared edge) keeps one of theirs,
+        # whichever wrote last, not necessarily the largest. Then the fragments whose key
+        # beats what their sample holds — only those — are written again by atomic
+        # maximum, and every sample holds the largest. (Dr.Jit's conflict-safe
+        # scatter-reduction resolves every lane of a packet in a loop: about four times
+        # the whole stage.)
+        at = UInt32(py) * self.W + UInt32(px)
+        dr.scatter(buf, key, at, inside)
+        dr.eval(buf, key, at, inside)
+        lost = inside & (key > dr.gather(UInt64, buf, at, inside))
+        dr.eval(lost)
+        dr.scatter_reduce(dr.ReduceOp.Max, buf, key, at, lost, mode=dr.ReduceMode.Direct)
         dr.eval(buf)
         return buf, tri
 
-    def fragments(self, compact: bool):
-        """The frame's fragments: (face UInt32 global, b1, b2, active Bool, t = depth − near,
-        slot). With `compact` only the covered samples (their indices worked out this frame)
-        and `slot`, per sample its place among them or NONE; else every sample in order and
-        slot None."""
+    def fragments(self, compact: bool, normals: bool = False) -> dict:
+        """The frame's fragments, a dict: face (UInt32, global), b1, b2 (barycentrics along
+        the ray), hit (Bool), t (depth − near), p (the eye-space point: the ray at its
+        depth), n (with `normals`: the interpolated normal, unnormalized), slot. With
+        `compact` only the covered samples (their indices worked out this frame) and
+        `slot`, per sample its place among them or NONE; else every sample in order and
+        slot None. Dr.Jit builds only what the frame uses of them: per-pixel lighting
+        reads p and n (a triangle's planes, 13 gathers) and not the barycentrics (the
+        corners' attributes, 21)."""
         xp = jit_ops()
         dr, UInt32 = xp.dr, xp.UInt32
-        buf, tri = self.nearest()
+        buf, tri = self.nearest(normals)
         S = self.W * self.H
         slot = None
         if compact:  # the covered samples, in order: a scan of the coverage (the count is the scene's)
@@ -249,15 +275,16 @@ class Scanline:
             key = buf
         hit = key != 0
         t = NONE - UInt32(key & 0xFFFFFFFF)
-        width = xp.constant(UInt32, self.W)
-        row = idx // width
-        d = self.direction(idx - row * width, row)
-        E = [dr.dot(d, dr.gather(xp.Vector3f, tri[f"e{k}"], t, hit)) for k in range(3)]
-        s = E[0] + E[1] + E[2]
-        rs = xp.safe_rcp(s)
+        row, col = xp.row_col(idx, self.W)
+        d = self.direction(col, row)
+        g = lambda k: dr.gather(xp.Vector3f, tri[k], t, hit)  # noqa: E731
+        rs = xp.safe_rcp(dr.dot(d, g("s")))
         depth = dr.gather(xp.Float, tri["det"], t, hit) * rs
-        face = dr.gather(UInt32, self.faces_jit, t, hit)
-        return face, E[1] * rs, E[2] * rs, hit, depth - self.near, slot
+        out = dict(face=dr.gather(UInt32, self.faces_jit, t, hit), b1=dr.dot(d, g("e1")) * rs,
+                   b2=dr.dot(d, g("e2")) * rs, hit=hit, t=depth - self.near, p=d * depth, slot=slot)
+        if normals:
+            out["n"] = xp.Vector3f(dr.dot(d, g("nx")), dr.dot(d, g("ny")), dr.dot(d, g("nz")))
+        return out
 
 
 def eye_direction(cam, n: int, col, row):

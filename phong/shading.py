@@ -273,6 +273,8 @@ class Fragments:
     b1: object  # Float
     b2: object
     active: object  # Bool
+    p_eye: object = None  # Vector3f, the eye-space point, where the visibility has it
+    n_eye: object = None  # Vector3f, the interpolated normal (any length), where it has it
 
     def corners(self, st: SceneState):
         """Vertex indices (i0, i1, i2) of each fragment's triangle."""
@@ -411,12 +413,14 @@ def stage_smooth(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded
 
 
 def stage_phong(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded:
-    """Per-pixel: interpolate eye-space position and normal, light every fragment."""
+    """Per-pixel: interpolate eye-space position and normal (or take those the visibility
+    worked out from the triangle's planes), light every fragment."""
     xp, j = jit_ops(), st.jit()
     idx = fr.corners(st)
     _, front, back, facing = _object_rows(st, fr.face, fr.active)
-    lit = light(fr.interp(j["p_eye"], idx), fr.interp(j["n_eye"], idx), st.table, front, back, facing,
-                st.lights, model, shadow=shadow, xp=xp)
+    p = fr.interp(j["p_eye"], idx) if fr.p_eye is None else fr.p_eye
+    n = fr.interp(j["n_eye"], idx) if fr.n_eye is None else fr.n_eye
+    lit = light(p, n, st.table, front, back, facing, st.lights, model, shadow=shadow, xp=xp)
     if not terms:
         return Shaded(lit.color, lit.alpha)
     return Shaded(lit.color, lit.alpha, lit.emission, lit.ambient, lit.diffuse, lit.specular)
@@ -591,9 +595,11 @@ def _scanline_frame(st, sl, mode_of_object, wanted, S: int, shadows: bool) -> di
     shading and shadow-map lookups (costly per sample) run on the covered samples alone
     and a second kernel spreads them over the frame; flat and smooth shading without
     them run over every sample in one kernel."""
-    compact = shadows or SHADINGS.index("phong") in mode_of_object
-    face, b1, b2, hit, t, slot = sl.fragments(compact)
-    fr = Fragments(face, b1, b2, hit)
+    per_pixel = SHADINGS.index("phong") in mode_of_object
+    compact = shadows or per_pixel
+    f = sl.fragments(compact, normals=per_pixel)
+    fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"))
+    t, slot = f["t"], f["slot"]
     frag = shade(st, fr, mode_of_object, shadow_factors(st, fr) if shadows else None,
                  any(k in TERMS for k in wanted))
     return _frame_arrays(st, fr, frag, t, wanted, sl.n, S, slot)
@@ -632,9 +638,7 @@ def _camera_rays(cam, n: int, idx):
     dr, mi = xp.dr, mitsuba()
     W, H = cam.width * n, cam.height * n
     i = dr.arange(xp.UInt32, W * H) if idx is None else idx
-    width = xp.constant(xp.UInt32, W)
-    row = i // width
-    col = i - row * width
+    row, col = xp.row_col(i, W)
     e = scanline.eye_direction(cam, n, col, row)
     R = np.linalg.inv(cam.eye_from_world())[:3, :3].astype(F32)
     d = xp.vec(R[:, 0]) * e.x + xp.vec(R[:, 1]) * e.y - xp.vec(R[:, 2])
