@@ -331,8 +331,8 @@ class JitOps:
     def row_col(self, i, width: int):
         """(i // width, i % width) of UInt32 indices without an integer division (a
         vector of those is a loop of scalar ones: ten times the rest of a small kernel):
-        the quotient in single precision, off by at most one, then mended. `width` is
-        opaque, so one kernel serves every width."""
+        the quotient in single precision, off by at most one below 2^22 rows, then
+        mended. `width` is opaque, so one kernel serves every width."""
         dr, UInt32, Int32 = self.dr, self.UInt32, self.Int32
         w = self.constant(UInt32, int(width))
         row = UInt32(self.Float(i) * self.constant(self.Float, 1.0 / width))

@@ -47,6 +47,7 @@ from .raster import EDGE_NUDGE
 
 NONE = 0xFFFFFFFF
 ROW_SLACK = 1e-3  # rows whose centre lies this close (in pixels) outside a triangle's extent are scanned too
+OVERDRAW_MAX = 1.25  # fragments per covered sample up to which the covered samples' work runs on the fragments
 
 
 def closed_objects(geom, objects) -> np.ndarray:
@@ -92,6 +93,10 @@ class Scanline:
             self.T2 = total(self._rows(tri)["count"])
         if self.T2:
             self.covered = total(xp.UInt32(self.nearest()[0] != 0))
+        # Per-sample work on the covered samples only: on the fragments themselves where
+        # few samples have more than one (no scan of the coverage), else on the covered
+        # samples gathered by a scan.
+        self.on_fragments = 0 < self.T2 <= OVERDRAW_MAX * self.covered
 
     def inputs(self) -> dict:
         """What the frozen frame reads that exists before it (see `SceneState.replayed`)."""
@@ -213,14 +218,15 @@ class Scanline:
 
     def nearest(self, normals: bool = False):
         """Per sample (row-major) the packed winner: (1/depth bits, −draw order), 0 for
-        none (UInt64, evaluated); and stage 1's arrays (with `normals`, the triangles'
-        normal planes too)."""
+        none (UInt64, evaluated); stage 1's arrays (with `normals`, the triangles' normal
+        planes too); and per fragment its key, sample and whether it is one (evaluated; None
+        without fragments)."""
         xp = jit_ops()
         dr, UInt64, UInt32 = xp.dr, xp.UInt64, xp.UInt32
         buf = dr.zeros(UInt64, self.W * self.H)
         tri = self._triangles(normals)
         if not self.T2:
-            return buf, tri
+            return buf, tri, None
         rows = self._rows(tri)
         k, c = expand(rows["count"], self.T2)
         px = dr.gather(xp.Int32, rows["lo"], k) + xp.Int32(c)
@@ -247,23 +253,27 @@ class Scanline:
         dr.eval(lost)
         dr.scatter_reduce(dr.ReduceOp.Max, buf, key, at, lost, mode=dr.ReduceMode.Direct)
         dr.eval(buf)
-        return buf, tri
+        return buf, tri, dict(key=key, at=at, inside=inside)
 
     def fragments(self, compact: bool, normals: bool = False) -> dict:
         """The frame's fragments, a dict: face (UInt32, global), b1, b2 (barycentrics along
         the ray), hit (Bool), t (depth − near), p (the eye-space point: the ray at its
         depth), n (with `normals`: the interpolated normal, unnormalized), slot. With
-        `compact` only the covered samples (their indices worked out this frame) and
-        `slot`, per sample its place among them or NONE; else every sample in order and
-        slot None. Dr.Jit builds only what the frame uses of them: per-pixel lighting
+        `compact` only the covered samples: the fragments, the losers of the depth test
+        masked out (`on_fragments`; then `at`, per fragment its sample, and slot None), or
+        the covered samples found by a scan (then `slot`, per sample its place among them
+        or NONE, and at None); else every sample in order, slot and at None. Dr.Jit builds only what the frame uses of them: per-pixel lighting
         reads p and n (a triangle's planes, 13 gathers) and not the barycentrics (the
         corners' attributes, 21)."""
         xp = jit_ops()
         dr, UInt32 = xp.dr, xp.UInt32
-        buf, tri = self.nearest(normals)
+        buf, tri, frag = self.nearest(normals)
         S = self.W * self.H
         slot = None
-        if compact:  # the covered samples, in order: a scan of the coverage (the count is the scene's)
+        if compact and self.on_fragments:  # the fragments: each sample's nearest is one of them
+            key, idx = frag["key"], frag["at"]
+            key = dr.select(frag["inside"] & (dr.gather(xp.UInt64, buf, idx, frag["inside"]) == key), key, 0)
+        elif compact:  # the covered samples, in order: a scan of the coverage (the count is the scene's)
             covered = buf != 0
             place = dr.prefix_sum(UInt32(covered))
             slot = dr.select(covered, place, NONE)
@@ -281,7 +291,8 @@ class Scanline:
         rs = xp.safe_rcp(dr.dot(d, g("s")))
         depth = dr.gather(xp.Float, tri["det"], t, hit) * rs
         out = dict(face=dr.gather(UInt32, self.faces_jit, t, hit), b1=dr.dot(d, g("e1")) * rs,
-                   b2=dr.dot(d, g("e2")) * rs, hit=hit, t=depth - self.near, p=d * depth, slot=slot)
+                   b2=dr.dot(d, g("e2")) * rs, hit=hit, t=depth - self.near, p=d * depth, slot=slot,
+                   at=idx if compact and self.on_fragments else None)
         if normals:
             out["n"] = xp.Vector3f(dr.dot(d, g("nx")), dr.dot(d, g("ny")), dr.dot(d, g("nz")))
         return out

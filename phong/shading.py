@@ -599,10 +599,10 @@ def _scanline_frame(st, sl, mode_of_object, wanted, S: int, shadows: bool) -> di
     compact = shadows or per_pixel
     f = sl.fragments(compact, normals=per_pixel)
     fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"))
-    t, slot = f["t"], f["slot"]
+    t, slot, at = f["t"], f["slot"], f["at"]
     frag = shade(st, fr, mode_of_object, shadow_factors(st, fr) if shadows else None,
                  any(k in TERMS for k in wanted))
-    return _frame_arrays(st, fr, frag, t, wanted, sl.n, S, slot)
+    return _frame_arrays(st, fr, frag, t, wanted, sl.n, S, slot, at)
 
 
 def _frame_of(st, r, a: dict, wanted, S: int, t_start) -> Frame:
@@ -646,11 +646,13 @@ def _camera_rays(cam, n: int, idx):
     return mi.Point3f(o), mi.Vector3f(d)
 
 
-def _frame_arrays(st, fr: Fragments, frag: Shaded, t, wanted, n: int, S: int, slot) -> dict:
+def _frame_arrays(st, fr: Fragments, frag: Shaded, t, wanted, n: int, S: int, slot, at=None) -> dict:
     """The RGBA and the `wanted` layers of the S samples as flat Dr.Jit arrays (evaluated), from
-    one kernel. `fr` covers all samples in order (`slot` None) or a subset of them;
-    then `slot` (UInt32, per sample) is each one's place in it, 0xFFFFFFFF for those
-    left out, which are background."""
+    one kernel. `fr` covers all samples in order (`slot` and `at` None) or a subset of
+    them: then either `slot` (UInt32, per sample) is each one's place in it, 0xFFFFFFFF
+    for those left out, which are background (a second kernel gathers), or `at` (UInt32,
+    per fragment) is its sample: the active fragments' values are scattered there (one
+    sample each), into arrays filled with the background."""
     xp, dr = jit_ops(), jit_ops().dr
     cam = st.scene.camera
     covered = fr.active
@@ -668,6 +670,13 @@ def _frame_arrays(st, fr: Fragments, frag: Shaded, t, wanted, n: int, S: int, sl
         out["depth"] = (fin(xp.scalar(cam.near) + t), [0.0])
     if "object" in wanted:
         out["object"] = (xp.Float(_object_rows(st, fr.face, covered)[0]), [-1.0])
+    if at is not None:
+        flat = {}
+        for k, (v, fill) in out.items():
+            flat[k] = _filled(xp, fill, S)
+            dr.scatter(flat[k], v, at, covered)  # a vector's channels side by side: [k·at + c]
+        dr.eval(*flat.values())
+        return flat
     channels = {k: [v] if len(fill) == 1 else [v[c] for c in range(len(fill))] for k, (v, fill) in out.items()}
     flat = {}
     for k, (v, fill) in out.items():  # the traced samples: what they see, or the background
@@ -685,6 +694,18 @@ def _frame_arrays(st, fr: Fragments, frag: Shaded, t, wanted, n: int, S: int, sl
     flat = {k: (v if len(out[k][1]) == 1 else dr.ravel(v, order="F")) for k, v in flat.items()}
     dr.eval(*flat.values())
     return flat
+
+
+def _filled(xp, fill, S: int):
+    """A flat Float of S samples of len(fill) channels each, channel c = fill[c]."""
+    dr = xp.dr
+    if all(f == fill[0] for f in fill):
+        return dr.full(xp.Float, float(fill[0]), S * len(fill))
+    c = dr.arange(xp.UInt32, S * len(fill)) % len(fill)
+    out = xp.scalar(fill[-1])
+    for k in range(len(fill) - 2, -1, -1):
+        out = dr.select(c == k, xp.scalar(fill[k]), out)
+    return out
 
 
 def _shade_numpy(st, face: np.ndarray, bary: np.ndarray, mode_of_object, use_shadows) -> dict:

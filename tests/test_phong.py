@@ -641,6 +641,99 @@ faces = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 3, 2]]
     assert closed.tolist() == [True, True, False, False, True, False]  # the last: one face turned
 
 
+WALLS = """
+[light_model]
+ambient = [1.0, 1.0, 1.0]
+[materials.red]
+ambient = [1.0, 0.0, 0.0]
+diffuse = [0.0, 0.0, 0.0]
+[materials.green]
+ambient = [0.0, 1.0, 0.0]
+diffuse = [0.0, 0.0, 0.0]
+"""
+
+
+def test_depth_test_keeps_the_nearest_whatever_the_draw_order(monkeypatch):
+    """Two overlapping walls, the nearer drawn first or last: the nearer one shows
+    where they overlap (drawn first it is written first and the farther one's plain
+    write must be undone by the second pass); at one depth the first drawn (GL_LESS)."""
+    for near_first in (True, False):
+        walls = [sheet("red", 0.5), sheet("green", -0.5, size=1.5)]
+        sc = scene(WALLS + "".join(walls if near_first else walls[::-1]))
+        f = phong.render(sc)
+        obj = f.layers["object"]
+        red = 0 if near_first else 1
+        inner = obj[16:48, 16:48]
+        assert (inner == red).mean() > 0.99, near_first
+        assert np.allclose(f.rgba[obj == red, :3], [1.0, 0.0, 0.0])
+        assert (obj == 1 - red).any()  # the bigger wall shows around the smaller
+        _assert_same_frame(*_scanned_and_traced(sc, monkeypatch))
+    for first in ("red", "green"):  # coplanar: the first drawn keeps every sample it covers
+        other = "green" if first == "red" else "red"
+        f = phong.render(scene(WALLS + sheet(first, 0.0) + sheet(other, 0.0)))
+        assert (f.layers["object"][f.alpha > 0] == 0).all(), first
+
+
+@pytest.mark.parametrize("name", ["emissive-object", "stress-peter-panning", "shading-modes"])
+def test_covered_samples_worked_on_the_fragments_or_after_a_scan_alike(name, monkeypatch):
+    """Per-pixel work (shading, shadow-map lookups) runs on the fragments where there
+    is little overdraw and on the covered samples found by a scan of the coverage
+    otherwise (`phong.scanline.OVERDRAW_MAX`): the same frame, bit for bit, with every
+    layer and a background that is not black."""
+    import dataclasses
+    from pathlib import Path
+
+    import scenes
+    from phong import scanline, shading
+
+    sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+    sc = dataclasses.replace(sc, camera=dataclasses.replace(sc.camera, background=(0.2, 0.3, 0.4)))
+    for kw in (dict(shading="phong"), dict(shading="smooth", shadows="map"), dict(shading="phong", layers=())):
+        on = phong.render(sc, **kw)
+        sl = shading.scene_state(sc).scanline(sc.render.supersampling, sc.render.cull)
+        assert sl.on_fragments, name
+        with monkeypatch.context() as m:
+            m.setattr(scanline, "OVERDRAW_MAX", 0.0)
+            other = dataclasses.replace(sc)
+            scanned = phong.render(other, **kw)
+            assert not shading.scene_state(other).scanline(sc.render.supersampling, sc.render.cull).on_fragments
+        np.testing.assert_array_equal(on.rgba, scanned.rgba)
+        assert set(on.layers) == set(scanned.layers)
+        for k in on.layers:
+            np.testing.assert_array_equal(on.layers[k], scanned.layers[k], err_msg=k)
+        assert np.allclose(on.rgba[on.alpha == 0], [0.2, 0.3, 0.4, 0.0])
+
+
+def test_power_and_row_col_in_the_kernels():
+    """The kernels' pow (exp2·log2 in single precision, or repeated squaring for a whole
+    exponent) within 2e-5 of the exact power, 0^0 = 1 and 0^y = 0; row and column of a
+    sample index exact without a division (fewer than 2^22 rows); max, min and clip as
+    NumPy's."""
+    from phong.lighting import jit_ops
+
+    xp = jit_ops()
+    rng = np.random.default_rng(7)
+    x = np.concatenate([rng.random(20000), 1.0 - 1e-3 * rng.random(2000), [0.0, 1.0, 0.5, 1e-20]]).astype(np.float32)
+    for y in (0.0, 0.5, 1.0, 5.0, 24.0, 37.5, 100.0, 128.0):
+        exact = np.power(x.astype(np.float64), y)
+        for got in (xp.power(xp.Float(x), xp.Float(np.full(len(x), y, np.float32))).numpy(),
+                    xp.power_of(xp.Float(x), y).numpy()):
+            big = exact > 1e-30
+            assert np.abs(got[big] / exact[big] - 1.0).max() < 2e-5, y
+            assert np.abs(got - exact).max() < 2e-5, y
+            assert got[-4] == (1.0 if y == 0 else 0.0)
+    for width in (1, 7, 512, 1000, 4096, 40000):  # any image of fewer than 2^22 rows and 2^31 samples
+        top = width * min(1 << 22, ((1 << 31) - 1) // width)
+        i = np.concatenate([np.arange(min(width * 70, 1 << 22)), top - 1 - np.arange(1000)]).astype(np.uint32)
+        row, col = xp.row_col(xp.UInt32(i), width)
+        np.testing.assert_array_equal(row.numpy(), i // width)
+        np.testing.assert_array_equal(col.numpy(), i % width)
+    a, b = rng.normal(size=1000).astype(np.float32), rng.normal(size=1000).astype(np.float32)
+    np.testing.assert_array_equal(xp.maximum(xp.Float(a), xp.Float(b)).numpy(), np.maximum(a, b))
+    np.testing.assert_array_equal(xp.minimum(xp.Float(a), xp.Float(b)).numpy(), np.minimum(a, b))
+    np.testing.assert_array_equal(xp.clamp01(xp.Float(a)).numpy(), np.clip(a, 0, 1))
+
+
 def test_a_subset_is_traced_where_the_scene_covers_little(monkeypatch):
     """A small sphere off-centre, one crossing the frame's edge, one behind the eye
     (left out by its depth), and a triangle through the eye plane (every tile)."""
