@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from scenes import budget
 
+from . import shading as _shading
 from .shading import render as _render
 
 BACKENDS = ("phong", "opengl")
@@ -23,9 +24,15 @@ def render(scene, *, shading=None, shadows=None, supersampling=None, cull=None, 
     layers wanted (default: all; ``()``: the RGBA image alone — the local model then
     computes and stores nothing else)."""
     if backend == "phong":
-        budget.check(scene, "phong", supersampling=supersampling, shadows=shadows)  # before any allocation
-        return _render(scene, shading=shading, shadows=shadows, supersampling=supersampling, cull=cull,
-                       layers=layers)
+        # Before any allocation; once per scene and options: a later frame of the same
+        # scene reuses what the first one allocated.
+        st, key = _shading.known_state(scene), (supersampling, shadows)
+        if st is None or key not in st.fitted:
+            budget.check(scene, "phong", supersampling=supersampling, shadows=shadows)
+        frame = _render(scene, shading=shading, shadows=shadows, supersampling=supersampling, cull=cull,
+                        layers=layers)
+        _shading.scene_state(scene).fitted.add(key)
+        return frame
     if backend == "opengl":
         from . import opengl
 

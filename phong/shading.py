@@ -93,6 +93,7 @@ class SceneState:
     _frozen: dict = field(default_factory=dict)  # key → (frozen function, its inputs), or False
     _scanlines: dict = field(default_factory=dict)  # (n, cull) → scanline.Scanline
     _closed: np.ndarray | None = None
+    fitted: set = field(default_factory=set)  # (supersampling, shadows) options whose frame fit the memory budget
 
     def constant_array(self, values: np.ndarray):
         """`values` (small non-negative integers) as a Dr.Jit UInt32, made once."""
@@ -232,9 +233,15 @@ class SceneState:
 _states: dict[int, SceneState] = {}
 
 
-def scene_state(scene: Scene) -> SceneState:
+def known_state(scene: Scene) -> SceneState | None:
+    """The state of `scene` if it has one already (nothing is made)."""
     st = _states.get(id(scene))
-    if st is not None and st.scene is scene:
+    return st if st is not None and st.scene is scene else None
+
+
+def scene_state(scene: Scene) -> SceneState:
+    st = known_state(scene)
+    if st is not None:
         return st
     g = geometry.build(scene)
     V = scene.camera.eye_from_world()

@@ -704,6 +704,25 @@ def test_covered_samples_worked_on_the_fragments_or_after_a_scan_alike(name, mon
         assert np.allclose(on.rgba[on.alpha == 0], [0.2, 0.3, 0.4, 0.0])
 
 
+def test_memory_budget_is_checked_once_a_scene_and_options(monkeypatch):
+    """`phong.render` checks the memory budget before a scene's first frame with given
+    options; later frames of that scene reuse what the first allocated."""
+    from scenes import budget
+
+    calls = []
+    real = budget.check
+    monkeypatch.setattr(budget, "check", lambda *a, **k: calls.append(k) or real(*a, **k))
+    sc = scene(SPHERE_LAMBERT)
+    phong.render(sc)
+    phong.render(sc, shading="flat")
+    assert len(calls) == 1
+    phong.render(sc, supersampling=2)
+    phong.render(sc, supersampling=2)
+    assert len(calls) == 2
+    phong.render(scene(SPHERE_LAMBERT))
+    assert len(calls) == 3
+
+
 def test_power_and_row_col_in_the_kernels():
     """The kernels' pow (exp2·log2 in single precision, or repeated squaring for a whole
     exponent) within 2e-5 of the exact power, 0^0 = 1 and 0^y = 0; row and column of a
