@@ -295,6 +295,40 @@ class Scanline:
                    at=idx if compact and self.on_fragments else None)
         if normals:
             out["n"] = xp.Vector3f(dr.dot(d, g("nx")), dr.dot(d, g("ny")), dr.dot(d, g("nz")))
+        out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, d, rs, hit)
+        return out
+
+    def through_planes(self, tri: dict, values: list, two_side: bool, t, d, rs, hit) -> list:
+        """Per-vertex arrays (Float or Vector3f, over the vertices, and with `two_side`
+        their back sides after them) interpolated at fragments (triangle t, ray d, rs =
+        1/(d·Σe), `hit`): v_0 + b_1·(v_1 − v_0) + b_2·(v_2 − v_0) with b_k = (d·e_k)·rs
+        is v_0 + d·P·rs with the plane P = e_1·(v_1 − v_0) + e_2·(v_2 − v_0) of each
+        channel, made per triangle in one small kernel: a fragment gathers four numbers a
+        channel, not the corners' indices, their three values and the barycentrics'.
+        (Relative to v_0, so that d·P's rounding scales with the differences across the
+        triangle, as the barycentrics' does: a constant is interpolated exactly.)"""
+        xp = jit_ops()
+        dr, UInt32 = xp.dr, xp.UInt32
+        j = self.st.jit()
+        face = dr.gather(UInt32, self.faces_jit, dr.arange(UInt32, self.M))
+        corner = [dr.gather(UInt32, j["faces"], 3 * face + k) for k in range(3)]
+        if two_side:
+            off = dr.select(dr.gather(xp.Bool, j["facing_back"], face), UInt32(len(self.st.p_eye)), UInt32(0))
+            corner = [c + off for c in corner]
+        e1, e2 = tri["e1"], tri["e2"]
+        planes, shapes = [], []
+        for v in values:
+            a = [dr.gather(type(v), v, c) for c in corner]
+            channels = [(a[0][c], a[1][c], a[2][c]) for c in range(3)] if dr.size_v(v) == 3 else [tuple(a)]
+            planes += [(v0, e1 * (v1 - v0) + e2 * (v2 - v0)) for v0, v1, v2 in channels]
+            shapes.append(len(channels))
+        dr.eval(*(x for pair in planes for x in pair))
+        at = [dr.gather(xp.Float, v0, t, hit) + dr.dot(d, dr.gather(xp.Vector3f, P, t, hit)) * rs
+              for v0, P in planes]
+        out, k = [], 0
+        for n in shapes:
+            out.append(xp.Vector3f(*at[k:k + 3]) if n == 3 else at[k])
+            k += n
         return out
 
 

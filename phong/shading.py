@@ -282,6 +282,9 @@ class Fragments:
     active: object  # Bool
     p_eye: object = None  # Vector3f, the eye-space point, where the visibility has it
     n_eye: object = None  # Vector3f, the interpolated normal (any length), where it has it
+    # (values, two_side) → the per-vertex arrays `values` interpolated at the fragments
+    # through their triangles' planes (`Scanline.through_planes`), where the visibility can
+    planes: object = None
 
     def corners(self, st: SceneState):
         """Vertex indices (i0, i1, i2) of each fragment's triangle."""
@@ -327,10 +330,10 @@ def _object_rows(st: SceneState, face, active):
 
 def _finish(xp, values: list, gather, shadow: list | None, terms: bool) -> Shaded:
     """Fragments from lighting done at vertices or faces (`values` there, as
-    `_lit_values` lays them out; `gather` maps them to fragments): interpolate the
-    clamped colours, or with shadows recombine the per-light passes under the
-    fragment's shadow test."""
-    g = [gather(x) for x in values]
+    `_lit_values` lays them out; `gather` maps the list of them to fragments):
+    interpolate the clamped colours, or with shadows recombine the per-light passes
+    under the fragment's shadow test."""
+    g = gather(values)
     color, alpha = g[0], g[1]
     if shadow is None:
         return Shaded(xp.clamp01(color), alpha, *(g[2:6] if terms else ()))
@@ -384,8 +387,9 @@ def stage_flat(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded:
     if m < dr.width(fr.face):
         values = _light_faces(st, dr.arange(xp.UInt32, m), True, model, shadows, terms)
         dr.eval(*values)
-        return _finish(xp, values, lambda x: dr.gather(type(x), x, fr.face, fr.active), shadow, terms)
-    return _finish(xp, _light_faces(st, fr.face, fr.active, model, shadows, terms), lambda x: x, shadow, terms)
+        return _finish(xp, values, lambda vs: [dr.gather(type(x), x, fr.face, fr.active) for x in vs], shadow,
+                       terms)
+    return _finish(xp, _light_faces(st, fr.face, fr.active, model, shadows, terms), lambda vs: vs, shadow, terms)
 
 
 def vertex_stage(st, model, shadows: bool, terms: bool = True) -> list:
@@ -411,12 +415,14 @@ def stage_smooth(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded
     there, interpolate the colours."""
     xp, dr = jit_ops(), jit_ops().dr
     values = vertex_stage(st, model, shadow is not None, terms)
+    if fr.planes is not None:
+        return _finish(xp, values, lambda vs: fr.planes(vs, model.two_side), shadow, terms)
     idx = fr.corners(st)
     if model.two_side:
         facing = _object_rows(st, fr.face, fr.active)[3]
         off = dr.select(facing, xp.UInt32(len(st.p_eye)), xp.UInt32(0))
         idx = tuple(i + off for i in idx)
-    return _finish(xp, values, lambda x: fr.interp(x, idx), shadow, terms)
+    return _finish(xp, values, lambda vs: [fr.interp(x, idx) for x in vs], shadow, terms)
 
 
 def stage_phong(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded:
@@ -605,7 +611,7 @@ def _scanline_frame(st, sl, mode_of_object, wanted, S: int, shadows: bool) -> di
     per_pixel = SHADINGS.index("phong") in mode_of_object
     compact = shadows or per_pixel
     f = sl.fragments(compact, normals=per_pixel)
-    fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"))
+    fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"])
     t, slot, at = f["t"], f["slot"], f["at"]
     frag = shade(st, fr, mode_of_object, shadow_factors(st, fr) if shadows else None,
                  any(k in TERMS for k in wanted))
