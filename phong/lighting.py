@@ -229,6 +229,10 @@ class NumpyOps:
         return (np.einsum("ij,ij->i", a, np.broadcast_to(b, a.shape)) if np.ndim(b) == 2 else a @ b)[:, None]
 
     @staticmethod
+    def z(v):
+        return v[:, 2:3]
+
+    @staticmethod
     def sqrt(x):
         return np.sqrt(x)
 
@@ -342,6 +346,9 @@ class JitOps:
 
     def dot(self, a, b):
         return self.dr.dot(a, b)
+
+    def z(self, v):
+        return v.z
 
     def sqrt(self, x):
         return self.dr.sqrt(x)
@@ -501,7 +508,8 @@ def light(p_eye, n_eye, table: MaterialTable, front, back, facing_back, lights: 
         P = li.position
         att_spot = None
         if li.directional:
-            L = xp.vec(normalize(P[None, :3].astype(DTYPE))[0])
+            L_dir = normalize(P[None, :3].astype(DTYPE))[0]
+            L = xp.vec(L_dir)
         else:
             to_light = xp.vec((P[:3] / P[3]).astype(DTYPE)) - V
             dd = xp.dot(to_light, to_light)
@@ -537,8 +545,14 @@ def light(p_eye, n_eye, table: MaterialTable, front, back, facing_back, lights: 
             if model.specular == "phong":
                 r = 2.0 * nl * n - L
                 cos_spec = xp.dot(r, v)
-            else:
+            elif model.local_viewer:
                 cos_spec = xp.dot(n, _unit(xp, L + v))
+            elif li.directional:  # L and v the same everywhere: so is h
+                h = L_dir + np.array([0.0, 0.0, 1.0])
+                norm = np.linalg.norm(h)
+                cos_spec = xp.dot(n, xp.vec((h / norm if norm > 0 else h).astype(DTYPE)))
+            else:  # v = (0, 0, 1) and |L| = 1: n·(L + v) = n·L + n_z, |L + v|² = 2 + 2·L_z
+                cos_spec = (nl + xp.z(n)) * xp.safe_rsqrt(2.0 + 2.0 * xp.z(L))
             f = nl > 0.0  # no highlight on the unlit side
             w_s = xp.where(f, power(xp.maximum(cos_spec, 0.0)), 0.0)
 
