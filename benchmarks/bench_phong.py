@@ -13,7 +13,8 @@ EGL context as the `opengl` backend. Fixed function has no per-pixel shading: it
 For 1k, 100k and 1M triangles (a sphere: built-in shape, and the same mesh read
 from a PLY file with its own normals), 512² (and 1024² in the full run), flat /
 smooth / per-pixel with 1 and 8 lights: the warm milliseconds per frame (best of
---repeat after one warm-up) of `phong.render` with all its layers and with the RGBA
+--repeat after one warm-up; the three sides timed in turn, so that each sees the
+machine's same spells) of `phong.render` with all its layers and with the RGBA
 image alone (``layers=()``, what the baseline produces), of the baseline, and the
 ratios. Then, each in a fresh process: the first frame (100k triangles, 512²) and
 the peak memory (VmHWM) at 2048², with all layers and RGBA only, as bytes per pixel
@@ -235,13 +236,24 @@ class StaticGLSL(StaticGL):
 
 def best_ms(frame, repeat: int) -> float:
     """Best of `repeat` warm calls, after one warm-up (geometry, BVH, kernels, buffers)."""
-    frame()
-    best = float("inf")
+    return best_ms_side_by_side([frame], repeat)[0]
+
+
+def best_ms_side_by_side(frames: list, repeat: int) -> list:
+    """Per frame function (None: skipped, None out), the best of `repeat` warm calls after
+    one warm-up each, the calls taken in turn (a, b, c, a, b, c, …): on a 2-core machine
+    whose speed drifts over seconds, every side sees the same spells."""
+    for f in frames:
+        if f is not None:
+            f()
+    best = [float("inf")] * len(frames)
     for _ in range(repeat):
-        t = time.perf_counter()
-        frame()
-        best = min(best, time.perf_counter() - t)
-    return best * 1000.0
+        for k, f in enumerate(frames):
+            if f is not None:
+                t = time.perf_counter()
+                f()
+                best[k] = min(best[k], time.perf_counter() - t)
+    return [None if f is None else b * 1000.0 for f, b in zip(frames, best)]
 
 
 def _load() -> str:
@@ -279,9 +291,10 @@ def table(sizes, resolutions, repeat: int) -> list[dict]:
                     tris = geometry.build(sc).triangle_count
                     gl = _baseline(StaticGL, sc)
                     for shading in ("flat", "smooth", "phong"):
-                        ms_all = best_ms(lambda: phong.render(sc, shading=shading), repeat)
-                        ms_rgba = best_ms(lambda: phong.render(sc, shading=shading, layers=()), repeat)
-                        ms_gl = best_ms(lambda: gl.frame(shading), repeat) if gl else None
+                        ms_all, ms_rgba, ms_gl = best_ms_side_by_side(
+                            [lambda: phong.render(sc, shading=shading),
+                             lambda: phong.render(sc, shading=shading, layers=()),
+                             (lambda: gl.frame(shading)) if gl else None], repeat)
                         row = dict(triangles=tris, size=size, mesh=source, resolution=res, lights=lights,
                                    shading=shading, phong_all_ms=ms_all, phong_rgba_ms=ms_rgba, opengl_ms=ms_gl,
                                    ratio_all=ms_all / ms_gl if ms_gl else None,
@@ -335,8 +348,8 @@ def glsl_table(sizes, res: int, repeat: int) -> list[dict]:
                     t = time.perf_counter()  # cold: the scene's shadow maps (first row) and the frame's recording
                     phong.render(sc, shading=shading, layers=())
                     ms_first = (time.perf_counter() - t) * 1000.0
-                    ms_p = best_ms(lambda: phong.render(sc, shading=shading, layers=()), repeat)
-                    ms_g = best_ms(lambda: gl.frame(shading), repeat) if gl else None
+                    ms_p, ms_g = best_ms_side_by_side([lambda: phong.render(sc, shading=shading, layers=()),
+                                                       (lambda: gl.frame(shading)) if gl else None], repeat)
                     label = {"smooth": "Gouraud", "phong": "per-pixel"}[shading] + (" + shadow maps" if shadows else "")
                     row = dict(triangles=tris, size=size, lights=lights, configuration=label, phong_rgba_ms=ms_p,
                                opengl_glsl_ms=ms_g, ratio=ms_p / ms_g if ms_g else None, phong_first_ms=ms_first)
