@@ -4,12 +4,13 @@ What `phong.raster` answers with one ray per sample through a BVH, this answers 
 rasterizer does, per frame, in three stages (each a Dr.Jit kernel):
 
 1. *triangles*: each triangle's three edge vectors in eye space, e_k = p_(k+1) × p_(k+2)
-   (a sample's ray d is inside the triangle when every d·e_k ≥ 0, once the vectors
-   are turned to the side where the triangle lies in front of the eye), and the
-   rows of samples its projection spans. The vectors are worked out in double from
-   the single-precision vertices and rounded once, so the two triangles sharing an
-   edge get exactly opposite vectors: a sample on the edge belongs to one of them
-   or (exactly on it) to both, never to neither — no cracks.
+   (a sample's ray d is inside the triangle when every d·e_k > 0, once the vectors
+   are turned to the side where the triangle lies in front of the eye; d·e_k = 0 on
+   a top or left edge counts too, `top_left`), and the rows of samples its
+   projection spans. The vectors are worked out in double from the single-precision
+   vertices and rounded once, so the two triangles sharing an edge get exactly
+   opposite vectors: a sample on the edge belongs to exactly one of them — no cracks,
+   no sample drawn twice.
 2. *rows*: per (triangle, row) the span of samples inside all three edges and
    between the near and far planes. Each end comes from the edge's line and is then
    settled by evaluating d·e_k at the samples beside it, the same arithmetic every
@@ -24,7 +25,9 @@ rasterizer does, per frame, in three stages (each a Dr.Jit kernel):
 
 Then, per sample, the winner's barycentrics along the sample's ray (b_k = d·e_k / Σ
 d·e_k, the perspective-correct ones) and its depth (det / Σ d·e_k), as
-`Fragments` for the shading stages. The rays are those of `phong.shading`'s camera
+`Fragments` for the shading stages. Where no sample has two fragments (a closed
+convex mesh, say: `Scanline.disjoint`, found on the scene's first frame) there is no
+depth test to make, and the frames make none. The rays are those of `phong.shading`'s camera
 (sample centres nudged by `raster.EDGE_NUDGE`), in eye space.
 
 A closed mesh (every edge shared by exactly two of its triangles, in opposite
@@ -86,17 +89,23 @@ class Scanline:
         self.M = len(self.face_ids)
         # The stages' sizes, from one run of the first two (the scene does not change).
         self.T1 = self.T2 = self.covered = 0
+        self.disjoint = False
         if self.M:
             tri = self._triangles()
             self.T1 = total(tri["rows"])
         if self.T1:
             self.T2 = total(self._rows(tri)["count"])
         if self.T2:
-            self.covered = total(xp.UInt32(self.nearest()[0] != 0))
+            buf, _, frag = self.nearest()
+            self.covered = total(xp.UInt32(buf != 0))
+            # No sample has two fragments (one convex closed mesh, say): then there is no
+            # depth test to make — every fragment is its sample's nearest — and a frame
+            # of this scene, the same work on the same numbers, has none either.
+            self.disjoint = total(xp.UInt32(frag["inside"])) == self.covered
         # Per-sample work on the covered samples only: on the fragments themselves where
         # few samples have more than one (no scan of the coverage), else on the covered
         # samples gathered by a scan.
-        self.on_fragments = 0 < self.T2 <= OVERDRAW_MAX * self.covered
+        self.on_fragments = self.disjoint or 0 < self.T2 <= OVERDRAW_MAX * self.covered
 
     def inputs(self) -> dict:
         """What the frozen frame reads that exists before it (see `SceneState.replayed`)."""
@@ -172,28 +181,29 @@ class Scanline:
         es = [g(f"e{k}", xp.Vector3f) for k in range(3)]
         dx = xp.scalar(np.float32(2.0 / self.W) * self.sx)
         for e in es:
-            E = lambda px: dr.dot(self.direction(px, py), e)  # noqa: E731,B023
+            tl = top_left(e)
+            ins = lambda px: covers(dr.dot(self.direction(px, py), e), tl)  # noqa: E731,B023
             a = e.x * dx  # d·e grows by about this per sample along the row
-            c0 = E(Int32(0))
+            c0 = dr.dot(self.direction(Int32(0), py), e)
             bound = -c0 / dr.select(a == 0, 1.0, a)
-            # a > 0: the first sample with E ≥ 0
+            # a > 0: the first sample the edge covers
             first = Int32(xp.clip(dr.ceil(bound), Float(bx0), Float(bx1 + 1)))
-            before, at = (first > bx0) & (E(first - 1) >= 0), (first <= bx1) & (E(first) < 0)
+            before, at = (first > bx0) & ins(first - 1), (first <= bx1) & ~ins(first)
             first = dr.select(before, first - 1, dr.select(at, first + 1, first))
             # settled when the sample before is outside and this one inside (E grows along the row)
-            ok_first = ((first <= bx0) | (E(first - 1) < 0)) & ((first > bx1) | (E(first) >= 0))
-            # a < 0: the last sample with E ≥ 0
+            ok_first = ((first <= bx0) | ~ins(first - 1)) & ((first > bx1) | ins(first))
+            # a < 0: the last sample the edge covers
             last = Int32(xp.clip(dr.floor(bound), Float(bx0 - 1), Float(bx1)))
-            after, at = (last < bx1) & (E(last + 1) >= 0), (last >= bx0) & (E(last) < 0)
+            after, at = (last < bx1) & ins(last + 1), (last >= bx0) & ~ins(last)
             last = dr.select(after, last + 1, dr.select(at, last - 1, last))
-            ok_last = ((last >= bx1) | (E(last + 1) < 0)) & ((last < bx0) | (E(last) >= 0))
+            ok_last = ((last >= bx1) | ~ins(last + 1)) & ((last < bx0) | ins(last))
             # An edge nearly parallel to the rows puts its line's estimate more than a
             # sample off: that end is not settled; the row keeps the bounding range on that
             # side and its samples are tested against every edge (stage 3).
             lo = dr.select((a > 0) & ok_first, dr.maximum(lo, first), lo)
             hi = dr.select((a < 0) & ok_last, dr.minimum(hi, last), hi)
             test = test | ((a > 0) & ~ok_first) | ((a < 0) & ~ok_last)
-            hi = dr.select((a == 0) & (c0 < 0), lo - 1, hi)
+            hi = dr.select((a == 0) & ~covers(c0, tl), lo - 1, hi)
         # 1/depth = Σ d·e_k / det, affine along the row: i0 + px·i1
         det = g("det", Float)
         esum = es[0] + es[1] + es[2]
@@ -218,9 +228,10 @@ class Scanline:
 
     def nearest(self, normals: bool = False):
         """Per sample (row-major) the packed winner: (1/depth bits, −draw order), 0 for
-        none (UInt64, evaluated); stage 1's arrays (with `normals`, the triangles' normal
-        planes too); and per fragment its key, sample and whether it is one (evaluated; None
-        without fragments)."""
+        none (UInt64, evaluated; None where the scene's fragments are `disjoint`: no
+        depth test); stage 1's arrays (with `normals`, the triangles' normal planes too);
+        and per fragment its key, sample and whether it is one (evaluated; None without
+        fragments)."""
         xp = jit_ops()
         dr, UInt64, UInt32 = xp.dr, xp.UInt64, xp.UInt32
         buf = dr.zeros(UInt64, self.W * self.H)
@@ -238,7 +249,8 @@ class Scanline:
         test = dr.gather(xp.Bool, rows["test"], k)  # a row with an unsettled end: every edge, per sample
         d = self.direction(px, py)
         for e in ("e0", "e1", "e2"):
-            inside &= ~test | (dr.dot(d, dr.gather(xp.Vector3f, tri[e], t, test)) >= 0)
+            ek = dr.gather(xp.Vector3f, tri[e], t, test)
+            inside &= ~test | covers(dr.dot(d, ek), top_left(ek))
         # The depth test in two passes. First a plain vector scatter of the keys: a sample
         # several fragments hit (overlapping triangles, a shared edge) keeps one of theirs,
         # whichever wrote last, not necessarily the largest. Then the fragments whose key
@@ -247,6 +259,9 @@ class Scanline:
         # scatter-reduction resolves every lane of a packet in a loop: about four times
         # the whole stage.)
         at = UInt32(py) * self.W + UInt32(px)
+        if self.disjoint:
+            dr.eval(key, at, inside)
+            return None, tri, dict(key=key, at=at, inside=inside)
         dr.scatter(buf, key, at, inside)
         dr.eval(buf, key, at, inside)
         lost = inside & (key > dr.gather(UInt64, buf, at, inside))
@@ -270,7 +285,10 @@ class Scanline:
         buf, tri, frag = self.nearest(normals)
         S = self.W * self.H
         slot = None
-        if compact and self.on_fragments:  # the fragments: each sample's nearest is one of them
+        by_fragment = self.disjoint or (compact and self.on_fragments)
+        if self.disjoint:  # every fragment is its sample's nearest
+            key, idx = dr.select(frag["inside"], frag["key"], 0), frag["at"]
+        elif by_fragment:  # the fragments: each sample's nearest is one of them
             key, idx = frag["key"], frag["at"]
             key = dr.select(frag["inside"] & (dr.gather(xp.UInt64, buf, idx, frag["inside"]) == key), key, 0)
         elif compact:  # the covered samples, in order: a scan of the coverage (the count is the scene's)
@@ -292,7 +310,7 @@ class Scanline:
         depth = dr.gather(xp.Float, tri["det"], t, hit) * rs
         out = dict(face=dr.gather(UInt32, self.faces_jit, t, hit), b1=dr.dot(d, g("e1")) * rs,
                    b2=dr.dot(d, g("e2")) * rs, hit=hit, t=depth - self.near, p=d * depth, slot=slot,
-                   at=idx if compact and self.on_fragments else None)
+                   at=idx if by_fragment else None)
         if normals:
             out["n"] = xp.Vector3f(dr.dot(d, g("nx")), dr.dot(d, g("ny")), dr.dot(d, g("nz")))
         out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, d, rs, hit)
@@ -330,6 +348,20 @@ class Scanline:
             out.append(xp.Vector3f(*at[k:k + 3]) if n == 3 else at[k])
             k += n
         return out
+
+
+def top_left(e):
+    """The edge with eye-space vector e (inside where d·e > 0) is a left edge (inside to
+    its right: d·e grows along a row) or a top edge (along the rows, inside below it).
+    Of the two triangles on a shared edge, whose vectors are exactly opposite, exactly
+    one has it so: a sample exactly on the edge (d·e = 0) is the triangle's where it
+    is (OpenGL's rule: one triangle, never both, never neither)."""
+    return (e.x > 0) | ((e.x == 0) & (e.y < 0))
+
+
+def covers(E, tl):
+    """The edge covers the sample with d·e = E: inside, or on a top or left edge."""
+    return (E > 0) | ((E == 0) & tl)
 
 
 def eye_direction(cam, n: int, col, row):

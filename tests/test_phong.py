@@ -674,7 +674,7 @@ def test_depth_test_keeps_the_nearest_whatever_the_draw_order(monkeypatch):
         assert (f.layers["object"][f.alpha > 0] == 0).all(), first
 
 
-@pytest.mark.parametrize("name", ["emissive-object", "stress-peter-panning", "shading-modes"])
+@pytest.mark.parametrize("name", ["emissive-object", "stress-peter-panning", "positional-vs-directional"])
 def test_covered_samples_worked_on_the_fragments_or_after_a_scan_alike(name, monkeypatch):
     """Per-pixel work (shading, shadow-map lookups) runs on the fragments where there
     is little overdraw and on the covered samples found by a scan of the coverage
@@ -702,6 +702,48 @@ def test_covered_samples_worked_on_the_fragments_or_after_a_scan_alike(name, mon
         for k in on.layers:
             np.testing.assert_array_equal(on.layers[k], scanned.layers[k], err_msg=k)
         assert np.allclose(on.rgba[on.alpha == 0], [0.2, 0.3, 0.4, 0.0])
+
+
+def test_a_shared_edge_covers_each_sample_once():
+    """Of two triangles on a shared edge exactly one covers a sample exactly on it (the
+    top-left rule): a sphere and a tessellated plane in view cover every sample they
+    cover once — fragments and covered samples are as many."""
+    from phong import shading
+
+    for shape, res in (('shape = "sphere"\ntessellation = 24', (512, 512)),
+                       ('shape = "sphere"\ntessellation = 224', (512, 512)),
+                       ('shape = "plane"\ntessellation = 16\nrotate = [[90.0, 1.0, 0.0, 0.0]]', (256, 256))):
+        sc = scene(SPHERE_LAMBERT.replace('shape = "sphere"\nmaterial = "m"\ntessellation = 96',
+                                          f'material = "m"\n{shape}'), res=res)
+        f = phong.render(sc, layers=())
+        sl = shading.scene_state(sc).scanline(1, sc.render.cull)
+        assert sl.T2 == sl.covered == int((f.alpha > 0).sum()), shape
+        assert sl.disjoint
+
+
+def test_disjoint_fragments_skip_the_depth_test_and_give_the_same_frame():
+    """One closed convex mesh: no sample has two fragments, so the scene's frames make
+    no depth test (`Scanline.disjoint`) — and are the frames the depth test gives, bit
+    for bit, every shading and layer; two overlapping walls are not disjoint."""
+    import dataclasses
+
+    from phong import shading
+
+    sc = scene(SPHERE_LAMBERT, background=[0.1, 0.2, 0.3])
+    for kw in (dict(shading="flat"), dict(shading="smooth"), dict(shading="phong"), dict(shading="phong", layers=()),
+               dict(shading="smooth", shadows="map")):
+        fast = phong.render(sc, **kw)
+        assert shading.scene_state(sc).scanline(1, sc.render.cull).disjoint
+        other = dataclasses.replace(sc)
+        st = shading.scene_state(other)
+        st.scanline(1, sc.render.cull).disjoint = False
+        tested = phong.render(other, **kw)
+        np.testing.assert_array_equal(fast.rgba, tested.rgba)
+        for k in fast.layers:
+            np.testing.assert_array_equal(fast.layers[k], tested.layers[k], err_msg=k)
+    walls = scene(WALLS + sheet("red", 0.5) + sheet("green", -0.5, size=1.5))
+    phong.render(walls)
+    assert not shading.scene_state(walls).scanline(1, walls.render.cull).disjoint
 
 
 def test_memory_budget_is_checked_once_a_scene_and_options(monkeypatch):
