@@ -50,11 +50,25 @@ sys.path.insert(0, str(ROOT))
 # A sphere of 2·t·(t−2) triangles: t = 24 → ~1k, 224 → ~100k, 708 → ~1M.
 TESSELLATION = {"1k": 24, "100k": 224, "1M": 708}
 GOALS = {"1k": 1.0, "100k": 0.5, "1M": 0.3}  # RGBA-only phong / static-buffer OpenGL, at most
-SOURCES = ("shape", "file")
+SOURCES = ("shape", "file", "wall")  # the built-in sphere; read from a PLY file; the sphere before a wall
+MESH_NAMES = {"shape": "sphere", "file": "PLY file", "wall": "sphere + wall"}
+# Drawn after the sphere and behind it, filling the frame: every sample the sphere covers
+# has two fragments (the depth test decides, the farther one drawn last); alone, the
+# sphere's fragments cover each sample once and the local model needs no depth test.
+WALL = """
+[[objects]]
+material = "m"
+shape = "plane"
+rotate = [[90.0, 1.0, 0.0, 0.0]]
+translate = [0.0, 0.0, -1.5]
+scale = 4.0
+tessellation = 1
+"""
 _MESH_DIR = tempfile.TemporaryDirectory(prefix="bench_phong-")
 
 
-def scene_text(tessellation: int, lights: int, width: int, height: int, mesh_file: str | None = None) -> str:
+def scene_text(tessellation: int, lights: int, width: int, height: int, mesh_file: str | None = None,
+               wall: bool = False) -> str:
     import math
 
     shape = (f'shape = "mesh"\nfile = "{mesh_file}"' if mesh_file
@@ -72,6 +86,8 @@ shininess = 24.0
 material = "m"
 {shape}
 """]
+    if wall:
+        parts.append(WALL)
     for k in range(lights):
         a = 2 * math.pi * k / max(lights, 1)
         parts.append(f"""
@@ -106,7 +122,8 @@ def mesh_file(size: str) -> str:
 def make_scene(size: str, lights: int, res: int, source: str = "shape"):
     from scenes import parse
 
-    return parse(scene_text(TESSELLATION[size], lights, res, res, mesh_file(size) if source == "file" else None))
+    return parse(scene_text(TESSELLATION[size], lights, res, res, mesh_file(size) if source == "file" else None,
+                            wall=source == "wall"))
 
 
 # -- OpenGL at its best -------------------------------------------------------------------
@@ -366,7 +383,7 @@ def glsl_table(sizes, res: int, repeat: int) -> list[dict]:
 def _row(r: dict) -> str:
     f = lambda x: "n/a" if x is None else f"{x:.1f}"  # noqa: E731
     g = lambda x: "n/a" if x is None else f"{x:.2f}×"  # noqa: E731
-    return (f"| {r['triangles']} | {'PLY file' if r['mesh'] == 'file' else 'sphere'} | {r['resolution']}² "
+    return (f"| {r['triangles']} | {MESH_NAMES[r['mesh']]} | {r['resolution']}² "
             f"| {r['lights']} | {r['shading']} | {f(r['phong_all_ms'])} | {f(r['phong_rgba_ms'])} "
             f"| {f(r['opengl_ms'])} | {g(r['ratio_all'])} | {g(r['ratio_rgba'])} |")
 

@@ -89,7 +89,7 @@ class Scanline:
         self.M = len(self.face_ids)
         # The stages' sizes, from one run of the first two (the scene does not change).
         self.T1 = self.T2 = self.covered = 0
-        self.disjoint = False
+        self.disjoint = self.reverse = False
         if self.M:
             tri = self._triangles()
             self.T1 = total(tri["rows"])
@@ -102,6 +102,16 @@ class Scanline:
             # depth test to make — every fragment is its sample's nearest — and a frame
             # of this scene, the same work on the same numbers, has none either.
             self.disjoint = total(xp.UInt32(frag["inside"])) == self.covered
+            if not self.disjoint:
+                # The plain scatter keeps roughly the last-written fragment of a sample; where
+                # the scene draws far surfaces after near ones (a floor listed last), most
+                # fragments are lost to it and the atomic pass redoes them. Written the
+                # other way round they are not: the order that loses fewer, the same in
+                # every frame (the same work on the same numbers, but for the threads'
+                # races, which are few).
+                lost = total(xp.UInt32(frag["lost"]))
+                self.reverse = True
+                self.reverse = total(xp.UInt32(self.nearest()[2]["lost"])) < lost
         # Per-sample work on the covered samples only: on the fragments themselves where
         # few samples have more than one (no scan of the coverage), else on the covered
         # samples gathered by a scan.
@@ -240,6 +250,9 @@ class Scanline:
             return buf, tri, None
         rows = self._rows(tri)
         k, c = expand(rows["count"], self.T2)
+        if self.reverse:  # the fragments last drawn written first (see `__init__`)
+            back = (self.T2 - 1) - dr.arange(UInt32, self.T2)
+            k, c = dr.gather(UInt32, k, back), dr.gather(UInt32, c, back)
         px = dr.gather(xp.Int32, rows["lo"], k) + xp.Int32(c)
         py = dr.gather(xp.Int32, rows["py"], k)
         inv = dr.gather(xp.Float, rows["i0"], k) + xp.Float(px) * dr.gather(xp.Float, rows["i1"], k)
@@ -268,7 +281,7 @@ class Scanline:
         dr.eval(lost)
         dr.scatter_reduce(dr.ReduceOp.Max, buf, key, at, lost, mode=dr.ReduceMode.Direct)
         dr.eval(buf)
-        return buf, tri, dict(key=key, at=at, inside=inside)
+        return buf, tri, dict(key=key, at=at, inside=inside, lost=lost)
 
     def fragments(self, compact: bool, normals: bool = False) -> dict:
         """The frame's fragments, a dict: face (UInt32, global), b1, b2 (barycentrics along

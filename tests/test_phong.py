@@ -657,6 +657,8 @@ def test_depth_test_keeps_the_nearest_whatever_the_draw_order(monkeypatch):
     """Two overlapping walls, the nearer drawn first or last: the nearer one shows
     where they overlap (drawn first it is written first and the farther one's plain
     write must be undone by the second pass); at one depth the first drawn (GL_LESS)."""
+    from phong import shading
+
     for near_first in (True, False):
         walls = [sheet("red", 0.5), sheet("green", -0.5, size=1.5)]
         sc = scene(WALLS + "".join(walls if near_first else walls[::-1]))
@@ -668,6 +670,8 @@ def test_depth_test_keeps_the_nearest_whatever_the_draw_order(monkeypatch):
         assert np.allclose(f.rgba[obj == red, :3], [1.0, 0.0, 0.0])
         assert (obj == 1 - red).any()  # the bigger wall shows around the smaller
         _assert_same_frame(*_scanned_and_traced(sc, monkeypatch))
+        # the nearer drawn first: its fragments are written last, so that few are lost
+        assert shading.scene_state(sc).scanline(1, sc.render.cull).reverse == near_first
     for first in ("red", "green"):  # coplanar: the first drawn keeps every sample it covers
         other = "green" if first == "red" else "red"
         f = phong.render(scene(WALLS + sheet(first, 0.0) + sheet(other, 0.0)))
