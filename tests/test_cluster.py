@@ -137,9 +137,11 @@ def test_a_worker_killed_mid_report_still_gives_a_complete_report(local_cluster,
     t.start()
     client = session.client
     deadline = time.time() + 60
-    while time.time() < deadline and not any(client.processing().values()):
-        time.sleep(0.05)
-    busy = next(w for w, tasks in client.processing().items() if tasks)
+    busy = None  # a worker seen with a task (one look: a task may end between two)
+    while busy is None and time.time() < deadline:
+        busy = next((w for w, tasks in client.processing().items() if tasks), None)
+        time.sleep(0 if busy else 0.02)
+    assert busy is not None, "no worker ever had a task"
     pid = client.run(os.getpid, workers=[busy])[busy]
     os.kill(pid, signal.SIGKILL)
     t.join(timeout=300)
