@@ -51,6 +51,7 @@ from .raster import EDGE_NUDGE
 NONE = 0xFFFFFFFF
 ROW_SLACK = 1e-3  # rows whose centre lies this close (in pixels) outside a triangle's extent are scanned too
 OVERDRAW_MAX = 1.25  # fragments per covered sample up to which the covered samples' work runs on the fragments
+DENSE_MIN = 0.8  # the covered share of the samples from which their work runs on every sample, unscanned
 
 
 def closed_objects(geom, objects) -> np.ndarray:
@@ -116,6 +117,9 @@ class Scanline:
         # few samples have more than one (no scan of the coverage), else on the covered
         # samples gathered by a scan.
         self.on_fragments = self.disjoint or 0 < self.T2 <= OVERDRAW_MAX * self.covered
+        # Where nearly every sample is covered a scan would gather nearly all of them:
+        # the per-sample work runs on every sample, in order.
+        self.dense = self.covered >= DENSE_MIN * self.W * self.H
 
     def inputs(self) -> dict:
         """What the frozen frame reads that exists before it (see `SceneState.replayed`)."""
@@ -286,13 +290,17 @@ class Scanline:
     def fragments(self, compact: bool, normals: bool = False) -> dict:
         """The frame's fragments, a dict: face (UInt32, global), b1, b2 (barycentrics along
         the ray), hit (Bool), t (depth − near), p (the eye-space point: the ray at its
-        depth), n (with `normals`: the interpolated normal, unnormalized), slot. With
-        `compact` only the covered samples: the fragments, the losers of the depth test
-        masked out (`on_fragments`; then `at`, per fragment its sample, and slot None), or
-        the covered samples found by a scan (then `slot`, per sample its place among them
-        or NONE, and at None); else every sample in order, slot and at None. Dr.Jit builds only what the frame uses of them: per-pixel lighting
-        reads p and n (a triangle's planes, 13 gathers) and not the barycentrics (the
-        corners' attributes, 21)."""
+        depth), n (with `normals`: the interpolated normal, unnormalized), planes (a
+        function: per-vertex values through the triangles' planes), slot and at.
+
+        With `compact`, only the covered samples: the fragments themselves, the losers of
+        the depth test masked out (`on_fragments`; then `at`, per fragment its sample,
+        and slot None), or the covered samples found by a scan (then `slot`, per sample
+        its place among them or NONE, and at None) — unless nearly all are covered
+        (`dense`); otherwise every sample in order, slot and at None (the fragments where
+        they are `disjoint`). Dr.Jit builds only what the frame uses of them: per-pixel
+        lighting reads p and n (a triangle's planes, 13 gathers) and not the barycentrics
+        (the corners' attributes, 21)."""
         xp = jit_ops()
         dr, UInt32 = xp.dr, xp.UInt32
         buf, tri, frag = self.nearest(normals)
@@ -304,7 +312,7 @@ class Scanline:
         elif by_fragment:  # the fragments: each sample's nearest is one of them
             key, idx = frag["key"], frag["at"]
             key = dr.select(frag["inside"] & (dr.gather(xp.UInt64, buf, idx, frag["inside"]) == key), key, 0)
-        elif compact:  # the covered samples, in order: a scan of the coverage (the count is the scene's)
+        elif compact and not self.dense:  # the covered samples in order: a scan of the coverage (the count is known)
             covered = buf != 0
             place = dr.prefix_sum(UInt32(covered))
             slot = dr.select(covered, place, NONE)

@@ -678,12 +678,14 @@ def test_depth_test_keeps_the_nearest_whatever_the_draw_order(monkeypatch):
         assert (f.layers["object"][f.alpha > 0] == 0).all(), first
 
 
-@pytest.mark.parametrize("name", ["emissive-object", "stress-peter-panning", "positional-vs-directional"])
-def test_covered_samples_worked_on_the_fragments_or_after_a_scan_alike(name, monkeypatch):
+@pytest.mark.parametrize("name", ["emissive-object", "stress-peter-panning", "positional-vs-directional",
+                                  "foley-room"])
+def test_covered_samples_worked_on_the_fragments_after_a_scan_or_all_alike(name, monkeypatch):
     """Per-pixel work (shading, shadow-map lookups) runs on the fragments where there
-    is little overdraw and on the covered samples found by a scan of the coverage
-    otherwise (`phong.scanline.OVERDRAW_MAX`): the same frame, bit for bit, with every
-    layer and a background that is not black."""
+    is little overdraw (`phong.scanline.OVERDRAW_MAX`), on every sample where nearly all
+    are covered (`DENSE_MIN`), and on the covered samples found by a scan of the
+    coverage otherwise: the same frame, bit for bit, with every layer and a background
+    that is not black."""
     import dataclasses
     from pathlib import Path
 
@@ -692,20 +694,26 @@ def test_covered_samples_worked_on_the_fragments_or_after_a_scan_alike(name, mon
 
     sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
     sc = dataclasses.replace(sc, camera=dataclasses.replace(sc.camera, background=(0.2, 0.3, 0.4)))
+    ways = {"fragments": dict(OVERDRAW_MAX=1e9, DENSE_MIN=2.0), "scan": dict(OVERDRAW_MAX=0.0, DENSE_MIN=2.0),
+            "every sample": dict(OVERDRAW_MAX=0.0, DENSE_MIN=0.0)}
     for kw in (dict(shading="phong"), dict(shading="smooth", shadows="map"), dict(shading="phong", layers=())):
-        on = phong.render(sc, **kw)
-        sl = shading.scene_state(sc).scanline(sc.render.supersampling, sc.render.cull)
-        assert sl.on_fragments, name
-        with monkeypatch.context() as m:
-            m.setattr(scanline, "OVERDRAW_MAX", 0.0)
-            other = dataclasses.replace(sc)
-            scanned = phong.render(other, **kw)
-            assert not shading.scene_state(other).scanline(sc.render.supersampling, sc.render.cull).on_fragments
-        np.testing.assert_array_equal(on.rgba, scanned.rgba)
-        assert set(on.layers) == set(scanned.layers)
-        for k in on.layers:
-            np.testing.assert_array_equal(on.layers[k], scanned.layers[k], err_msg=k)
-        assert np.allclose(on.rgba[on.alpha == 0], [0.2, 0.3, 0.4, 0.0])
+        frames = {}
+        for way, consts in ways.items():
+            with monkeypatch.context() as m:
+                for k, v in consts.items():
+                    m.setattr(scanline, k, v)
+                other = dataclasses.replace(sc)
+                frames[way] = phong.render(other, **kw)
+                sl = shading.scene_state(other).scanline(sc.render.supersampling, sc.render.cull)
+                assert (sl.on_fragments, sl.dense) == {"fragments": (True, False), "scan": (False, False),
+                                                       "every sample": (False, True)}[way] or sl.disjoint
+        first = frames["fragments"]
+        assert np.allclose(first.rgba[first.alpha == 0], [0.2, 0.3, 0.4, 0.0])
+        for way, f in frames.items():
+            np.testing.assert_array_equal(f.rgba, first.rgba, err_msg=way)
+            assert set(f.layers) == set(first.layers)
+            for k in f.layers:
+                np.testing.assert_array_equal(f.layers[k], first.layers[k], err_msg=f"{way}: {k}")
 
 
 def test_a_shared_edge_covers_each_sample_once():
