@@ -240,10 +240,10 @@ class Scanline:
 
     # -- stage 3: samples, and the frame's fragments --------------------------------------
 
-    def nearest(self, normals: bool = False):
+    def nearest(self, normals: bool = False, depth_test: bool = True):
         """Per sample (row-major) the packed winner: (1/depth bits, −draw order), 0 for
-        none (UInt64, evaluated; None where the scene's fragments are `disjoint`: no
-        depth test); stage 1's arrays (with `normals`, the triangles' normal planes too);
+        none (UInt64, evaluated; None without `depth_test`, which only fragments that are
+        `disjoint` may leave out); stage 1's arrays (with `normals`, the triangles' normal planes too);
         and per fragment its key, sample and whether it is one (evaluated; None without
         fragments)."""
         xp = jit_ops()
@@ -276,7 +276,7 @@ class Scanline:
         # scatter-reduction resolves every lane of a packet in a loop: about four times
         # the whole stage.)
         at = UInt32(py) * self.W + UInt32(px)
-        if self.disjoint:
+        if not depth_test:
             dr.eval(key, at, inside)
             return None, tri, dict(key=key, at=at, inside=inside)
         dr.scatter(buf, key, at, inside)
@@ -287,7 +287,7 @@ class Scanline:
         dr.eval(buf)
         return buf, tri, dict(key=key, at=at, inside=inside, lost=lost)
 
-    def fragments(self, compact: bool, normals: bool = False) -> dict:
+    def fragments(self, compact: bool, normals: bool = False, rgba_only: bool = False) -> dict:
         """The frame's fragments, a dict: face (UInt32, global), b1, b2 (barycentrics along
         the ray), hit (Bool), t (depth − near), p (the eye-space point: the ray at its
         depth), n (with `normals`: the interpolated normal, unnormalized), planes (a
@@ -297,17 +297,20 @@ class Scanline:
         the depth test masked out (`on_fragments`; then `at`, per fragment its sample,
         and slot None), or the covered samples found by a scan (then `slot`, per sample
         its place among them or NONE, and at None) — unless nearly all are covered
-        (`dense`); otherwise every sample in order, slot and at None (the fragments where
-        they are `disjoint`). Dr.Jit builds only what the frame uses of them: per-pixel
-        lighting reads p and n (a triangle's planes, 13 gathers) and not the barycentrics
-        (the corners' attributes, 21)."""
+        (`dense`); otherwise every sample in order, slot and at None — or, where they are
+        `disjoint` and the frame makes its RGBA image alone (`rgba_only`), the fragments
+        (each value written twice: the background first, then a scatter; with every
+        layer it is cheaper to write each sample once). Dr.Jit builds only what the frame
+        uses of them: per-pixel lighting reads p and n (a triangle's planes, 13 gathers)
+        and not the barycentrics (the corners' attributes, 21)."""
         xp = jit_ops()
         dr, UInt32 = xp.dr, xp.UInt32
-        buf, tri, frag = self.nearest(normals)
+        unsorted = self.disjoint and (compact or rgba_only)  # no depth test: the fragments as they come
+        buf, tri, frag = self.nearest(normals, depth_test=not unsorted)
         S = self.W * self.H
         slot = None
-        by_fragment = self.disjoint or (compact and self.on_fragments)
-        if self.disjoint:  # every fragment is its sample's nearest
+        by_fragment = unsorted or (compact and self.on_fragments)
+        if unsorted:  # every fragment is its sample's nearest
             key, idx = dr.select(frag["inside"], frag["key"], 0), frag["at"]
         elif by_fragment:  # the fragments: each sample's nearest is one of them
             key, idx = frag["key"], frag["at"]

@@ -610,7 +610,7 @@ def _scanline_frame(st, sl, mode_of_object, wanted, S: int, shadows: bool) -> di
     them run over every sample in one kernel."""
     per_pixel = SHADINGS.index("phong") in mode_of_object
     compact = shadows or per_pixel
-    f = sl.fragments(compact, normals=per_pixel)
+    f = sl.fragments(compact, normals=per_pixel, rgba_only=not wanted)
     fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"])
     t, slot, at = f["t"], f["slot"], f["at"]
     frag = shade(st, fr, mode_of_object, shadow_factors(st, fr) if shadows else None,
@@ -677,7 +677,8 @@ def _frame_arrays(st, fr: Fragments, frag: Shaded, t, wanted, n: int, S: int, sl
         if k in wanted:
             out[k] = (fin(getattr(frag, k)), [0.0] * 3)
     if "normal" in wanted:
-        nrm = fr.interp(st.jit()["n_eye"], fr.corners(st))
+        n_eye = st.jit()["n_eye"]
+        nrm = fr.interp(n_eye, fr.corners(st)) if fr.planes is None else fr.planes([n_eye], False)[0]
         out["normal"] = (fin(nrm * xp.safe_rcp(dr.sqrt(dr.dot(nrm, nrm)))), [0.0] * 3)
     if "depth" in wanted or ("object" in wanted and n > 1):  # the nearest sample names a pixel's object
         out["depth"] = (fin(xp.scalar(cam.near) + t), [0.0])
