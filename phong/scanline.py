@@ -283,7 +283,13 @@ class Scanline:
         dr.eval(buf, key, at, inside)
         lost = inside & (key > dr.gather(UInt64, buf, at, inside))
         dr.eval(lost)
-        dr.scatter_reduce(dr.ReduceOp.Max, buf, key, at, lost, mode=dr.ReduceMode.Direct)
+        # (in a symbolic conditional: a packet of 16 fragments with none lost skips it — the
+        # atomic loop visits each of its lanes — and does not read their keys)
+        def rewrite(key, at):
+            dr.scatter_reduce(dr.ReduceOp.Max, buf, key, at, mode=dr.ReduceMode.Direct)
+            return ()
+
+        dr.if_stmt((key, at), lost, rewrite, lambda key, at: (), label="lost fragments")
         dr.eval(buf)
         return buf, tri, dict(key=key, at=at, inside=inside, lost=lost)
 

@@ -658,6 +658,7 @@ def test_depth_test_keeps_the_nearest_whatever_the_draw_order(monkeypatch):
     where they overlap (drawn first it is written first and the farther one's plain
     write must be undone by the second pass); at one depth the first drawn (GL_LESS)."""
     from phong import shading
+    from phong.lighting import jit_ops
 
     for near_first in (True, False):
         walls = [sheet("red", 0.5), sheet("green", -0.5, size=1.5)]
@@ -671,7 +672,15 @@ def test_depth_test_keeps_the_nearest_whatever_the_draw_order(monkeypatch):
         assert (obj == 1 - red).any()  # the bigger wall shows around the smaller
         _assert_same_frame(*_scanned_and_traced(sc, monkeypatch))
         # the nearer drawn first: its fragments are written last, so that few are lost
-        assert shading.scene_state(sc).scanline(1, sc.render.cull).reverse == near_first
+        st = shading.scene_state(sc)
+        sl = st.scanline(1, sc.render.cull)
+        assert sl.reverse == near_first
+        sl.reverse = not sl.reverse  # the other way round: most of the nearer one's are lost, and rewritten
+        st._frozen.clear()
+        again = phong.render(sc)
+        np.testing.assert_array_equal(again.rgba, f.rgba)
+        np.testing.assert_array_equal(again.layers["object"], obj)
+        assert int(jit_ops().dr.sum(jit_ops().UInt32(sl.nearest()[2]["lost"]))[0]) > 500
     for first in ("red", "green"):  # coplanar: the first drawn keeps every sample it covers
         other = "green" if first == "red" else "red"
         f = phong.render(scene(WALLS + sheet(first, 0.0) + sheet(other, 0.0)))
