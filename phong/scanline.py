@@ -264,10 +264,15 @@ class Scanline:
         key = (UInt64(dr.reinterpret_array(UInt32, inv)) << 32) | UInt64(NONE - t)
         inside = inv > 0
         test = dr.gather(xp.Bool, rows["test"], k)  # a row with an unsettled end: every edge, per sample
-        d = self.direction(px, py)
-        for e in ("e0", "e1", "e2"):
-            ek = dr.gather(xp.Vector3f, tri[e], t, test)
-            inside &= ~test | covers(dr.dot(d, ek), top_left(ek))
+
+        def edges(px, py, t, inside):  # in a symbolic conditional: packets with no such row skip it
+            d = self.direction(px, py)
+            for e in ("e0", "e1", "e2"):
+                ek = dr.gather(xp.Vector3f, tri[e], t)
+                inside = inside & covers(dr.dot(d, ek), top_left(ek))
+            return inside
+
+        inside = dr.if_stmt((px, py, t, inside), test, edges, lambda px, py, t, inside: inside, label="edge test")
         # The depth test in two passes. First a plain vector scatter of the keys: a sample
         # several fragments hit (overlapping triangles, a shared edge) keeps one of theirs,
         # whichever wrote last, not necessarily the largest. Then the fragments whose key
