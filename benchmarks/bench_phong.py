@@ -486,8 +486,10 @@ def main(argv=None):
         print(f"peak memory, 100k triangles, 2048², smooth, {name}: " + (
             d["error"] if "error" in d else f"{d['peak_mb']:.0f} MB, {d['bytes_per_pixel']:.0f} bytes per pixel"))
     load1 = _load()
-    busy = max(float(x) for x in (load0 + " " + load1).split()[::3]) > 1.0
-    print(f"load average at the end {load1}" + (" — the machine was busy: timings are noisy" if busy else ""))
+    # the start's: by the end the benchmark's own threads (two) are in the average
+    busy = float(load0.split()[0]) > 1.0
+    print(f"load average at the end {load1} (this benchmark's own threads in it)"
+          + (" — the machine was busy at the start: timings are noisy" if busy else ""))
     if a.json:
         a.json.write_text(json.dumps(dict(rows=rows, glsl_rows=glsl_rows, first=first, memory=mem, load=[load0, load1]),
                                      indent=1))
