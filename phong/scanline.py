@@ -253,10 +253,12 @@ class Scanline:
         if not self.T2:
             return buf, tri, None
         rows = self._rows(tri)
-        k, c = expand(rows["count"], self.T2)
-        if self.reverse:  # the fragments last drawn written first (see `__init__`)
-            back = (self.T2 - 1) - dr.arange(UInt32, self.T2)
-            k, c = dr.gather(UInt32, k, back), dr.gather(UInt32, c, back)
+        if self.reverse:  # the fragments last drawn written first (see `__init__`): the rows backwards
+            last = UInt32(self.T1 - 1)
+            k, c = expand(dr.gather(UInt32, rows["count"], last - dr.arange(UInt32, self.T1)), self.T2)
+            k = last - k
+        else:
+            k, c = expand(rows["count"], self.T2)
         px = dr.gather(xp.Int32, rows["lo"], k) + xp.Int32(c)
         py = dr.gather(xp.Int32, rows["py"], k)
         inv = dr.gather(xp.Float, rows["i0"], k) + xp.Float(px) * dr.gather(xp.Float, rows["i1"], k)
