@@ -242,6 +242,10 @@ class NumpyOps:
         return np.divide(DTYPE(1.0), x, out=np.zeros_like(x), where=x > 0)
 
     @staticmethod
+    def fma(a, b, c):
+        return a * b + c
+
+    @staticmethod
     def safe_rsqrt(x):
         """1/√x, and 0 where x is 0."""
         return np.divide(DTYPE(1.0), np.sqrt(x), out=np.zeros_like(x), where=x > 0)
@@ -355,6 +359,10 @@ class JitOps:
 
     def safe_rcp(self, x):
         return self.dr.select(x > 0, 1.0 / x, 0.0)
+
+    def fma(self, a, b, c):
+        """a·b + c, rounded once (Dr.Jit does not fuse a product and a sum by itself)."""
+        return self.dr.fma(a, b, c)
 
     def safe_rsqrt(self, x):
         """1/√x, and 0 where x is 0: Dr.Jit's rsqrt (an estimate and a Newton step, about
@@ -568,9 +576,9 @@ def light(p_eye, n_eye, table: MaterialTable, front, back, facing_back, lights: 
             lit = xp.field_in(shadow[i])
             w_d = w_d * lit
             w_s = None if w_s is None else w_s * lit
-        diffuse = diffuse + dl * w_d
+        diffuse = xp.fma(dl, w_d, diffuse)
         if w_s is not None:
-            specular = specular + sl * w_s
+            specular = xp.fma(sl, w_s, specular)
 
     # -- clamping: each colour on its own (separate specular keeps a second colour) -------
     base = emission + ambient + diffuse
