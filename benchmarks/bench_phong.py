@@ -10,8 +10,10 @@ fixed-function pass per frame, only the 8-bit RGBA colour read back, on the same
 EGL context as the `opengl` backend. Fixed function has no per-pixel shading: its
 "phong" column draws smooth (its fallback).
 
-For 1k, 100k and 1M triangles (a sphere: built-in shape, and the same mesh read
-from a PLY file with its own normals), 512² (and 1024² in the full run), flat /
+For 1k, 100k and 1M triangles (a sphere: built-in shape, the same mesh read from a
+PLY file with its own normals, and the sphere before a wall that fills the frame —
+two fragments at every sample the sphere covers, so that the depth test decides;
+alone the sphere covers each sample once), 512² (and 1024² in the full run), flat /
 smooth / per-pixel with 1 and 8 lights: the warm milliseconds per frame (best of
 --repeat after one warm-up; the three sides timed in turn, so that each sees the
 machine's same spells) of `phong.render` with all its layers and with the RGBA
