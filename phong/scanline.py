@@ -243,8 +243,9 @@ class Scanline:
     def nearest(self, normals: bool = False, depth_test: bool = True):
         """Per sample (row-major) the packed winner: (1/depth bits, −draw order), 0 for
         none (UInt64, evaluated; None without `depth_test`, which only fragments that are
-        `disjoint` may leave out); stage 1's arrays (with `normals`, the triangles' normal planes too);
-        and per fragment its key, sample and whether it is one (evaluated; None without
+        `disjoint` may leave out); stage 1's arrays (with `normals`, the triangles'
+        normal planes too); and per fragment its key, sample, whether it is one and (with
+        the depth test) whether the plain scatter lost it (evaluated; None without
         fragments)."""
         xp = jit_ops()
         dr, UInt64, UInt32 = xp.dr, xp.UInt64, xp.UInt32

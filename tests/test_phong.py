@@ -752,7 +752,8 @@ def test_disjoint_fragments_skip_the_depth_test_and_give_the_same_frame():
 
     sc = scene(SPHERE_LAMBERT, background=[0.1, 0.2, 0.3])
     for kw in (dict(shading="flat"), dict(shading="smooth"), dict(shading="phong"), dict(shading="phong", layers=()),
-               dict(shading="flat", layers=()), dict(shading="smooth", layers=()), dict(shading="smooth", shadows="map")):
+               dict(shading="flat", layers=()), dict(shading="smooth", layers=()),
+               dict(shading="smooth", shadows="map")):
         fast = phong.render(sc, **kw)
         assert shading.scene_state(sc).scanline(1, sc.render.cull).disjoint
         other = dataclasses.replace(sc)
