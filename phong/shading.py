@@ -18,14 +18,17 @@ additive pass per light, each clamped per vertex, the light passes masked by the
 shadow test per fragment, the sum clamped.
 
 Visibility of opaque scenes is scan conversion (`phong.scanline`): per frame the
-triangles' edges, the spans of samples they cover, a depth test per sample; with
-transparent objects it is one ray a sample through Mitsuba's BVH (`phong.raster`),
-which also finds every transparent layer (`VISIBILITY = "rays"` uses rays for opaque
-scenes too; the tests hold the two to the same frames).
+triangles' edges, the spans of samples they cover, a depth test per sample (none
+where no sample has two fragments); with transparent objects it is one ray a sample
+through Mitsuba's BVH (`phong.raster`), which also finds every transparent layer
+(`VISIBILITY = "rays"` uses rays for opaque scenes too; the tests hold the two to the
+same frames). Scan conversion hands the fragments their point and normal, and the
+vertex stage's values, through each triangle's planes (`Fragments.p_eye`, `n_eye`,
+`planes`); rays hand over barycentrics, and the corners' attributes are gathered.
 
-The stages run in Dr.Jit (`phong.lighting.jit_ops`): the fragments' barycentrics,
-the attribute gathers, the interpolation, the lighting and the frame's layers are one
-kernel on the LLVM backend, and the frame comes back to NumPy once. Smooth shading
+The stages run in Dr.Jit (`phong.lighting.jit_ops`): the fragments' interpolation,
+the lighting and the frame's layers are one kernel on the LLVM backend, and the
+frame comes back to NumPy once. Smooth shading
 adds one kernel before it, the vertex stage (every vertex, each side it can be seen
 from); flat shading a face stage (every triangle's provoking vertex) when there are
 fewer triangles than samples. The shadow-map lookups (light-space projection in
@@ -35,8 +38,9 @@ in NumPy.
 
 Per frame only what the frame needs runs: nothing per pixel is kept between frames,
 per-pixel shading and shadow lookups run on the covered samples alone (found this
-frame), and a layer nobody asked for (`render(layers=…)`) is neither computed nor
-stored. (With rays, only samples in screen tiles that some visible triangle's
+frame: the fragments that won the depth test, or a scan of the coverage; every
+sample where nearly all are covered), and a layer nobody asked for
+(`render(layers=…)`) is neither computed nor stored. (With rays, only samples in screen tiles that some visible triangle's
 bounding box touches are traced; those tiles are found once per scene, like the BVH.)
 """
 
