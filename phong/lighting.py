@@ -389,8 +389,9 @@ class JitOps:
         """x^y for x ≥ 0 as `pow` on a GPU: exp2(y·log2 x) in single precision, with
         0^y = 0 for y > 0 and 0^0 = 1 (OpenGL's and NumPy's answers; exp2(y·log2 0) is
         undefined). log2 and exp2 are short polynomials on the reduced argument
-        (`_log2`, `_exp2`: within 3e-7 relative of libm's powf where the result is above
-        1e-30, whatever the exponent); Dr.Jit's own full-range log2 and exp2 cost about 100
+        (`_log2`, `_exp2`, each within 3e-7 relative); the power is within 1.4e-5 of the
+        exact one at y = 128 (y·log2 x in single precision, as powf's own argument), far
+        below one 8-bit step. Dr.Jit's own full-range log2 and exp2 cost about 100
         operations a call: with eight lights they were two thirds of the per-pixel
         kernel."""
         dr = self.dr

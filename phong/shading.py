@@ -28,9 +28,8 @@ vertex stage's values, through each triangle's planes (`Fragments.p_eye`, `n_eye
 
 The stages run in Dr.Jit (`phong.lighting.jit_ops`): the fragments' interpolation,
 the lighting and the frame's layers are one kernel on the LLVM backend, and the
-frame comes back to NumPy once. Smooth shading
-adds one kernel before it, the vertex stage (every vertex, each side it can be seen
-from); flat shading a face stage (every triangle's provoking vertex) when there are
+frame comes back to NumPy once. Smooth shading adds one kernel before it, the vertex
+stage (every vertex, each side it can be seen from); flat shading a face stage (every triangle's provoking vertex) when there are
 fewer triangles than samples. The shadow-map lookups (light-space projection in
 double, the depth compare, PCF) are part of the same kernel; the maps themselves are
 the scene's, rendered on its first shadowed frame. Transparency (depth peeling) stays
@@ -40,8 +39,9 @@ Per frame only what the frame needs runs: nothing per pixel is kept between fram
 per-pixel shading and shadow lookups run on the covered samples alone (found this
 frame: the fragments that won the depth test, or a scan of the coverage; every
 sample where nearly all are covered), and a layer nobody asked for
-(`render(layers=…)`) is neither computed nor stored. (With rays, only samples in screen tiles that some visible triangle's
-bounding box touches are traced; those tiles are found once per scene, like the BVH.)
+(`render(layers=…)`) is neither computed nor stored. (With rays, only samples in
+screen tiles that some visible triangle's bounding box touches are traced; those
+tiles are found once per scene, like the BVH.)
 """
 
 from __future__ import annotations
@@ -610,8 +610,10 @@ def _scanline_frame(st, sl, mode_of_object, wanted, S: int, shadows: bool) -> di
     """Opaque surfaces by scan conversion (`phong.scanline`): their fragments, the
     shadow-map lookups when `shadows`, shade, the frame's flat arrays (Dr.Jit). Per-pixel
     shading and shadow-map lookups (costly per sample) run on the covered samples alone
-    and a second kernel spreads them over the frame; flat and smooth shading without
-    them run over every sample in one kernel."""
+    (`Scanline.fragments`: the winning fragments, their values scattered to their
+    samples, or the covered samples of a scan, spread by a second kernel); flat and
+    smooth shading without them run over every sample in one kernel (on the fragments
+    where those are disjoint and the RGBA image is all the frame makes)."""
     per_pixel = SHADINGS.index("phong") in mode_of_object
     compact = shadows or per_pixel
     f = sl.fragments(compact, normals=per_pixel, rgba_only=not wanted)
