@@ -420,14 +420,20 @@ def eye_direction(cam, n: int, col, row):
 def expand(counts, total: int):
     """For each of `total` lanes, which element of `counts` it belongs to and its rank
     there: element i owns lanes offset_i … offset_i + counts_i − 1 (offsets the exclusive
-    prefix sum). Two scans and a scatter: each non-empty element marks its first lane,
-    a running maximum carries the mark along."""
+    prefix sum). Each element writes its index into its lanes in a symbolic loop (a
+    packet of elements runs as long as its longest; neighbours — rows of one triangle,
+    samples of one span — are much alike), no pass over the lanes but that."""
     xp = jit_ops()
     dr, UInt32 = xp.dr, xp.UInt32
     off = dr.prefix_sum(counts)
-    mark = dr.zeros(UInt32, total)
-    dr.scatter(mark, dr.arange(UInt32, dr.width(counts)), off, counts > 0)  # distinct offsets: no conflicts
-    owner = dr.prefix_reduce(dr.ReduceOp.Max, mark, exclusive=False)
+    owner = dr.empty(UInt32, total)
+    element = dr.arange(UInt32, dr.width(counts))
+
+    def write(i):
+        dr.scatter(owner, element, off + i)
+        return (i + 1,)
+
+    dr.while_loop((dr.zeros(UInt32, dr.width(counts)),), lambda i: i < counts, write, label="expand")
     return owner, dr.arange(UInt32, total) - dr.gather(UInt32, off, owner)
 
 
