@@ -307,23 +307,24 @@ class Scanline:
         depth), n (with `normals`: the interpolated normal, unnormalized), planes (a
         function: per-vertex values through the triangles' planes), slot and at.
 
-        With `compact`, only the covered samples: the fragments themselves, the losers of
-        the depth test masked out (`on_fragments`; then `at`, per fragment its sample,
-        and slot None), or the covered samples found by a scan (then `slot`, per sample
-        its place among them or NONE, and at None) — unless nearly all are covered
-        (`dense`); otherwise every sample in order, slot and at None — or, where they are
-        `disjoint` and the frame makes its RGBA image alone (`rgba_only`), the fragments
-        (each value written twice: the background first, then a scatter; with every
-        layer it is cheaper to write each sample once). Dr.Jit builds only what the frame
-        uses of them: per-pixel lighting reads p and n (a triangle's planes, 13 gathers)
-        and not the barycentrics (the corners' attributes, 21)."""
+        With `compact`, only the covered samples: for the RGBA image alone (`rgba_only`)
+        the fragments themselves, the losers of the depth test masked out
+        (`on_fragments`; then `at`, per fragment its sample, and slot None: the values are
+        scattered to their samples, written twice, the background first), else the
+        covered samples found by a scan (then `slot`, per sample its place among them or
+        NONE, and at None) — unless nearly all are covered (`dense`); otherwise every
+        sample in order, slot and at None. Fragments that are `disjoint` need no depth
+        test for the RGBA image alone, compact or not (with layers each sample is
+        cheaper written once, after the test). Dr.Jit builds only what the frame uses of
+        them: per-pixel lighting reads p and n (a triangle's planes, 13 gathers) and not
+        the barycentrics (the corners' attributes, 21)."""
         xp = jit_ops()
         dr, UInt32 = xp.dr, xp.UInt32
-        unsorted = self.disjoint and (compact or rgba_only)  # no depth test: the fragments as they come
+        unsorted = self.disjoint and rgba_only  # no depth test: the fragments as they come
         buf, tri, frag = self.nearest(normals, depth_test=not unsorted)
         S = self.W * self.H
         slot = None
-        by_fragment = unsorted or (compact and self.on_fragments)
+        by_fragment = unsorted or (compact and self.on_fragments and rgba_only)
         if unsorted:  # every fragment is its sample's nearest
             key, idx = dr.select(frag["inside"], frag["key"], 0), frag["at"]
         elif by_fragment:  # the fragments: each sample's nearest is one of them
