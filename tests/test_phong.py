@@ -641,16 +641,16 @@ faces = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 3, 2]]
     assert closed.tolist() == [True, True, False, False, True, False]  # the last: one face turned
 
 
-WALLS = """
-[light_model]
-ambient = [1.0, 1.0, 1.0]
-[materials.red]
-ambient = [1.0, 0.0, 0.0]
-diffuse = [0.0, 0.0, 0.0]
-[materials.green]
-ambient = [0.0, 1.0, 0.0]
-diffuse = [0.0, 0.0, 0.0]
-"""
+ALL_AMBIENT = "[light_model]\nambient = [1.0, 1.0, 1.0]\n"
+
+
+def unlit(name: str, rgb, alpha: float | None = None) -> str:
+    """A material that shows its colour under a white global ambient, and nothing else."""
+    return (f"[materials.{name}]\nambient = [{rgb[0]:.1f}, {rgb[1]:.1f}, {rgb[2]:.1f}]\n"
+            "diffuse = [0.0, 0.0, 0.0]\n" + ("" if alpha is None else f"alpha = {alpha}\n"))
+
+
+WALLS = ALL_AMBIENT + unlit("red", (1, 0, 0)) + unlit("green", (0, 1, 0))
 
 
 def test_depth_test_keeps_the_nearest_whatever_the_draw_order(monkeypatch):
@@ -845,21 +845,7 @@ faces = [[0, 1, 2]]
 
 # -- transparency -------------------------------------------------------------------------------
 
-SHEETS = """
-[light_model]
-ambient = [1.0, 1.0, 1.0]
-[materials.red]
-ambient = [1.0, 0.0, 0.0]
-diffuse = [0.0, 0.0, 0.0]
-alpha = 0.5
-[materials.blue]
-ambient = [0.0, 0.0, 1.0]
-diffuse = [0.0, 0.0, 0.0]
-alpha = 0.25
-[materials.wall]
-ambient = [0.0, 1.0, 0.0]
-diffuse = [0.0, 0.0, 0.0]
-"""
+SHEETS = ALL_AMBIENT + unlit("red", (1, 0, 0), 0.5) + unlit("blue", (0, 0, 1), 0.25) + unlit("wall", (0, 1, 0))
 
 
 def sheet(material, z, size=1.0):
