@@ -450,6 +450,9 @@ class JitOps:
         return self.dr.select(b, x, y)
 
     def material(self, table: "MaterialTable", rows):
+        if len(table.materials) == 1:  # one material (a scene of one object, say): its numbers, no gathers
+            return (self.vec(table.ambient[0]), self.vec(table.diffuse[0]), self.vec(table.specular[0]),
+                    self.vec(table.emission[0]), self.scalar(table.shininess[0]), self.scalar(table.alpha[0]))
         t = table.jit(self)
         g = lambda T, a: self.dr.gather(T, a, rows)  # noqa: E731
         V, F = self.Vector3f, self.Float

@@ -21,7 +21,8 @@ rasterizer does, per frame, in three stages (each a Dr.Jit kernel):
 3. *samples*: per (triangle, sample) of the spans, 1/depth; each sample keeps the
    largest (1/depth, −draw order) on 64 bits — the depth test GL_LESS, which keeps the
    first-drawn of equal depths: a plain scatter, then an atomic maximum for the
-   fragments it left out.
+   fragments it left out. Each lane of these loops runs along up to `CHUNK` samples
+   of one span, its row's numbers in registers: nothing is stored per fragment.
 
 Then, per sample, the winner's barycentrics along the sample's ray (b_k = d·e_k / Σ
 d·e_k, the perspective-correct ones) and its depth (det / Σ d·e_k), as
@@ -49,6 +50,8 @@ from .lighting import jit_ops
 from .raster import EDGE_NUDGE
 
 NONE = 0xFFFFFFFF
+CHUNK_BITS = 4
+CHUNK = 1 << CHUNK_BITS  # the samples of a span one lane of the depth test's loops runs over
 ROW_SLACK = 1e-3  # rows whose centre lies this close (in pixels) outside a triangle's extent are scanned too
 OVERDRAW_MAX = 1.25  # fragments per covered sample up to which the covered samples' work runs on the fragments
 DENSE_MIN = 0.8  # the covered share of the samples from which their work runs on every sample, unscanned
@@ -89,15 +92,16 @@ class Scanline:
         self.faces_jit = xp.UInt32(self.face_ids)
         self.M = len(self.face_ids)
         # The stages' sizes, from one run of the first two (the scene does not change).
-        self.T1 = self.T2 = self.covered = 0
+        self.T1 = self.T2 = self.T3 = self.covered = 0
         self.disjoint = self.reverse = False
         if self.M:
             tri = self._triangles()
             self.T1 = total(tri["rows"])
         if self.T1:
-            self.T2 = total(self._rows(tri)["count"])
+            count = self._rows(tri)["count"]
+            self.T2, self.T3 = total(count), total((count + (CHUNK - 1)) >> CHUNK_BITS)
         if self.T2:
-            buf, _, frag = self.nearest()
+            buf, _, frag = self.nearest(census=True)
             self.covered = total(xp.UInt32(buf != 0))
             # No sample has two fragments (one convex closed mesh, say): then there is no
             # depth test to make — every fragment is its sample's nearest — and a frame
@@ -110,9 +114,8 @@ class Scanline:
                 # other way round they are not: the order that loses fewer, the same in
                 # every frame (the same work on the same numbers, but for the threads'
                 # races, which are few).
-                lost = total(xp.UInt32(frag["lost"]))
                 self.reverse = True
-                self.reverse = total(xp.UInt32(self.nearest()[2]["lost"])) < lost
+                self.reverse = self.nearest(census=True)[2]["lost"] < frag["lost"]
         # Per-sample work on the covered samples only: on the fragments themselves where
         # few samples have more than one (no scan of the coverage), else on the covered
         # samples gathered by a scan.
@@ -240,33 +243,72 @@ class Scanline:
 
     # -- stage 3: samples, and the frame's fragments --------------------------------------
 
-    def nearest(self, normals: bool = False, depth_test: bool = True):
+    def nearest(self, normals: bool = False, depth_test: bool = True, fragments: bool = True,
+                census: bool = False):
         """Per sample (row-major) the packed winner: (1/depth bits, −draw order), 0 for
         none (UInt64, evaluated; None without `depth_test`, which only fragments that are
         `disjoint` may leave out); stage 1's arrays (with `normals`, the triangles'
-        normal planes too); and per fragment its key, sample, whether it is one and (with
-        the depth test) whether the plain scatter lost it (evaluated; None without
-        fragments)."""
+        normal planes too); and (with `fragments`) per fragment its key, sample, triangle
+        and whether it is one — not evaluated: the kernel that reads them works them out
+        from its rows — or None. With `census` (and the depth test) the fragments say
+        too how many of them the plain scatter lost ("lost", a number)."""
         xp = jit_ops()
         dr, UInt64, UInt32 = xp.dr, xp.UInt64, xp.UInt32
-        buf = dr.zeros(UInt64, self.W * self.H)
         tri = self._triangles(normals)
+        buf = dr.zeros(UInt64, self.W * self.H) if depth_test else None
         if not self.T2:
             return buf, tri, None
         rows = self._rows(tri)
-        if self.reverse:  # the fragments last drawn written first (see `__init__`): the rows backwards
-            last = UInt32(self.T1 - 1)
-            k, c = expand(dr.gather(UInt32, rows["count"], last - dr.arange(UInt32, self.T1)), self.T2)
-            k = last - k
-        else:
-            k, c = expand(rows["count"], self.T2)
-        px = dr.gather(xp.Int32, rows["lo"], k) + xp.Int32(c)
-        py = dr.gather(xp.Int32, rows["py"], k)
-        inv = dr.gather(xp.Float, rows["i0"], k) + xp.Float(px) * dr.gather(xp.Float, rows["i1"], k)
-        t = dr.gather(UInt32, rows["tri"], k)
+        lost = None
+        if depth_test:
+            # The depth test in two passes, each a symbolic loop over runs of up to CHUNK
+            # samples of a row's span (a run's numbers loaded once, not a gather a
+            # fragment; nothing stored per fragment). First a plain vector scatter of the
+            # keys: a sample several fragments hit (overlapping triangles, a shared edge)
+            # keeps one of theirs, whichever wrote last, not necessarily the largest.
+            # Then the fragments whose key beats what their sample holds — only those —
+            # are written again by atomic maximum, and every sample holds the largest.
+            # (Dr.Jit's conflict-safe scatter-reduction resolves every lane of a packet
+            # in a loop: about four times the whole stage.)
+            def plain(c, key, at, inside):
+                dr.scatter(buf, key, at, inside)
+                return ()
+
+            def check(c, key, at, inside, bits):  # which of a run's fragments the plain scatter lost
+                lost = inside & (key > dr.gather(UInt64, buf, at, inside))
+                return (bits | dr.select(lost, UInt32(1) << c, 0),)
+
+            def rewrite(c, key, at, inside, bits):  # those by atomic maximum (packets with none skip it)
+                def atomic(key, at):
+                    dr.scatter_reduce(dr.ReduceOp.Max, buf, key, at, mode=dr.ReduceMode.Direct)
+                    return ()
+
+                dr.if_stmt((key, at), ((bits >> c) & 1) != 0, atomic, lambda key, at: (), label="lost fragments")
+                return (bits,)
+
+            runs = self._run_list(rows)
+            self._runs(tri, rows, runs, plain)
+            dr.eval(buf)
+            bits = self._runs(tri, rows, runs, check, (dr.zeros(UInt32, self.T3),))[0]
+            dr.eval(bits)  # (a kernel of its own: the same kernel may not read buf and write it)
+            if census:
+                lost = total(dr.popcnt(bits))
+            self._runs(tri, rows, runs, rewrite, (bits,), bits != 0)
+            dr.eval(buf)
+        if not fragments:
+            return buf, tri, None
+        frag = self._fragments(tri, rows)
+        if lost is not None:
+            frag["lost"] = lost
+        return buf, tri, frag
+
+    def _sample(self, tri: dict, px, py, inv, t, test) -> tuple:
+        """A fragment's key, sample and whether it is one (sample (px, py) of triangle t's
+        row, 1/depth `inv`; `test`: its row has an unsettled end, each sample is tested
+        against every edge)."""
+        xp = jit_ops()
+        dr, UInt64, UInt32 = xp.dr, xp.UInt64, xp.UInt32
         key = (UInt64(dr.reinterpret_array(UInt32, inv)) << 32) | UInt64(NONE - t)
-        inside = inv > 0
-        test = dr.gather(xp.Bool, rows["test"], k)  # a row with an unsettled end: every edge, per sample
 
         def edges(px, py, t, inside):  # in a symbolic conditional: packets with no such row skip it
             d = self.direction(px, py)
@@ -275,31 +317,66 @@ class Scanline:
                 inside = inside & covers(dr.dot(d, ek), top_left(ek))
             return inside
 
-        inside = dr.if_stmt((px, py, t, inside), test, edges, lambda px, py, t, inside: inside, label="edge test")
-        # The depth test in two passes. First a plain vector scatter of the keys: a sample
-        # several fragments hit (overlapping triangles, a shared edge) keeps one of theirs,
-        # whichever wrote last, not necessarily the largest. Then the fragments whose key
-        # beats what their sample holds — only those — are written again by atomic
-        # maximum, and every sample holds the largest. (Dr.Jit's conflict-safe
-        # scatter-reduction resolves every lane of a packet in a loop: about four times
-        # the whole stage.)
-        at = UInt32(py) * self.W + UInt32(px)
-        if not depth_test:
-            dr.eval(key, at, inside)
-            return None, tri, dict(key=key, at=at, inside=inside)
-        dr.scatter(buf, key, at, inside)
-        dr.eval(buf, key, at, inside)
-        lost = inside & (key > dr.gather(UInt64, buf, at, inside))
-        dr.eval(lost)
-        # (in a symbolic conditional: a packet of 16 fragments with none lost skips it — the
-        # atomic loop visits each of its lanes — and does not read their keys)
-        def rewrite(key, at):
-            dr.scatter_reduce(dr.ReduceOp.Max, buf, key, at, mode=dr.ReduceMode.Direct)
-            return ()
+        inside = dr.if_stmt((px, py, t, inv > 0), test, edges, lambda px, py, t, inside: inside,
+                            label="edge test")
+        return key, UInt32(py) * self.W + UInt32(px), inside
 
-        dr.if_stmt((key, at), lost, rewrite, lambda key, at: (), label="lost fragments")
-        dr.eval(buf)
-        return buf, tri, dict(key=key, at=at, inside=inside, lost=lost)
+    def _order(self, counts):
+        """Per element of `counts` (one per row), the row it stands for: the rows in draw
+        order, or backwards (`reverse`: the fragments last drawn written first, see
+        `__init__`); and the counts in that order."""
+        dr, UInt32 = jit_ops().dr, jit_ops().UInt32
+        if not self.reverse:
+            return None, counts
+        last = UInt32(self.T1 - 1)
+        order = last - dr.arange(UInt32, self.T1)
+        return order, dr.gather(UInt32, counts, order)
+
+    def _fragments(self, tri: dict, rows: dict) -> dict:
+        """Per fragment (the rows' spans laid end to end, in write order) its key, sample,
+        triangle and whether it is one, as expressions (not evaluated)."""
+        xp = jit_ops()
+        dr, UInt32 = xp.dr, xp.UInt32
+        order, counts = self._order(rows["count"])
+        k, c = expand(counts, self.T2)
+        if order is not None:
+            k = UInt32(self.T1 - 1) - k
+        g = lambda name, T: dr.gather(T, rows[name], k)  # noqa: E731
+        px = g("lo", xp.Int32) + xp.Int32(c)
+        t = g("tri", UInt32)
+        inv = g("i0", xp.Float) + xp.Float(px) * g("i1", xp.Float)
+        key, at, inside = self._sample(tri, px, g("py", xp.Int32), inv, t, g("test", xp.Bool))
+        return dict(key=key, at=at, inside=inside, tri=t)
+
+    def _run_list(self, rows: dict) -> tuple:
+        """Per run of up to CHUNK samples of a span (in write order): its row, and its
+        place among that row's runs."""
+        UInt32 = jit_ops().UInt32
+        order, counts = self._order(rows["count"])
+        k, r = expand((counts + (CHUNK - 1)) >> CHUNK_BITS, self.T3)
+        return (k if order is None else UInt32(self.T1 - 1) - k), r
+
+    def _runs(self, tri: dict, rows: dict, runs: tuple, body, state: tuple = (), active=None) -> tuple:
+        """`state = body(c, key, at, inside, *state)` for every fragment (its key, sample,
+        whether it is one; c its place in its run), in a symbolic loop over the `runs`
+        (`_run_list`; a packet of runs loops as long as its longest, and runs of one span
+        are alike); runs not `active` (Bool per run) skip it. The final state."""
+        xp = jit_ops()
+        dr, UInt32, Int32 = xp.dr, xp.UInt32, xp.Int32
+        k, r = runs
+        g = lambda name, T: dr.gather(T, rows[name], k)  # noqa: E731
+        first = g("lo", Int32) + Int32(r << CHUNK_BITS)
+        n = dr.minimum(g("count", UInt32) - (r << CHUNK_BITS), CHUNK)
+        if active is not None:
+            n = dr.select(active, n, 0)
+        py, t, test = g("py", Int32), g("tri", UInt32), g("test", xp.Bool)
+        i0, i1 = g("i0", xp.Float), g("i1", xp.Float)
+
+        def step(c, *state):
+            px = first + Int32(c)
+            return (c + 1, *body(c, *self._sample(tri, px, py, i0 + xp.Float(px) * i1, t, test), *state))
+
+        return dr.while_loop((dr.zeros(UInt32, self.T3), *state), lambda c, *_: c < n, step, label="runs")[1:]
 
     def fragments(self, compact: bool, normals: bool = False, rgba_only: bool = False) -> dict:
         """The frame's fragments, a dict: face (UInt32, global), b1, b2 (barycentrics along
@@ -321,12 +398,12 @@ class Scanline:
         xp = jit_ops()
         dr, UInt32 = xp.dr, xp.UInt32
         unsorted = self.disjoint and rgba_only  # no depth test: the fragments as they come
-        buf, tri, frag = self.nearest(normals, depth_test=not unsorted)
+        by_fragment = unsorted or (compact and self.on_fragments and rgba_only)
+        buf, tri, frag = self.nearest(normals, depth_test=not unsorted, fragments=by_fragment)
         S = self.W * self.H
         slot = None
-        by_fragment = unsorted or (compact and self.on_fragments and rgba_only)
         if unsorted:  # every fragment is its sample's nearest
-            key, idx = dr.select(frag["inside"], frag["key"], 0), frag["at"]
+            hit, t, idx = frag["inside"], frag["tri"], frag["at"]
         elif by_fragment:  # the fragments: each sample's nearest is one of them
             key, idx = frag["key"], frag["at"]
             key = dr.select(frag["inside"] & (dr.gather(xp.UInt64, buf, idx, frag["inside"]) == key), key, 0)
@@ -340,8 +417,9 @@ class Scanline:
         else:
             idx = dr.arange(UInt32, S)
             key = buf
-        hit = key != 0
-        t = NONE - UInt32(key & 0xFFFFFFFF)
+        if not unsorted:
+            hit = key != 0
+            t = NONE - UInt32(key & 0xFFFFFFFF)
         row, col = xp.row_col(idx, self.W)
         d = self.direction(col, row)
         g = lambda k: dr.gather(xp.Vector3f, tri[k], t, hit)  # noqa: E731

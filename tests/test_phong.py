@@ -680,7 +680,7 @@ def test_depth_test_keeps_the_nearest_whatever_the_draw_order(monkeypatch):
         again = phong.render(sc)
         np.testing.assert_array_equal(again.rgba, f.rgba)
         np.testing.assert_array_equal(again.layers["object"], obj)
-        assert int(jit_ops().dr.sum(jit_ops().UInt32(sl.nearest()[2]["lost"]))[0]) > 500
+        assert sl.nearest(census=True)[2]["lost"] > 500
     for first in ("red", "green"):  # coplanar: the first drawn keeps every sample it covers
         other = "green" if first == "red" else "red"
         f = phong.render(scene(WALLS + sheet(first, 0.0) + sheet(other, 0.0)))
