@@ -358,7 +358,9 @@ class JitOps:
         return self.dr.sqrt(x)
 
     def safe_rcp(self, x):
-        return self.dr.select(x > 0, 1.0 / x, 0.0)
+        """1/x, and 0 where x is not positive: Dr.Jit's rcp (an estimate and a Newton step,
+        about 1e-7 relative), not a division (a tenth of a small kernel)."""
+        return self.dr.select(x > 0, self.dr.rcp(x), 0.0)
 
     def fma(self, a, b, c):
         """a·b + c, rounded once (Dr.Jit does not fuse a product and a sum by itself)."""
@@ -522,11 +524,13 @@ def light(p_eye, n_eye, table: MaterialTable, front, back, facing_back, lights: 
         if li.directional:
             L_dir = normalize(P[None, :3].astype(DTYPE))[0]
             L = xp.vec(L_dir)
+            nl = xp.dot(n, L)
         else:
             to_light = xp.vec((P[:3] / P[3]).astype(DTYPE)) - V
             dd = xp.dot(to_light, to_light)
             inv_d = xp.safe_rsqrt(dd)
-            L = to_light * inv_d
+            L = to_light * inv_d  # (Dr.Jit builds only the parts used: n·L below takes one product)
+            nl = xp.dot(n, to_light) * inv_d
             d = dd * inv_d  # |V → P|
             # -- attenuation (positional lights only) -----------------------------------
             kc, kl, kq = li.attenuation
@@ -547,7 +551,6 @@ def light(p_eye, n_eye, table: MaterialTable, front, back, facing_back, lights: 
             ambient = ambient + (a_i if att_spot is None else a_i * att_spot)
 
         # -- diffuse: max(n·L, 0)·d_m·d_l ------------------------------------------------------
-        nl = xp.dot(n, L)
         w_d = xp.maximum(nl, 0.0)
 
         # -- specular: f·max(n·h, 0)^s·s_m·s_l, Blinn's n·h (OpenGL) or Phong's r·v (the
@@ -564,7 +567,7 @@ def light(p_eye, n_eye, table: MaterialTable, front, back, facing_back, lights: 
                 norm = np.linalg.norm(h)
                 cos_spec = xp.dot(n, xp.vec((h / norm if norm > 0 else h).astype(DTYPE)))
             else:  # v = (0, 0, 1) and |L| = 1: n·(L + v) = n·L + n_z, |L + v|² = 2 + 2·L_z
-                cos_spec = (nl + xp.z(n)) * xp.safe_rsqrt(2.0 + 2.0 * xp.z(L))
+                cos_spec = (nl + xp.z(n)) * xp.safe_rsqrt(xp.fma(2.0, xp.z(L), 2.0))
             f = nl > 0.0  # no highlight on the unlit side
             w_s = xp.where(f, power(xp.maximum(cos_spec, 0.0)), 0.0)
 

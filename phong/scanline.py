@@ -248,9 +248,9 @@ class Scanline:
         """Per sample (row-major) the packed winner: (1/depth bits, −draw order), 0 for
         none (UInt64, evaluated; None without `depth_test`, which only fragments that are
         `disjoint` may leave out); stage 1's arrays (with `normals`, the triangles'
-        normal planes too); and (with `fragments`) per fragment its key, sample, triangle
-        and whether it is one — not evaluated: the kernel that reads them works them out
-        from its rows — or None. With `census` (and the depth test) the fragments say
+        normal planes too); and (with `fragments`) per fragment its key, sample (and its
+        row and column), triangle and whether it is one — not evaluated: the kernel that
+        reads them works them out from its rows — or None. With `census` (and the depth test) the fragments say
         too how many of them the plain scatter lost ("lost", a number)."""
         xp = jit_ops()
         dr, UInt64, UInt32 = xp.dr, xp.UInt64, xp.UInt32
@@ -345,8 +345,9 @@ class Scanline:
         px = g("lo", xp.Int32) + xp.Int32(c)
         t = g("tri", UInt32)
         inv = g("i0", xp.Float) + xp.Float(px) * g("i1", xp.Float)
-        key, at, inside = self._sample(tri, px, g("py", xp.Int32), inv, t, g("test", xp.Bool))
-        return dict(key=key, at=at, inside=inside, tri=t)
+        py = g("py", xp.Int32)
+        key, at, inside = self._sample(tri, px, py, inv, t, g("test", xp.Bool))
+        return dict(key=key, at=at, inside=inside, tri=t, col=UInt32(px), row=UInt32(py))
 
     def _run_list(self, rows: dict) -> tuple:
         """Per run of up to CHUNK samples of a span (in write order): its row, and its
@@ -420,7 +421,7 @@ class Scanline:
         if not unsorted:
             hit = key != 0
             t = NONE - UInt32(key & 0xFFFFFFFF)
-        row, col = xp.row_col(idx, self.W)
+        row, col = (frag["row"], frag["col"]) if by_fragment else xp.row_col(idx, self.W)
         d = self.direction(col, row)
         g = lambda k: dr.gather(xp.Vector3f, tri[k], t, hit)  # noqa: E731
         rs = xp.safe_rcp(dr.dot(d, g("s")))
