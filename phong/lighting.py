@@ -270,7 +270,7 @@ class NumpyOps:
         return np.where(b, x, y)
 
     @staticmethod
-    def material(table: "MaterialTable", rows):
+    def material(table: "MaterialTable", rows, gather=None):
         col = lambda a: a[rows][:, None]  # noqa: E731
         return (table.ambient[rows], table.diffuse[rows], table.specular[rows], table.emission[rows],
                 col(table.shininess), col(table.alpha))
@@ -451,12 +451,13 @@ class JitOps:
     def select_rows(self, b, x, y):
         return self.dr.select(b, x, y)
 
-    def material(self, table: "MaterialTable", rows):
+    def material(self, table: "MaterialTable", rows, gather=None):
         if len(table.materials) == 1:  # one material (a scene of one object, say): its numbers, no gathers
             return (self.vec(table.ambient[0]), self.vec(table.diffuse[0]), self.vec(table.specular[0]),
                     self.vec(table.emission[0]), self.scalar(table.shininess[0]), self.scalar(table.alpha[0]))
         t = table.jit(self)
-        g = lambda T, a: self.dr.gather(T, a, rows)  # noqa: E731
+        gather = gather or (lambda T, a, i: self.dr.gather(T, a, i))
+        g = lambda T, a: gather(T, a, rows)  # noqa: E731
         V, F = self.Vector3f, self.Float
         return (g(V, t["ambient"]), g(V, t["diffuse"]), g(V, t["specular"]), g(V, t["emission"]),
                 g(F, t["shininess"]), g(F, t["alpha"]))
@@ -483,11 +484,13 @@ def jit_ops() -> JitOps:
 
 
 def light(p_eye, n_eye, table: MaterialTable, front, back, facing_back, lights: list[EyeLight],
-          model: LightModel, *, shadow: list | None = None, per_light: bool = False, xp=None) -> Lit:
+          model: LightModel, *, shadow: list | None = None, per_light: bool = False, xp=None,
+          gather=None) -> Lit:
     """OpenGL 2.1 §2.14.1 fixed-function lighting at N points (see the module docstring).
 
     `xp` is the array namespace (`NUMPY`, the default, or `jit_ops()` for Dr.Jit arrays:
-    p_eye, n_eye Vector3f, front/back UInt32, facing_back Bool, shadow Floats)."""
+    p_eye, n_eye Vector3f, front/back UInt32, facing_back Bool, shadow Floats);
+    `gather(T, array, rows)` reads the material rows there (Dr.Jit's own by default)."""
     xp = xp or NUMPY
     V = xp.vectors(p_eye)
     n = _unit(xp, xp.vectors(n_eye))
@@ -498,7 +501,7 @@ def light(p_eye, n_eye, table: MaterialTable, front, back, facing_back, lights: 
     if model.two_side and facing_back is not None and back is not None:
         mat = xp.select_rows(facing_back, xp.rows(back), mat)
         n = xp.where(xp.mask(facing_back), -n, n)
-    a_m, d_m, s_m, e_m, shininess, alpha = xp.material(table, mat)
+    a_m, d_m, s_m, e_m, shininess, alpha = xp.material(table, mat, gather)
 
     # -- emission ------------------------------------------------------------------
     emission = e_m

@@ -21,12 +21,14 @@ rasterizer does, per frame, in three stages (each a Dr.Jit kernel):
 3. *samples*: per (triangle, sample) of the spans, 1/depth; each sample keeps the
    largest (1/depth, −draw order) on 64 bits — the depth test GL_LESS, which keeps the
    first-drawn of equal depths: a plain scatter, then an atomic maximum for the
-   fragments it left out. Each lane of these loops runs along up to `CHUNK` samples
-   of one span, its row's numbers in registers: nothing is stored per fragment.
+   fragments it left out. Each lane of these loops runs along up to `RUN["depth"]`
+   samples of one span, its row's numbers in registers: nothing is stored per fragment.
 
 Then, per sample, the winner's barycentrics along the sample's ray (b_k = d·e_k / Σ
 d·e_k, the perspective-correct ones) and its depth (det / Σ d·e_k), as
-`Fragments` for the shading stages. Where no sample has two fragments (a closed
+`Fragments` for the shading stages — for the RGBA image alone, where spans are long,
+along the runs too (`runs`): every fragment of a run reads the same triangle, whose
+numbers are then read once a run (a gather of 16 lanes costs a dozen multiplications). Where no sample has two fragments (a closed
 convex mesh, say: `Scanline.disjoint`, found on the scene's first frame) there is no
 depth test to make, and the frames make none. The rays are those of `phong.shading`'s camera
 (sample centres nudged by `raster.EDGE_NUDGE`), in eye space.
@@ -50,8 +52,11 @@ from .lighting import jit_ops
 from .raster import EDGE_NUDGE
 
 NONE = 0xFFFFFFFF
-CHUNK_BITS = 4
-CHUNK = 1 << CHUNK_BITS  # the samples of a span one lane of the depth test's loops runs over
+# The samples of a span one lane of a loop runs along (a power of 2): the depth test's
+# (a packet of lanes loops as long as its longest run; the longer, the fewer lanes) and
+# the shading's (per-pixel lighting, costlier per step, wants packets more alike)
+RUN = {"depth": 16, "shade": 8}
+RUN_MIN = 4.0  # fragments a run, on average, from which the RGBA image alone is shaded along the runs
 ROW_SLACK = 1e-3  # rows whose centre lies this close (in pixels) outside a triangle's extent are scanned too
 OVERDRAW_MAX = 1.25  # fragments per covered sample up to which the covered samples' work runs on the fragments
 DENSE_MIN = 0.8  # the covered share of the samples from which their work runs on every sample, unscanned
@@ -92,14 +97,16 @@ class Scanline:
         self.faces_jit = xp.UInt32(self.face_ids)
         self.M = len(self.face_ids)
         # The stages' sizes, from one run of the first two (the scene does not change).
-        self.T1 = self.T2 = self.T3 = self.covered = 0
+        self.T1 = self.T2 = self.covered = 0
+        self.T3 = dict.fromkeys(RUN, 0)  # how many runs of each kind
         self.disjoint = self.reverse = False
         if self.M:
             tri = self._triangles()
             self.T1 = total(tri["rows"])
         if self.T1:
             count = self._rows(tri)["count"]
-            self.T2, self.T3 = total(count), total((count + (CHUNK - 1)) >> CHUNK_BITS)
+            self.T2 = total(count)
+            self.T3 = {kind: total(runs_of(count, L)) for kind, L in RUN.items()}
         if self.T2:
             buf, _, frag = self.nearest(census=True)
             self.covered = total(xp.UInt32(buf != 0))
@@ -123,6 +130,11 @@ class Scanline:
         # Where nearly every sample is covered a scan would gather nearly all of them:
         # the per-sample work runs on every sample, in order.
         self.dense = self.covered >= DENSE_MIN * self.W * self.H
+        # Fragments on long spans (large triangles) are cheaper shaded along their runs
+        # (`runs`: what a fragment reads of its triangle read once a run, not a gather
+        # each — a gather of 16 lanes costs as much as a dozen multiplications) than
+        # one a lane, where the RGBA image alone is made on the fragments.
+        self.in_runs = self.on_fragments and self.T2 >= RUN_MIN * self.T3["shade"]
 
     def inputs(self) -> dict:
         """What the frozen frame reads that exists before it (see `SceneState.replayed`)."""
@@ -250,18 +262,31 @@ class Scanline:
         `disjoint` may leave out); stage 1's arrays (with `normals`, the triangles'
         normal planes too); and (with `fragments`) per fragment its key, sample (and its
         row and column), triangle and whether it is one — not evaluated: the kernel that
-        reads them works them out from its rows — or None. With `census` (and the depth test) the fragments say
-        too how many of them the plain scatter lost ("lost", a number)."""
+        reads them works them out from its rows — or None. With `census` (and the depth
+        test) the fragments say too how many of them the plain scatter lost ("lost", a
+        number)."""
+        buf, tri, rows, lost = self._visible(normals, depth_test, census)
+        if not fragments or rows is None:
+            return buf, tri, None
+        frag = self._fragments(tri, rows)
+        if lost is not None:
+            frag["lost"] = lost
+        return buf, tri, frag
+
+    def _visible(self, normals: bool, depth_test: bool, census: bool = False) -> tuple:
+        """Stages 1 and 2, and the depth test (`nearest`): the depth buffer (None without
+        `depth_test`), the triangles' and the rows' arrays (None without fragments), and
+        with `census` how many fragments the plain scatter lost."""
         xp = jit_ops()
         dr, UInt64, UInt32 = xp.dr, xp.UInt64, xp.UInt32
         tri = self._triangles(normals)
         buf = dr.zeros(UInt64, self.W * self.H) if depth_test else None
         if not self.T2:
-            return buf, tri, None
+            return buf, tri, None, None
         rows = self._rows(tri)
         lost = None
         if depth_test:
-            # The depth test in two passes, each a symbolic loop over runs of up to CHUNK
+            # The depth test in two passes, each a symbolic loop over runs of up to 16
             # samples of a row's span (a run's numbers loaded once, not a gather a
             # fragment; nothing stored per fragment). First a plain vector scatter of the
             # keys: a sample several fragments hit (overlapping triangles, a shared edge)
@@ -286,21 +311,16 @@ class Scanline:
                 dr.if_stmt((key, at), ((bits >> c) & 1) != 0, atomic, lambda key, at: (), label="lost fragments")
                 return (bits,)
 
-            runs = self._run_list(rows)
+            runs = self._run_list(rows, "depth")
             self._runs(tri, rows, runs, plain)
             dr.eval(buf)
-            bits = self._runs(tri, rows, runs, check, (dr.zeros(UInt32, self.T3),))[0]
+            bits = self._runs(tri, rows, runs, check, (dr.zeros(UInt32, self.T3["depth"]),))[0]
             dr.eval(bits)  # (a kernel of its own: the same kernel may not read buf and write it)
             if census:
                 lost = total(dr.popcnt(bits))
             self._runs(tri, rows, runs, rewrite, (bits,), bits != 0)
             dr.eval(buf)
-        if not fragments:
-            return buf, tri, None
-        frag = self._fragments(tri, rows)
-        if lost is not None:
-            frag["lost"] = lost
-        return buf, tri, frag
+        return buf, tri, rows, lost
 
     def _sample(self, tri: dict, px, py, inv, t, test) -> tuple:
         """A fragment's key, sample and whether it is one (sample (px, py) of triangle t's
@@ -349,13 +369,17 @@ class Scanline:
         key, at, inside = self._sample(tri, px, py, inv, t, g("test", xp.Bool))
         return dict(key=key, at=at, inside=inside, tri=t, col=UInt32(px), row=UInt32(py))
 
-    def _run_list(self, rows: dict) -> tuple:
-        """Per run of up to CHUNK samples of a span (in write order): its row, and its
-        place among that row's runs."""
-        UInt32 = jit_ops().UInt32
+    def _run_list(self, rows: dict, kind: str) -> tuple:
+        """Per run of up to RUN[kind] samples of a span (in write order): its row, its
+        first sample and how many it has."""
+        xp = jit_ops()
+        dr, UInt32, Int32 = xp.dr, xp.UInt32, xp.Int32
+        L = RUN[kind]
         order, counts = self._order(rows["count"])
-        k, r = expand((counts + (CHUNK - 1)) >> CHUNK_BITS, self.T3)
-        return (k if order is None else UInt32(self.T1 - 1) - k), r
+        k, r = expand(runs_of(counts, L), self.T3[kind])
+        k = k if order is None else UInt32(self.T1 - 1) - k
+        first = dr.gather(Int32, rows["lo"], k) + Int32(r * L)
+        return k, first, dr.minimum(dr.gather(UInt32, rows["count"], k) - r * L, L)
 
     def _runs(self, tri: dict, rows: dict, runs: tuple, body, state: tuple = (), active=None) -> tuple:
         """`state = body(c, key, at, inside, *state)` for every fragment (its key, sample,
@@ -364,10 +388,8 @@ class Scanline:
         are alike); runs not `active` (Bool per run) skip it. The final state."""
         xp = jit_ops()
         dr, UInt32, Int32 = xp.dr, xp.UInt32, xp.Int32
-        k, r = runs
+        k, first, n = runs
         g = lambda name, T: dr.gather(T, rows[name], k)  # noqa: E731
-        first = g("lo", Int32) + Int32(r << CHUNK_BITS)
-        n = dr.minimum(g("count", UInt32) - (r << CHUNK_BITS), CHUNK)
         if active is not None:
             n = dr.select(active, n, 0)
         py, t, test = g("py", Int32), g("tri", UInt32), g("test", xp.Bool)
@@ -377,7 +399,7 @@ class Scanline:
             px = first + Int32(c)
             return (c + 1, *body(c, *self._sample(tri, px, py, i0 + xp.Float(px) * i1, t, test), *state))
 
-        return dr.while_loop((dr.zeros(UInt32, self.T3), *state), lambda c, *_: c < n, step, label="runs")[1:]
+        return dr.while_loop((dr.zeros(UInt32, dr.width(n)), *state), lambda c, *_: c < n, step, label="runs")[1:]
 
     def fragments(self, compact: bool, normals: bool = False, rgba_only: bool = False) -> dict:
         """The frame's fragments, a dict: face (UInt32, global), b1, b2 (barycentrics along
@@ -434,7 +456,42 @@ class Scanline:
         out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, d, rs, hit)
         return out
 
-    def through_planes(self, tri: dict, values: list, two_side: bool, t, d, rs, hit) -> list:
+    def runs(self, normals: bool, depth_test: bool):
+        """The frame's fragments as runs of up to RUN["shade"] samples of a span, for shading
+        them one sample of every run at a time in a loop (the lanes: runs; their row's
+        numbers gathered once, outside the loop): per run how many samples it has
+        (UInt32), and `at(c, gather, make)`, the fragments of sample c of every run as
+        `fragments` gives them (`at` their samples, slot None), whose triangle's own
+        numbers come through `gather(T, array, index)` and its evaluated inputs through
+        `make(key, make)` (see `shading.Fragments`). With `depth_test` a fragment is one
+        where it is its sample's nearest; without, every fragment must be (`disjoint`)."""
+        xp = jit_ops()
+        dr, UInt32, Int32, Float = xp.dr, xp.UInt32, xp.Int32, xp.Float
+        buf, tri, rows, _ = self._visible(normals, depth_test)
+        k, first, count = self._run_list(rows, "shade")
+        g = lambda name, T: dr.gather(T, rows[name], k)  # noqa: E731
+        py, t, test, i0, i1 = g("py", Int32), g("tri", UInt32), g("test", xp.Bool), g("i0", Float), g("i1", Float)
+
+        def at(c, gather, make):
+            px = first + Int32(c)
+            key, sample, inside = self._sample(tri, px, py, i0 + Float(px) * i1, t, test)
+            hit = inside if buf is None else inside & (dr.gather(xp.UInt64, buf, sample, inside) == key)
+            d = self.direction(px, py)
+            G = lambda name, T=xp.Vector3f: gather(T, tri[name], t)  # noqa: E731
+            rs = xp.safe_rcp(dr.dot(d, G("s")))
+            depth = G("det", Float) * rs
+            out = dict(face=gather(UInt32, self.faces_jit, t), b1=dr.dot(d, G("e1")) * rs, b2=dr.dot(d, G("e2")) * rs,
+                       hit=hit, t=depth - self.near, p=d * depth, slot=None, at=sample)
+            if normals:
+                out["n"] = xp.Vector3f(dr.dot(d, G("nx")), dr.dot(d, G("ny")), dr.dot(d, G("nz")))
+            out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, d, rs, hit,
+                                                                         gather, make)
+            return out
+
+        return count, at
+
+    def through_planes(self, tri: dict, values: list, two_side: bool, t, d, rs, hit, gather=None,
+                       make=None) -> list:
         """Per-vertex arrays (Float or Vector3f, over the vertices, and with `two_side`
         their back sides after them) interpolated at fragments (triangle t, ray d, rs =
         1/(d·Σe), `hit`): v_0 + b_1·(v_1 − v_0) + b_2·(v_2 − v_0) with b_k = (d·e_k)·rs
@@ -442,25 +499,33 @@ class Scanline:
         channel, made per triangle in one small kernel: a fragment gathers four numbers a
         channel, not the corners' indices, their three values and the barycentrics'.
         (Relative to v_0, so that d·P's rounding scales with the differences across the
-        triangle, as the barycentrics' does: a constant is interpolated exactly.)"""
+        triangle, as the barycentrics' does: a constant is interpolated exactly.) `gather`
+        and `make` as `runs` has them (Dr.Jit's gather masked by `hit`, and `make()`, by
+        default)."""
         xp = jit_ops()
         dr, UInt32 = xp.dr, xp.UInt32
         j = self.st.jit()
-        face = dr.gather(UInt32, self.faces_jit, dr.arange(UInt32, self.M))
-        corner = [dr.gather(UInt32, j["faces"], 3 * face + k) for k in range(3)]
-        if two_side:
-            off = dr.select(dr.gather(xp.Bool, j["facing_back"], face), UInt32(len(self.st.p_eye)), UInt32(0))
-            corner = [c + off for c in corner]
-        e1, e2 = tri["e1"], tri["e2"]
-        planes, shapes = [], []
-        for v in values:
-            a = [dr.gather(type(v), v, c) for c in corner]
-            channels = [(a[0][c], a[1][c], a[2][c]) for c in range(3)] if dr.size_v(v) == 3 else [tuple(a)]
-            planes += [(v0, e1 * (v1 - v0) + e2 * (v2 - v0)) for v0, v1, v2 in channels]
-            shapes.append(len(channels))
-        dr.eval(*(x for pair in planes for x in pair))
-        at = [dr.gather(xp.Float, v0, t, hit) + dr.dot(d, dr.gather(xp.Vector3f, P, t, hit)) * rs
-              for v0, P in planes]
+        gather = gather or (lambda T, a, i: dr.gather(T, a, i, hit))
+
+        def per_triangle():
+            face = dr.gather(UInt32, self.faces_jit, dr.arange(UInt32, self.M))
+            corner = [dr.gather(UInt32, j["faces"], 3 * face + k) for k in range(3)]
+            if two_side:
+                off = dr.select(dr.gather(xp.Bool, j["facing_back"], face), UInt32(len(self.st.p_eye)), UInt32(0))
+                corner = [c + off for c in corner]
+            e1, e2 = tri["e1"], tri["e2"]
+            planes = []
+            for v in values:
+                a = [dr.gather(type(v), v, c) for c in corner]
+                channels = [(a[0][c], a[1][c], a[2][c]) for c in range(3)] if dr.size_v(v) == 3 else [tuple(a)]
+                planes += [(v0, e1 * (v1 - v0) + e2 * (v2 - v0)) for v0, v1, v2 in channels]
+            dr.eval(*(x for pair in planes for x in pair))
+            return planes
+
+        shapes = [3 if dr.size_v(v) == 3 else 1 for v in values]
+        key = ("planes", two_side, tuple(id(v) for v in values))
+        planes = per_triangle() if make is None else make(key, per_triangle)
+        at = [gather(xp.Float, v0, t) + dr.dot(d, gather(xp.Vector3f, P, t)) * rs for v0, P in planes]
         out, k = [], 0
         for n in shapes:
             out.append(xp.Vector3f(*at[k:k + 3]) if n == 3 else at[k])
@@ -515,6 +580,11 @@ def expand(counts, total: int):
 
     dr.while_loop((dr.zeros(UInt32, dr.width(counts)),), lambda i: i < counts, write, label="expand")
     return owner, dr.arange(UInt32, total) - dr.gather(UInt32, off, owner)
+
+
+def runs_of(counts, L: int):
+    """How many runs of up to L (a power of 2) samples a span of each count has."""
+    return (counts + (L - 1)) >> (L.bit_length() - 1)
 
 
 def total(counts) -> int:

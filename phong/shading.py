@@ -289,18 +289,35 @@ class Fragments:
     # (values, two_side) → the per-vertex arrays `values` interpolated at the fragments
     # through their triangles' planes (`Scanline.through_planes`), where the visibility can
     planes: object = None
+    # Where the fragments are those of runs along spans, worked out one sample of every
+    # run at a time in a loop (`_runs_frame`): `take` reads a triangle's own data (what
+    # `gather` does), `made` makes a frame's evaluated inputs (what `make` does), each
+    # once, before the loop
+    take: object = None
+    made: object = None
+
+    def gather(self, T, array, index):
+        """array[index] (type T) where `index` is the fragment's triangle's own (its face,
+        object, corners, material rows): the same for every fragment of a run."""
+        if self.take is not None:
+            return self.take(T, array, index)
+        return jit_ops().dr.gather(T, array, index, self.active)
+
+    def make(self, key, make):
+        """`make()` (evaluated Dr.Jit arrays the fragments read: lit faces or vertices,
+        the triangles' planes), once per frame for `key`."""
+        return make() if self.made is None else self.made(key, make)
 
     def corners(self, st: SceneState):
         """Vertex indices (i0, i1, i2) of each fragment's triangle."""
-        dr, xp, faces = jit_ops().dr, jit_ops(), st.jit()["faces"]
-        return tuple(dr.gather(xp.UInt32, faces, 3 * self.face + k, self.active) for k in range(3))
+        xp, faces = jit_ops(), st.jit()["faces"]
+        return tuple(self.gather(xp.UInt32, faces, 3 * self.face + k) for k in range(3))
 
     def interp(self, values, idx):
         """Σ_c b_c·values[i_c]: barycentric interpolation (perspective-correct, since the
         barycentrics are those along the ray)."""
-        dr = jit_ops().dr
         T = type(values)
-        a = [dr.gather(T, values, i, self.active) for i in idx]
+        a = [self.gather(T, values, i) for i in idx]
         return a[0] * (1.0 - self.b1 - self.b2) + a[1] * self.b1 + a[2] * self.b2
 
 
@@ -324,12 +341,13 @@ class Shaded:
                         for k in self.NAMES))
 
 
-def _object_rows(st: SceneState, face, active):
-    """Object, front row, back row and back-facing flag of each fragment's triangle."""
-    xp, dr, j = jit_ops(), jit_ops().dr, st.jit()
-    obj = dr.gather(xp.UInt32, j["face_object"], face, active)
-    return (obj, dr.gather(xp.UInt32, j["front_row"], obj, active), dr.gather(xp.UInt32, j["back_row"], obj, active),
-            dr.gather(xp.Bool, j["facing_back"], face, active))
+def _object_rows(st: SceneState, face, gather):
+    """Object, front row, back row and back-facing flag of each fragment's triangle
+    (`gather(T, array, index)`: `Fragments.gather`, or Dr.Jit's own)."""
+    xp, j = jit_ops(), st.jit()
+    obj = gather(xp.UInt32, j["face_object"], face)
+    return (obj, gather(xp.UInt32, j["front_row"], obj), gather(xp.UInt32, j["back_row"], obj),
+            gather(xp.Bool, j["facing_back"], face))
 
 
 def _finish(xp, values: list, gather, shadow: list | None, terms: bool) -> Shaded:
@@ -370,13 +388,14 @@ def _lit_values(xp, lit, shadows: bool, terms: bool) -> list:
     return out
 
 
-def _light_faces(st, face, active, model, shadows: bool, terms: bool) -> list:
-    """The light at the provoking (last) vertex of triangles `face`, as `_lit_values`."""
-    xp, dr, j = jit_ops(), jit_ops().dr, st.jit()
-    v = dr.gather(xp.UInt32, j["faces"], 3 * face + 2, active)
-    _, front, back, facing = _object_rows(st, face, active)
-    lit = light(dr.gather(xp.Vector3f, j["p_eye"], v, active), dr.gather(xp.Vector3f, j["n_eye"], v, active),
-                st.table, front, back, facing, st.lights, model, per_light=shadows, xp=xp)
+def _light_faces(st, face, gather, model, shadows: bool, terms: bool) -> list:
+    """The light at the provoking (last) vertex of triangles `face`, as `_lit_values`
+    (`gather` as `_object_rows` has it)."""
+    xp, j = jit_ops(), st.jit()
+    v = gather(xp.UInt32, j["faces"], 3 * face + 2)
+    _, front, back, facing = _object_rows(st, face, gather)
+    lit = light(gather(xp.Vector3f, j["p_eye"], v), gather(xp.Vector3f, j["n_eye"], v),
+                st.table, front, back, facing, st.lights, model, per_light=shadows, xp=xp, gather=gather)
     return _lit_values(xp, lit, shadows, terms)
 
 
@@ -388,12 +407,16 @@ def stage_flat(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded:
     xp, dr = jit_ops(), jit_ops().dr
     shadows = shadow is not None
     m = int(st.geom.triangle_count)
-    if m < dr.width(fr.face):
-        values = _light_faces(st, dr.arange(xp.UInt32, m), True, model, shadows, terms)
-        dr.eval(*values)
-        return _finish(xp, values, lambda vs: [dr.gather(type(x), x, fr.face, fr.active) for x in vs], shadow,
-                       terms)
-    return _finish(xp, _light_faces(st, fr.face, fr.active, model, shadows, terms), lambda vs: vs, shadow, terms)
+    if m < dr.width(fr.face) or fr.take is not None:  # (a run's fragments share their face)
+        def faces():
+            values = _light_faces(st, dr.arange(xp.UInt32, m), lambda T, a, i: dr.gather(T, a, i), model,
+                                  shadows, terms)
+            dr.eval(*values)
+            return values
+
+        values = fr.make(("faces", shadows, terms), faces)
+        return _finish(xp, values, lambda vs: [fr.gather(type(x), x, fr.face) for x in vs], shadow, terms)
+    return _finish(xp, _light_faces(st, fr.face, fr.gather, model, shadows, terms), lambda vs: vs, shadow, terms)
 
 
 def vertex_stage(st, model, shadows: bool, terms: bool = True) -> list:
@@ -418,12 +441,12 @@ def stage_smooth(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded
     """GL_SMOOTH (Gouraud): light every vertex (each side it is seen from), clamp
     there, interpolate the colours."""
     xp, dr = jit_ops(), jit_ops().dr
-    values = vertex_stage(st, model, shadow is not None, terms)
+    values = fr.make(("vertices", shadow is not None, terms), lambda: vertex_stage(st, model, shadow is not None, terms))
     if fr.planes is not None:
         return _finish(xp, values, lambda vs: fr.planes(vs, model.two_side), shadow, terms)
     idx = fr.corners(st)
     if model.two_side:
-        facing = _object_rows(st, fr.face, fr.active)[3]
+        facing = _object_rows(st, fr.face, fr.gather)[3]
         off = dr.select(facing, xp.UInt32(len(st.p_eye)), xp.UInt32(0))
         idx = tuple(i + off for i in idx)
     return _finish(xp, values, lambda vs: [fr.interp(x, idx) for x in vs], shadow, terms)
@@ -434,10 +457,10 @@ def stage_phong(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded:
     worked out from the triangle's planes), light every fragment."""
     xp, j = jit_ops(), st.jit()
     idx = fr.corners(st)
-    _, front, back, facing = _object_rows(st, fr.face, fr.active)
+    _, front, back, facing = _object_rows(st, fr.face, fr.gather)
     p = fr.interp(j["p_eye"], idx) if fr.p_eye is None else fr.p_eye
     n = fr.interp(j["n_eye"], idx) if fr.n_eye is None else fr.n_eye
-    lit = light(p, n, st.table, front, back, facing, st.lights, model, shadow=shadow, xp=xp)
+    lit = light(p, n, st.table, front, back, facing, st.lights, model, shadow=shadow, xp=xp, gather=fr.gather)
     if not terms:
         return Shaded(lit.color, lit.alpha)
     return Shaded(lit.color, lit.alpha, lit.emission, lit.ambient, lit.diffuse, lit.specular)
@@ -457,7 +480,7 @@ def shadow_factors(st: SceneState, fr: Fragments) -> list:
     idx = fr.corners(st)
     p = [None] * 3
     for c in range(3):
-        g = dr.gather(xp.Array3f64, pos, idx[c], fr.active)
+        g = fr.gather(xp.Array3f64, pos, idx[c])
         p = [g[k] * b[c] if p[k] is None else p[k] + g[k] * b[c] for k in range(3)]
     pcf = int(st.scene.render.shadow_pcf)
     maps = [st.shadow_map(i) for i in range(len(st.lights))]
@@ -473,8 +496,8 @@ def shade(st: SceneState, fr: Fragments, mode_of_object: np.ndarray, shadow: lis
     present = sorted(set(mode_of_object.tolist()))
     out = None
     if len(present) > 1:
-        obj = _object_rows(st, fr.face, fr.active)[0]
-        mode = dr.gather(xp.UInt32, st.constant_array(mode_of_object), obj, fr.active)
+        obj = _object_rows(st, fr.face, fr.gather)[0]
+        mode = fr.gather(xp.UInt32, st.constant_array(mode_of_object), obj)
     for code in present:
         sh = STAGES[SHADINGS[code]](st, fr, shadow, model, terms)
         out = sh if out is None else out.select(mode == code, sh)
@@ -615,6 +638,8 @@ def _scanline_frame(st, sl, mode_of_object, wanted, S: int, shadows: bool) -> di
     smooth shading without them run over every sample in one kernel (on the fragments
     where those are disjoint and the RGBA image is all the frame makes)."""
     per_pixel = SHADINGS.index("phong") in mode_of_object
+    if not wanted and not shadows and sl.in_runs:
+        return _runs_frame(st, sl, mode_of_object, S, per_pixel)
     compact = shadows or per_pixel
     f = sl.fragments(compact, normals=per_pixel, rgba_only=not wanted)
     fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"])
@@ -622,6 +647,63 @@ def _scanline_frame(st, sl, mode_of_object, wanted, S: int, shadows: bool) -> di
     frag = shade(st, fr, mode_of_object, shadow_factors(st, fr) if shadows else None,
                  any(k in TERMS for k in wanted))
     return _frame_arrays(st, fr, frag, t, wanted, sl.n, S, slot, at)
+
+
+def _runs_frame(st, sl, mode_of_object, S: int, per_pixel: bool) -> dict:
+    """The RGBA image alone, its fragments shaded along their runs (`Scanline.runs`):
+    a loop over the runs, each step one sample of every run. Everything a fragment
+    reads of its triangle (its face, object and material rows, corners, planes, lit
+    face or vertex values) is the same along a run: `shade` is traced once outside the
+    loop, its gathers kept as they come (on any sample: they do not depend on it), and
+    once inside, each gather answered by the one it made outside, in the same order;
+    the evaluated inputs it makes (lit vertices, planes) made that first time alone."""
+    xp, dr = jit_ops(), jit_ops().dr
+    count, at = sl.runs(normals=per_pixel, depth_test=not sl.disjoint)
+    taken, made = [], {}
+
+    def take(T, array, index):  # outside the loop: the gather, kept
+        v = dr.gather(T, array, index)
+        taken.append((array, v))
+        return v
+
+    def make(key, make):
+        if key not in made:
+            made[key] = make()
+        return made[key]
+
+    def shaded(c, gather, make):
+        f = at(c, gather, make)
+        fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"], take=gather, made=make)
+        return f, shade(st, fr, mode_of_object, None, False)
+
+    shaded(dr.zeros(xp.UInt32, dr.width(count)), take, make)
+    rgba = _filled(xp, [*st.scene.camera.background, 0.0], S)
+
+    def step(c):
+        kept = iter(taken)
+
+        def again(T, array, index):  # inside: the one made outside, the same array in the same order
+            a, v = next(kept, (None, None))
+            if a is not array:
+                raise RuntimeError("shading along runs: the loop's gathers are not those made before it")
+            return v
+
+        f, frag = shaded(c, again, lambda key, make: made[key])
+        if next(kept, None) is not None:
+            raise RuntimeError("shading along runs: the loop made fewer gathers than before it")
+        dr.scatter(rgba, _rgba(frag), f["at"], f["hit"])  # a vector's channels side by side: [4·at + c]
+        return (c + 1,)
+
+    dr.while_loop((dr.zeros(xp.UInt32, dr.width(count)),), lambda c: c < count, step, label="shading runs")
+    dr.eval(rgba)
+    return {"rgba": rgba}
+
+
+def _rgba(frag: Shaded):
+    """The fragments' RGBA (A = 1: covered), nothing non-finite."""
+    xp, dr = jit_ops(), jit_ops().dr
+    color = dr.select(dr.isfinite(frag.color), frag.color, 0.0)
+    return xp.Vector4f(color.x, color.y, color.z, 1.0)
 
 
 def _frame_of(st, r, a: dict, wanted, S: int, t_start) -> Frame:
@@ -677,8 +759,7 @@ def _frame_arrays(st, fr: Fragments, frag: Shaded, t, wanted, n: int, S: int, sl
     covered = fr.active
     fin = lambda x: dr.select(dr.isfinite(x), x, 0.0)  # noqa: E731  (nothing non-finite leaves)
     bg = np.asarray(cam.background, F32)
-    color = fin(frag.color)
-    out = {"rgba": (xp.Vector4f(color.x, color.y, color.z, 1.0), [*bg, 0.0])}
+    out = {"rgba": (_rgba(frag), [*bg, 0.0])}
     for k in TERMS:
         if k in wanted:
             out[k] = (fin(getattr(frag, k)), [0.0] * 3)
@@ -689,7 +770,7 @@ def _frame_arrays(st, fr: Fragments, frag: Shaded, t, wanted, n: int, S: int, sl
     if "depth" in wanted or ("object" in wanted and n > 1):  # the nearest sample names a pixel's object
         out["depth"] = (fin(xp.scalar(cam.near) + t), [0.0])
     if "object" in wanted:
-        out["object"] = (xp.Float(_object_rows(st, fr.face, covered)[0]), [-1.0])
+        out["object"] = (xp.Float(_object_rows(st, fr.face, fr.gather)[0]), [-1.0])
     if at is not None:
         flat = {}
         for k, (v, fill) in out.items():

@@ -725,6 +725,51 @@ def test_covered_samples_worked_on_the_fragments_after_a_scan_or_all_alike(name,
                 np.testing.assert_array_equal(f.layers[k], first.layers[k], err_msg=f"{way}: {k}")
 
 
+@pytest.mark.parametrize("name", ["shading-modes", "two-sided", "shininess-sweep", "foley-room",
+                                  "stress-near-plane", "teapot-tessellation"])
+def test_the_rgba_image_alone_shaded_along_runs_is_the_one_shaded_a_fragment_a_lane(name, monkeypatch):
+    """The RGBA image alone, its fragments shaded along their runs (`Scanline.in_runs`:
+    a triangle's numbers read once a run) or one a lane: the same image, bit for bit —
+    objects in different shading modes, two-sided lighting, several materials, the
+    near plane cutting triangles, overlapping surfaces (the depth test) and not."""
+    import dataclasses
+    from pathlib import Path
+
+    import scenes
+    from phong import scanline, shading
+
+    sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+    sc = dataclasses.replace(sc, camera=dataclasses.replace(sc.camera, background=(0.2, 0.3, 0.4)))
+    ran = set()
+    for kw in (dict(), dict(shading="flat"), dict(shading="smooth"), dict(shading="phong")):
+        frames = {}
+        for in_runs in (True, False):
+            with monkeypatch.context() as m:
+                m.setattr(scanline, "OVERDRAW_MAX", 1e9)  # the image on the fragments, however many
+                m.setattr(scanline, "RUN_MIN", 0.0 if in_runs else 1e9)
+                other = dataclasses.replace(sc)
+                frames[in_runs] = phong.render(other, layers=(), shadows="none", **kw)
+                sl = shading.scene_state(other).scanline(sc.render.supersampling, sc.render.cull)
+                assert sl.in_runs == in_runs
+                ran.add(sl.disjoint)
+        np.testing.assert_array_equal(frames[True].rgba, frames[False].rgba, err_msg=str(kw))
+        assert (frames[True].alpha > 0).any() and (frames[True].alpha == 0).any()
+    if name == "foley-room":
+        assert ran == {False}  # overlapping surfaces: the depth test made
+
+
+def test_long_spans_are_shaded_along_runs_and_short_ones_a_fragment_a_lane():
+    """A sphere of 1k triangles at 512² has spans of some ten samples: its RGBA image
+    is shaded along runs; one of 100k triangles, spans of one or two: a fragment a lane."""
+    from phong import shading
+
+    for tessellation, expected in ((24, True), (224, False)):
+        sc = scene(SPHERE_LAMBERT.replace("tessellation = 96", f"tessellation = {tessellation}"), res=(512, 512))
+        phong.render(sc, layers=())
+        sl = shading.scene_state(sc).scanline(1, sc.render.cull)
+        assert sl.in_runs == expected, tessellation
+
+
 def test_a_shared_edge_covers_each_sample_once():
     """Of two triangles on a shared edge exactly one covers a sample exactly on it (the
     top-left rule): a sphere and a tessellated plane in view cover every sample they
