@@ -209,29 +209,33 @@ class Scanline:
         test = xp.Bool(False)
         es = [g(f"e{k}", xp.Vector3f) for k in range(3)]
         dx = xp.scalar(np.float32(2.0 / self.W) * self.sx)
+        within = lambda px: (px >= bx0) & (px <= bx1)  # noqa: E731
         for e in es:
             tl = top_left(e)
-            ins = lambda px: covers(dr.dot(self.direction(px, py), e), tl)  # noqa: E731,B023
+            ins = lambda px: within(px) & covers(dr.dot(self.direction(px, py), e), tl)  # noqa: E731,B023
             a = e.x * dx  # d·e grows by about this per sample along the row
             c0 = dr.dot(self.direction(Int32(0), py), e)
-            bound = -c0 / dr.select(a == 0, 1.0, a)
-            # a > 0: the first sample the edge covers
-            first = Int32(xp.clip(dr.ceil(bound), Float(bx0), Float(bx1 + 1)))
-            before, at = (first > bx0) & ins(first - 1), (first <= bx1) & ~ins(first)
-            first = dr.select(before, first - 1, dr.select(at, first + 1, first))
-            # settled when the sample before is outside and this one inside (E grows along the row)
-            ok_first = ((first <= bx0) | ~ins(first - 1)) & ((first > bx1) | ins(first))
-            # a < 0: the last sample the edge covers
-            last = Int32(xp.clip(dr.floor(bound), Float(bx0 - 1), Float(bx1)))
-            after, at = (last < bx1) & ins(last + 1), (last >= bx0) & ~ins(last)
-            last = dr.select(after, last + 1, dr.select(at, last - 1, last))
-            ok_last = ((last >= bx1) | ~ins(last + 1)) & ((last < bx0) | ins(last))
+            bound = -c0 * dr.rcp(dr.select(a == 0, 1.0, a))  # an estimate: the step below settles it
+            # q: the first sample the edge covers where d·e grows along the row (a > 0), the
+            # last where it falls (a < 0); s: the way out of the edge from q
+            rising = a > 0
+            q = Int32(dr.select(rising, xp.clip(dr.ceil(bound), Float(bx0), Float(bx1 + 1)),
+                                xp.clip(dr.floor(bound), Float(bx0 - 1), Float(bx1))))
+            s = dr.select(rising, Int32(-1), Int32(1))
+            # one step from the line's estimate: outwards where the sample beyond q is
+            # covered, inwards where q is not
+            out, back = ins(q + s), within(q) & ~ins(q)
+            r = dr.select(out, q + 2 * s, q - s)  # the one sample the step has not looked at
+            q = dr.select(out, q + s, dr.select(back, q - s, q))
+            # settled when the sample beyond q is outside and q inside (or beyond the range);
+            # a step that moved knows one of the two, r is the other
+            ok = dr.select(out, ~ins(r), dr.select(back, ~within(r) | ins(r), True))
             # An edge nearly parallel to the rows puts its line's estimate more than a
             # sample off: that end is not settled; the row keeps the bounding range on that
             # side and its samples are tested against every edge (stage 3).
-            lo = dr.select((a > 0) & ok_first, dr.maximum(lo, first), lo)
-            hi = dr.select((a < 0) & ok_last, dr.minimum(hi, last), hi)
-            test = test | ((a > 0) & ~ok_first) | ((a < 0) & ~ok_last)
+            lo = dr.select(rising & ok, dr.maximum(lo, q), lo)
+            hi = dr.select((a < 0) & ok, dr.minimum(hi, q), hi)
+            test = test | ((rising | (a < 0)) & ~ok)
             hi = dr.select((a == 0) & ~covers(c0, tl), lo - 1, hi)
         # 1/depth = Σ d·e_k / det, affine along the row: i0 + px·i1
         det = g("det", Float)
@@ -240,15 +244,20 @@ class Scanline:
         i0, i1 = s0 / det, esum.x * dx / det
         # a triangle the near or far plane cuts: its samples between them (1/far < 1/depth < 1/near)
         clip = g("clip", xp.Bool)
-        safe = dr.select(i1 == 0, 1.0, i1)
-        b_near, b_far = (1.0 / self.near - i0) / safe, (1.0 / self.far - i0) / safe
-        up = i1 > 0  # 1/depth grows along the row
-        lo = dr.select(clip & up, dr.maximum(lo, Int32(xp.clip(dr.ceil(b_far), -1.0, self.W + 1.0))), lo)
-        hi = dr.select(clip & up, dr.minimum(hi, Int32(xp.clip(dr.floor(b_near), -1.0, self.W + 1.0))), hi)
-        lo = dr.select(clip & (i1 < 0), dr.maximum(lo, Int32(xp.clip(dr.ceil(b_near), -1.0, self.W + 1.0))), lo)
-        hi = dr.select(clip & (i1 < 0), dr.minimum(hi, Int32(xp.clip(dr.floor(b_far), -1.0, self.W + 1.0))), hi)
-        flat = clip & (i1 == 0) & ~((i0 > 1.0 / self.far) & (i0 < 1.0 / self.near))
-        hi = dr.select(flat, lo - 1, hi)
+
+        def cut(lo, hi, i0, i1):  # in a symbolic conditional: packets of rows no plane cuts skip it
+            safe = dr.select(i1 == 0, 1.0, i1)
+            b_near, b_far = (1.0 / self.near - i0) / safe, (1.0 / self.far - i0) / safe
+            up, down = i1 > 0, i1 < 0  # 1/depth grows, or falls, along the row
+            bound = lambda b, f: Int32(xp.clip(f(b), -1.0, self.W + 1.0))  # noqa: E731
+            lo = dr.select(up, dr.maximum(lo, bound(b_far, dr.ceil)), lo)
+            hi = dr.select(up, dr.minimum(hi, bound(b_near, dr.floor)), hi)
+            lo = dr.select(down, dr.maximum(lo, bound(b_near, dr.ceil)), lo)
+            hi = dr.select(down, dr.minimum(hi, bound(b_far, dr.floor)), hi)
+            flat = (i1 == 0) & ~((i0 > 1.0 / self.far) & (i0 < 1.0 / self.near))
+            return lo, dr.select(flat, lo - 1, hi)
+
+        lo, hi = dr.if_stmt((lo, hi, i0, i1), clip, cut, lambda lo, hi, i0, i1: (lo, hi), label="near and far")
         out = dict(tri=t, py=py, lo=lo, count=xp.UInt32(dr.maximum(hi - lo + 1, 0)), i0=i0, i1=i1, test=test)
         dr.eval(*out.values())
         return out
