@@ -5,7 +5,7 @@ A configuration (one scene object, one set of renderer options) is timed thus:
 | stage    | runs         | what it pays / gives                                              |
 |----------|--------------|-------------------------------------------------------------------|
 | warm-up  | `WARMUPS`+   | set-up, geometry, shadow maps, kernel compilation; not counted; more calls (≤ `MAX_WARMUPS`) while each is > `SETTLED` × faster than the one before |
-| timed    | `WARM_RUNS`+ | the point: the median of the runs, its spread (min–max); more runs (≤ `MAX_RUNS`) while they add up to < `MIN_TOTAL_S` |
+| timed    | `WARM_RUNS`+ | the point: the median of the runs, its spread (min–max); more runs (≤ `MAX_RUNS`) while they add up to < `MIN_TOTAL_S`, and (≤ `UNSETTLED_RUNS`) while they spread more than `UNSETTLED` × |
 
 A variant scene (other tessellation, other shadow-map size) is a new `Scene`
 object, so a new configuration with its own warm-up: the local model keeps its
@@ -41,6 +41,11 @@ WARM_RUNS = 3  # timed calls; the point is their median
 SPREAD_FLAG = 2.0  # slowest / fastest run above this: flagged
 MIN_TOTAL_S = 0.1  # more timed runs (up to MAX_RUNS) while they add up to less than this
 MAX_RUNS = 21
+# Runs that spread more than this × (slowest / fastest) are not yet a median to trust (a
+# frame whose time jumps between two levels — NumPy work beside Dr.Jit's spinning worker
+# threads on two cores, say — gives either level on three runs): more, up to UNSETTLED_RUNS
+UNSETTLED = 1.5
+UNSETTLED_RUNS = 9
 
 clock: Callable[[], float] = time.perf_counter
 
@@ -96,7 +101,8 @@ def time_configs(calls: list, *, runs: int = WARM_RUNS, warmups: int = WARMUPS, 
     round the configurations in turn, so that a burst of other work on the machine
     lands on all of them rather than on one: `runs` each, and more (up to
     `max_runs`) for one whose runs add up to less than `min_total_s`, so a
-    millisecond frame is not judged on three samples of the scheduler's jitter.
+    millisecond frame is not judged on three samples of the scheduler's jitter, and
+    (up to `UNSETTLED_RUNS`) for one whose runs spread more than `UNSETTLED` ×.
     Python's garbage collector is off during the timed calls (as `timeit` does).
     Returns one (`Timing`, outputs of its timed calls — or only its last one, with
     `keep="last"`, so many large frames are not held at once) per configuration. With
@@ -114,7 +120,9 @@ def time_configs(calls: list, *, runs: int = WARM_RUNS, warmups: int = WARMUPS, 
     outs: list[list] = [[] for _ in calls]
 
     def due(i):
-        return len(times[i]) < runs or (sum(times[i]) < min_total_s and len(times[i]) < max_runs)
+        t = times[i]
+        return (len(t) < runs or (sum(t) < min_total_s and len(t) < max_runs)
+                or (len(t) < UNSETTLED_RUNS and max(t) > UNSETTLED * min(t)))
 
     gc.collect()
     was = gc.isenabled()
@@ -161,7 +169,8 @@ def describe_protocol() -> str:
     return (f"every configuration is warmed by {WARMUPS}–{MAX_WARMUPS} untimed calls, until a call is no more than "
             f"{SETTLED:g}× faster than the one before (set-up, geometry, shadow maps and kernel "
             f"compilation paid there, each variant scene on its own), then timed {WARM_RUNS} times or more (up to "
-            f"{MAX_RUNS} while the runs add up to less than {MIN_TOTAL_S * 1e3:g} ms; the local configurations in "
+            f"{MAX_RUNS} while the runs add up to less than {MIN_TOTAL_S * 1e3:g} ms, up to {UNSETTLED_RUNS} while the "
+            f"slowest is more than {UNSETTLED:g}× the fastest; the local configurations in "
             "turns, one run of each round and round, with Python's garbage collector off); a time is the median of "
             f"those warm runs, its spread their min–max, flagged where the slowest is more than {SPREAD_FLAG:g}× "
             "the fastest")

@@ -133,6 +133,20 @@ def test_a_configuration_is_warmed_until_its_times_stop_falling(clock):
     assert t.median_s == pytest.approx(0.04) and t.spread == pytest.approx((0.04, 0.05)) and not t.flagged
 
 
+def test_runs_that_spread_widely_get_more_before_their_median_is_taken(clock):
+    """A frame whose time jumps between two levels (40 and 80 ms: three runs give
+    either as the median) is timed UNSETTLED_RUNS times; a steady one three times."""
+    for costs, runs in (([0.04, 0.08, 0.04, 0.08], timing.UNSETTLED_RUNS), ([0.05, 0.045, 0.05], timing.WARM_RUNS)):
+        cycle = itertools.cycle(costs)
+
+        def call(k):
+            clock.now += 0.3 if k < 2 else next(cycle)  # (two warm-up calls: the first pays a set-up)
+
+        t, _ = timing.time_config(call)
+        assert len(t.runs_s) == runs, costs
+    assert timing.WARM_RUNS < timing.UNSETTLED_RUNS <= timing.MAX_RUNS
+
+
 def test_fast_configurations_get_more_runs_and_a_wide_spread_is_flagged(clock):
     costs = itertools.cycle([0.004, 0.009])
 
