@@ -67,6 +67,8 @@ class RayScene:
     def trace(self, o, d, maxt) -> Hits:
         """Nearest hits of rays o + t·d, 0 ≤ t < maxt. o, d: Mitsuba Point3f/Vector3f
         or (S, 3) arrays; maxt: Mitsuba Float, (S,) array or a number."""
+        import drjit as dr
+
         mi = mitsuba()
         if isinstance(o, np.ndarray):
             o = mi.Point3f(np.ascontiguousarray(o.T, np.float32))
@@ -76,11 +78,12 @@ class RayScene:
         ray.maxt = mi.Float(np.ascontiguousarray(maxt, np.float32)) if isinstance(maxt, np.ndarray) \
             else mi.Float(float(maxt))
         pi = self.scene.ray_intersect_preliminary(ray, coherent=True)
-        t = np.asarray(pi.t, np.float32)
+        dr.eval(pi.t, pi.prim_index, pi.prim_uv)  # one kernel: read one by one, each traces the rays again
+        t = pi.t.numpy()  # (views of Dr.Jit's memory: np.asarray copies element by element)
         hit = np.isfinite(t)
-        local = np.asarray(pi.prim_index).astype(np.int64)
+        local = pi.prim_index.numpy().astype(np.int64)
         face = np.where(hit, self.face_ids[np.where(hit, local, 0)], -1).astype(np.int32)
-        uv = np.asarray(pi.prim_uv, np.float32)
+        uv = pi.prim_uv.numpy()
         bary = np.empty((len(t), 3), np.float32)
         bary[:, 1], bary[:, 2] = uv[0], uv[1]
         with np.errstate(invalid="ignore"):  # a missed ray's uv is not a number; zeroed below
