@@ -89,7 +89,7 @@ def fresh_worker(job: dict) -> dict:
         seeds = iter(range(5000 + 100 * spp, 5000 + 100 * spp + 100))
         out[f"path tracer {spp} spp"] = _plain_warm_time(lambda: reference.render(scene, spp=spp, seed=next(seeds)))
     for label, variant, shading, _ in reversed(speed.local_configurations(scene, plan)):
-        out[label] = _plain_warm_time(lambda: phong.render(variant, shading=shading))
+        out[label] = _plain_warm_time(lambda: phong.render(variant, shading=shading, layers=()))
     shader = program.shader_for(scene)
     if shader is not None:  # the scene's GLSL program, drawn by OpenGL as the report draws it
         from phong import opengl

@@ -9,7 +9,10 @@ Pareto front, and the headline that says what the chart shows.
 
 Every configuration is warmed before it is timed, each variant scene on its own
 (it is a new scene object); a point is the median of the warm runs with their
-spread. The local configurations are timed in turns (one run of each, round and
+spread. A local point times the image alone (`layers=()`: the RGBA frame its error
+is of, as a real-time renderer makes it), not the layers the report's other
+sections read; the scene's cold first frame is the report's first render of it,
+layers and all. The local configurations are timed in turns (one run of each, round and
 round), so a burst of other work lands on all of them; the ladder's sample counts
 one after the other, since where it stops depends on each count's error, and
 always rendered (`Renderers.timed_reference`), never read from the reference
@@ -170,7 +173,7 @@ def _sweep(scene: Scene, plan, R, measure: Callable, *, flip: Callable | None, f
     own = None if any(o.shading for o in scene.objects) else scene.render.shading  # its first frame's
     best_rgb = None  # the best local configuration's image, for its FLIP
     configs = local_configurations(scene, plan)
-    timed = timing.time_configs([lambda k, s=variant, sh=shading: R.local(s, shading=sh).rgb
+    timed = timing.time_configs([lambda k, s=variant, sh=shading: R.local(s, shading=sh, layers=()).rgb
                                  for _, variant, shading, _ in configs], keep="last")
     for (label, variant, shading, params), (t, frames) in zip(configs, timed):
         p = Point.timed("local", label, t, measure(frames[-1]), params=params)

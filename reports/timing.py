@@ -173,7 +173,8 @@ def describe_protocol() -> str:
             f"slowest is more than {UNSETTLED:g}× the fastest; the local configurations in "
             "turns, one run of each round and round, with Python's garbage collector off); a time is the median of "
             f"those warm runs, its spread their min–max, flagged where the slowest is more than {SPREAD_FLAG:g}× "
-            "the fastest")
+            "the fastest; the local model is timed making its image alone (RGBA, no layers), its cold first "
+            "frame as the report first renders the scene (with its layers)")
 
 
 def cpu_model() -> str:

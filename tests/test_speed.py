@@ -228,6 +228,8 @@ def counted():
 
     def local(s, **kw):
         charge((id(s), "local", kw.get("shading"), kw.get("shadows")))
+        what = ("layers", kw.get("layers", "all"))  # (not a configuration: no charge)
+        seen[what] = seen.get(what, 0) + 1
         return phong.render(s, **kw)
 
     def ref(s, **kw):
@@ -269,6 +271,9 @@ def test_every_configuration_is_warmed_before_it_is_timed(counted):
     assert all(seen[(id(scene), "local", sh, None)] == calls for sh in ("flat", "smooth", "phong"))
     # the ladder: the same loaded scene, one configuration per sample count
     assert all(seen[(id(scene), "reference", n, None, None)] == calls for n in (1, 2, 4))
+    # a local point times the image alone, as a real-time renderer makes it: every call of
+    # the 12 configurations asks for no layers (the report's own renders ask for them all)
+    assert seen[("layers", ())] == 12 * calls and seen[("layers", "all")] >= 1
 
 
 def test_the_scene_own_configuration_carries_its_cold_first_frame(counted):
