@@ -599,7 +599,8 @@ def render(scene: Scene, *, shading: str | None = None, shadows: str | None = No
         o, d = _camera_rays(cam, n, None)
         face_j, b1_j, b2_j, hit_j, t = opaque.trace_jit(o, d, t_far)
         fr = Fragments(face_j, b1_j, b2_j, hit_j)
-        frag = shade(st, fr, mode_of_object, shadow_factors(st, fr) if use_shadows else None, True)
+        frag = shade(st, fr, mode_of_object, shadow_factors(st, fr) if use_shadows else None,
+                     any(k in TERMS for k in wanted))
         dr.eval(fr.face, fr.b1, fr.b2, fr.active, t)
         hit = fr.active.numpy()
         face = np.where(hit, fr.face.numpy().astype(np.int32), -1)
@@ -831,7 +832,7 @@ def _assemble_numpy(st, r, S, face, bary, t_surface, frag, mode_of_object, use_s
     bg = np.asarray(cam.background, F32)
     hit = face >= 0
     color = np.broadcast_to(bg, (S, 3)).copy()
-    layers = {k: np.zeros((S, 3), F32) for k in ("emission", "ambient", "diffuse", "specular")}
+    layers = {k: np.zeros((S, 3), F32) for k in TERMS if k in wanted}  # (composited like the colour)
     if frag is not None:
         flat = {k: dr.ravel(getattr(frag, k), order="F") for k in ("color", *layers)}
         dr.eval(*flat.values())
@@ -871,12 +872,15 @@ def _assemble_numpy(st, r, S, face, bary, t_surface, frag, mode_of_object, use_s
             t_surface[rn[only]] = tn[only]
 
     covered = face >= 0
-    depth = np.where(covered, cam.near + t_surface, 0.0).astype(F32)
-    normal = np.zeros((S, 3), F32)
-    c = np.flatnonzero(covered)
-    normal[c] = lighting.normalize(_interp(st.n_eye, st.geom.faces[face[c]], bary[c]))
-    obj_index = np.where(covered, st.geom.face_object[np.maximum(face, 0)], -1).astype(F32)
-    layers.update(depth=depth, normal=normal, object=obj_index)
+    if "depth" in wanted or "object" in wanted:  # (the nearest sample names a pixel's object)
+        layers["depth"] = np.where(covered, cam.near + t_surface, 0.0).astype(F32)
+    if "normal" in wanted:
+        normal = np.zeros((S, 3), F32)
+        c = np.flatnonzero(covered)
+        normal[c] = lighting.normalize(_interp(st.n_eye, st.geom.faces[face[c]], bary[c]))
+        layers["normal"] = normal
+    if "object" in wanted:
+        layers["object"] = np.where(covered, st.geom.face_object[np.maximum(face, 0)], -1).astype(F32)
     return _resolve(st, r, color, covered.astype(F32), layers, wanted, t_start)
 
 

@@ -468,10 +468,10 @@ def test_layers_option_with_shadow_maps_and_transparency(name):
     import scenes
 
     sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
-    for shading in ("flat", "smooth", "phong"):
-        full = phong.render(sc, shading=shading)
-        alone = phong.render(sc, shading=shading, layers=())
-        some = phong.render(sc, shading=shading, layers=("object", "specular"))
+    for shading, n in (("flat", 1), ("smooth", 1), ("phong", 1), ("smooth", 2)):  # (2: the object from the depth)
+        full = phong.render(sc, shading=shading, supersampling=n)
+        alone = phong.render(sc, shading=shading, supersampling=n, layers=())
+        some = phong.render(sc, shading=shading, supersampling=n, layers=("object", "specular"))
         assert not alone.layers and sorted(some.layers) == ["object", "specular"]
         np.testing.assert_array_equal(alone.rgba, full.rgba)
         np.testing.assert_array_equal(some.rgba, full.rgba)
