@@ -758,6 +758,37 @@ def test_the_rgba_image_alone_shaded_along_runs_is_the_one_shaded_a_fragment_a_l
         assert ran == {False}  # overlapping surfaces: the depth test made
 
 
+def test_shading_along_runs_refuses_gathers_the_loop_did_not_make_before_it(monkeypatch):
+    """Inside the loop every gather of a triangle's numbers is answered by the one made
+    before it, in order: a shading that gathers otherwise the second time is an error
+    said in words, not a wrong image."""
+    from phong import shading
+
+    real, calls = shading.shade, []
+
+    def uneven(st, fr, *a, **k):
+        calls.append(1)
+        if len(calls) % 2 == 0:  # inside the loop: one gather more than before it
+            fr.gather(jit_ops_uint32(), st.jit()["face_object"], fr.face)
+        return real(st, fr, *a, **k)
+
+    def jit_ops_uint32():
+        from phong.lighting import jit_ops
+
+        return jit_ops().UInt32
+
+    monkeypatch.setattr(shading, "shade", uneven)
+    sc = scene(SPHERE_LAMBERT.replace("tessellation = 96", "tessellation = 24"), res=(256, 256))
+    with pytest.raises(RuntimeError) as raised:
+        phong.render(sc, layers=())
+    chain, e = [], raised.value
+    while e is not None:  # (Dr.Jit's loop says "see above": ours is the cause it carries)
+        chain.append(str(e))
+        e = e.__cause__ or e.__context__
+    assert any("shading along runs: the loop's gathers are not those made before it" in m for m in chain), chain
+    assert shading.scene_state(sc).scanline(1, sc.render.cull).in_runs
+
+
 def test_long_spans_are_shaded_along_runs_and_short_ones_a_fragment_a_lane():
     """A sphere of 1k triangles at 512² has spans of some ten samples: its RGBA image
     is shaded along runs; one of 100k triangles, spans of one or two: a fragment a lane."""
