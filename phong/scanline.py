@@ -28,9 +28,10 @@ Then, per sample, the winner's barycentrics along the sample's ray (b_k = d·e_k
 d·e_k, the perspective-correct ones) and its depth (det / Σ d·e_k), as
 `Fragments` for the shading stages — for the RGBA image alone, where spans are long,
 along the runs too (`runs`): every fragment of a run reads the same triangle, whose
-numbers are then read once a run (a gather of 16 lanes costs a dozen multiplications). Where no sample has two fragments (a closed
-convex mesh, say: `Scanline.disjoint`, found on the scene's first frame) there is no
-depth test to make, and the frames make none. The rays are those of `phong.shading`'s camera
+numbers are then read once a run (a gather of 16 lanes costs a dozen
+multiplications). Where no sample has two fragments (a closed convex mesh, say:
+`Scanline.disjoint`, found on the scene's first frame) there is no depth test to
+make, and the frames make none. The rays are those of `phong.shading`'s camera
 (sample centres nudged by `raster.EDGE_NUDGE`), in eye space.
 
 A closed mesh (every edge shared by exactly two of its triangles, in opposite

@@ -441,7 +441,8 @@ def stage_smooth(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded
     """GL_SMOOTH (Gouraud): light every vertex (each side it is seen from), clamp
     there, interpolate the colours."""
     xp, dr = jit_ops(), jit_ops().dr
-    values = fr.make(("vertices", shadow is not None, terms), lambda: vertex_stage(st, model, shadow is not None, terms))
+    shadows = shadow is not None
+    values = fr.make(("vertices", shadows, terms), lambda: vertex_stage(st, model, shadows, terms))
     if fr.planes is not None:
         return _finish(xp, values, lambda vs: fr.planes(vs, model.two_side), shadow, terms)
     idx = fr.corners(st)
