@@ -752,6 +752,11 @@ def test_the_rgba_image_alone_shaded_along_runs_is_the_one_shaded_a_fragment_a_l
                 sl = shading.scene_state(other).scanline(sc.render.supersampling, sc.render.cull)
                 assert sl.in_runs == in_runs
                 ran.add(sl.disjoint)
+                if in_runs and not kw:  # and replayed (dr.freeze) from the second frame on, the same
+                    for _ in range(2):
+                        again = phong.render(other, layers=(), shadows="none")
+                        np.testing.assert_array_equal(again.rgba, frames[True].rgba)
+                    assert any(isinstance(e, tuple) for e in shading.scene_state(other)._frozen.values())
         np.testing.assert_array_equal(frames[True].rgba, frames[False].rgba, err_msg=str(kw))
         assert (frames[True].alpha > 0).any() and (frames[True].alpha == 0).any()
     if name == "foley-room":
