@@ -15,7 +15,10 @@ and carried beside the warm median, labelled cold.
 
 Several configurations are timed in turns (`time_configs`: all warmed, then one
 run of each, round and round), so a burst of other work on the machine lands on
-all of them rather than on one; the garbage collector is off while timing.
+all of them rather than on one; each timed run follows an untimed call of its own
+configuration (the switch from another — its kernels, its arrays back in the
+caches — paid there: a sub-millisecond frame timed straight after another
+configuration's took 1.6× its steady time); the garbage collector is off while timing.
 
 A point whose runs spread more than `SPREAD_FLAG` × (slowest / fastest) was timed
 on a busy machine: it is flagged, and the page says the load average of the time.
@@ -99,7 +102,8 @@ def time_configs(calls: list, *, runs: int = WARM_RUNS, warmups: int = WARMUPS, 
     Each is warmed first, on its own (`warmups` untimed calls, more while its times
     still fall, some state being built on the second call); then the timed runs go
     round the configurations in turn, so that a burst of other work on the machine
-    lands on all of them rather than on one: `runs` each, and more (up to
+    lands on all of them rather than on one, each after an untimed call of its own
+    (with more than one configuration): `runs` each, and more (up to
     `max_runs`) for one whose runs add up to less than `min_total_s`, so a
     millisecond frame is not judged on three samples of the scheduler's jitter, and
     (up to `UNSETTLED_RUNS`) for one whose runs spread more than `UNSETTLED` ×.
@@ -118,6 +122,13 @@ def time_configs(calls: list, *, runs: int = WARM_RUNS, warmups: int = WARMUPS, 
     warm = [_warm(call, warmups) for call in calls]
     times: list[list] = [[] for _ in calls]
     outs: list[list] = [[] for _ in calls]
+    made = [len(w) for w in warm]  # calls made of each (its k)
+    rewarm = len(calls) > 1  # a timed call follows an untimed one of its own, not another's
+
+    def once(i):
+        out = calls[i](made[i])
+        made[i] += 1
+        return out
 
     def due(i):
         t = times[i]
@@ -129,10 +140,12 @@ def time_configs(calls: list, *, runs: int = WARM_RUNS, warmups: int = WARMUPS, 
     gc.disable()
     try:
         while any(due(i) for i in range(len(calls))):
-            for i, call in enumerate(calls):
+            for i in range(len(calls)):
                 if due(i):
+                    if rewarm:
+                        once(i)
                     t0 = clock()
-                    out = call(len(warm[i]) + len(times[i]))
+                    out = once(i)
                     times[i].append(clock() - t0)
                     outs[i] = [*outs[i], out] if keep == "all" else [out]
     finally:
@@ -171,7 +184,8 @@ def describe_protocol() -> str:
             f"compilation paid there, each variant scene on its own), then timed {WARM_RUNS} times or more (up to "
             f"{MAX_RUNS} while the runs add up to less than {MIN_TOTAL_S * 1e3:g} ms, up to {UNSETTLED_RUNS} while the "
             f"slowest is more than {UNSETTLED:g}× the fastest; the local configurations in "
-            "turns, one run of each round and round, with Python's garbage collector off); a time is the median of "
+            "turns, one run of each round and round, each after an untimed call of its own, with Python's garbage "
+            "collector off); a time is the median of "
             f"those warm runs, its spread their min–max, flagged where the slowest is more than {SPREAD_FLAG:g}× "
             "the fastest; the local model is timed making its image alone (RGBA, no layers), its cold first "
             "frame as the report first renders the scene (with its layers)")

@@ -164,7 +164,8 @@ def test_fast_configurations_get_more_runs_and_a_wide_spread_is_flagged(clock):
 
 def test_several_configurations_are_each_warmed_then_timed_in_turns(clock):
     """All warmed first, each on its own; then the timed runs alternate, so a burst of
-    other work lands on every configuration; the garbage collector is off while timing."""
+    other work lands on every configuration, each timed run after an untimed call of its
+    own (the switch from the other paid there); the garbage collector is off while timing."""
     import gc
 
     log = []
@@ -177,8 +178,9 @@ def test_several_configurations_are_each_warmed_then_timed_in_turns(clock):
         return call
 
     (ta, oa), (tb, ob) = timing.time_configs([make("a", 1.0), make("b", 0.02)], keep="last")
-    assert [(n, k) for n, k, _ in log] == [("a", 0), ("a", 1), ("a", 2), ("b", 0), ("b", 1),
-                                           ("a", 3), ("b", 2), ("a", 4), ("b", 3), ("a", 5), ("b", 4)]
+    turns = [("a", 3), ("a", 4), ("b", 2), ("b", 3), ("a", 5), ("a", 6), ("b", 4), ("b", 5), ("a", 7), ("a", 8),
+             ("b", 6), ("b", 7)]  # (each pair: an untimed call, then the timed one)
+    assert [(n, k) for n, k, _ in log] == [("a", 0), ("a", 1), ("a", 2), ("b", 0), ("b", 1)] + turns
     assert all(on for _, k, on in log[:5]) and not any(on for _, _, on in log[5:]) and gc.isenabled()
     assert ta.warmups == 3 and tb.warmups == 2 and oa == ["a"] and ob == ["b"]
     assert ta.runs_s == pytest.approx((0.04,) * 3) and tb.runs_s == pytest.approx((0.04,) * 3)
@@ -263,17 +265,18 @@ def test_every_configuration_is_warmed_before_it_is_timed(counted):
         assert not p.flagged
     # each variant scene is its own configuration, warmed on its own (the tessellation and
     # shadow-map variants are new scene objects: id(s) differs). Each configuration: a first
-    # call (SETUP_S), a second 50× faster, so a third warm-up (no faster: warm), then 3 runs
-    calls = 3 + timing.WARM_RUNS
+    # call (SETUP_S), a second 50× faster, so a third warm-up (no faster: warm), then 3 runs,
+    # the local ones (timed in turns) each after an untimed call of its own
+    calls, local_calls = 3 + timing.WARM_RUNS, 3 + 2 * timing.WARM_RUNS
     variants = {k for k in seen if k[1] == "local" and k[0] != id(scene)}
     assert len(variants) == 12 - 3  # 12 local configurations, 3 of them on the scene itself
-    assert all(seen[k] == calls for k in variants)
-    assert all(seen[(id(scene), "local", sh, None)] == calls for sh in ("flat", "smooth", "phong"))
+    assert all(seen[k] == local_calls for k in variants)
+    assert all(seen[(id(scene), "local", sh, None)] == local_calls for sh in ("flat", "smooth", "phong"))
     # the ladder: the same loaded scene, one configuration per sample count
     assert all(seen[(id(scene), "reference", n, None, None)] == calls for n in (1, 2, 4))
     # a local point times the image alone, as a real-time renderer makes it: every call of
     # the 12 configurations asks for no layers (the report's own renders ask for them all)
-    assert seen[("layers", ())] == 12 * calls and seen[("layers", "all")] >= 1
+    assert seen[("layers", ())] == 12 * local_calls and seen[("layers", "all")] >= 1
 
 
 def test_the_scene_own_configuration_carries_its_cold_first_frame(counted):
