@@ -216,14 +216,21 @@ def all_hits(rs: RayScene, o: np.ndarray, d: np.ndarray, t_max: np.ndarray, *, m
     """Every hit of rays o + t·d with 0 ≤ t < t_max against `rs`, as flat arrays
     (ray index, face, bary, t), by repeated nearest-hit queries from just past each
     hit (depth peeling along the ray)."""
+    import drjit as dr
+
+    mi = mitsuba()
     rays = np.arange(len(o))
     t0 = np.zeros(len(o), np.float32)
     out_r, out_f, out_b, out_t = [], [], [], []
+    # the rays in Dr.Jit once; each layer's origins are gathered there, in the tracing kernel
+    o_j, d_j = mi.Point3f(np.ascontiguousarray(o.T, np.float32)), mi.Vector3f(np.ascontiguousarray(d.T, np.float32))
     for _ in range(max_layers):
         if len(rays) == 0:
             break
-        oo = o[rays] + t0[rays, None] * d[rays]
-        h = rs.trace(oo, d[rays], np.maximum(t_max[rays] - t0[rays], 0.0))
+        i = mi.UInt32(rays.astype(np.uint32))
+        t_i = mi.Float(t0[rays])
+        d_i = dr.gather(mi.Vector3f, d_j, i)
+        h = rs.trace(dr.gather(mi.Point3f, o_j, i) + t_i * d_i, d_i, np.maximum(t_max[rays] - t0[rays], 0.0))
         ok = h.hit
         if not ok.any():
             break
