@@ -322,13 +322,13 @@ class Scanline:
                 return (bits,)
 
             runs = self._run_list(rows, "depth")
-            self._runs(tri, rows, runs, plain)
+            self._runs(tri, runs, plain)
             dr.eval(buf)
-            bits = self._runs(tri, rows, runs, check, (dr.zeros(UInt32, self.T3["depth"]),))[0]
+            bits = self._runs(tri, runs, check, (dr.zeros(UInt32, self.T3["depth"]),))[0]
             dr.eval(bits)  # (a kernel of its own: the same kernel may not read buf and write it)
             if census:
                 lost = total(dr.popcnt(bits))
-            self._runs(tri, rows, runs, rewrite, (bits,), bits != 0)
+            self._runs(tri, runs, rewrite, (bits,), bits != 0)
             dr.eval(buf)
         return buf, tri, rows, lost
 
@@ -379,35 +379,39 @@ class Scanline:
         key, at, inside = self._sample(tri, px, py, inv, t, g("test", xp.Bool))
         return dict(key=key, at=at, inside=inside, tri=t, col=UInt32(px), row=UInt32(py))
 
-    def _run_list(self, rows: dict, kind: str) -> tuple:
-        """Per run of up to RUN[kind] samples of a span (in write order): its row, its
-        first sample and how many it has."""
+    def _run_list(self, rows: dict, kind: str) -> dict:
+        """Per run of up to RUN[kind] samples of a span (in write order), its row's numbers
+        (gathered once a run; Dr.Jit builds those used): its first sample, how many it
+        has (count), the row (py), triangle (t), whether its samples are tested against
+        every edge (test) and its 1/depth = i0 + px·i1."""
         xp = jit_ops()
-        dr, UInt32, Int32 = xp.dr, xp.UInt32, xp.Int32
+        dr, UInt32, Int32, Float = xp.dr, xp.UInt32, xp.Int32, xp.Float
         L = RUN[kind]
         order, counts = self._order(rows["count"])
         k, r = expand(runs_of(counts, L), self.T3[kind])
         k = k if order is None else UInt32(self.T1 - 1) - k
-        first = dr.gather(Int32, rows["lo"], k) + Int32(r * L)
-        return k, first, dr.minimum(dr.gather(UInt32, rows["count"], k) - r * L, L)
+        g = lambda name, T: dr.gather(T, rows[name], k)  # noqa: E731
+        return dict(first=g("lo", Int32) + Int32(r * L), count=dr.minimum(g("count", UInt32) - r * L, L),
+                    py=g("py", Int32), t=g("tri", UInt32), test=g("test", xp.Bool), i0=g("i0", Float),
+                    i1=g("i1", Float))
 
-    def _runs(self, tri: dict, rows: dict, runs: tuple, body, state: tuple = (), active=None) -> tuple:
+    def _fragment_of_run(self, tri: dict, run: dict, c) -> tuple:
+        """Sample c of each run (`_run_list`): its column, key, sample, and whether it is a
+        fragment (`_sample`)."""
+        px = run["first"] + jit_ops().Int32(c)
+        return (px, *self._sample(tri, px, run["py"], run["i0"] + jit_ops().Float(px) * run["i1"], run["t"],
+                                  run["test"]))
+
+    def _runs(self, tri: dict, runs: dict, body, state: tuple = (), active=None) -> tuple:
         """`state = body(c, key, at, inside, *state)` for every fragment (its key, sample,
         whether it is one; c its place in its run), in a symbolic loop over the `runs`
         (`_run_list`; a packet of runs loops as long as its longest, and runs of one span
         are alike); runs not `active` (Bool per run) skip it. The final state."""
-        xp = jit_ops()
-        dr, UInt32, Int32 = xp.dr, xp.UInt32, xp.Int32
-        k, first, n = runs
-        g = lambda name, T: dr.gather(T, rows[name], k)  # noqa: E731
-        if active is not None:
-            n = dr.select(active, n, 0)
-        py, t, test = g("py", Int32), g("tri", UInt32), g("test", xp.Bool)
-        i0, i1 = g("i0", xp.Float), g("i1", xp.Float)
+        dr, UInt32 = jit_ops().dr, jit_ops().UInt32
+        n = runs["count"] if active is None else dr.select(active, runs["count"], 0)
 
         def step(c, *state):
-            px = first + Int32(c)
-            return (c + 1, *body(c, *self._sample(tri, px, py, i0 + xp.Float(px) * i1, t, test), *state))
+            return (c + 1, *body(c, *self._fragment_of_run(tri, runs, c)[1:], *state))
 
         return dr.while_loop((dr.zeros(UInt32, dr.width(n)), *state), lambda c, *_: c < n, step, label="runs")[1:]
 
@@ -476,17 +480,15 @@ class Scanline:
         `make(key, make)` (see `shading.Fragments`). With `depth_test` a fragment is one
         where it is its sample's nearest; without, every fragment must be (`disjoint`)."""
         xp = jit_ops()
-        dr, UInt32, Int32, Float = xp.dr, xp.UInt32, xp.Int32, xp.Float
+        dr, UInt32, Float = xp.dr, xp.UInt32, xp.Float
         buf, tri, rows, _ = self._visible(normals, depth_test)
-        k, first, count = self._run_list(rows, "shade")
-        g = lambda name, T: dr.gather(T, rows[name], k)  # noqa: E731
-        py, t, test, i0, i1 = g("py", Int32), g("tri", UInt32), g("test", xp.Bool), g("i0", Float), g("i1", Float)
+        run = self._run_list(rows, "shade")
+        t = run["t"]
 
         def at(c, gather, make):
-            px = first + Int32(c)
-            key, sample, inside = self._sample(tri, px, py, i0 + Float(px) * i1, t, test)
+            px, key, sample, inside = self._fragment_of_run(tri, run, c)
             hit = inside if buf is None else inside & (dr.gather(xp.UInt64, buf, sample, inside) == key)
-            d = self.direction(px, py)
+            d = self.direction(px, run["py"])
             G = lambda name, T=xp.Vector3f: gather(T, tri[name], t)  # noqa: E731
             rs = xp.safe_rcp(dr.dot(d, G("s")))
             depth = G("det", Float) * rs
@@ -498,7 +500,7 @@ class Scanline:
                                                                          gather, make)
             return out
 
-        return count, at
+        return run["count"], at
 
     def through_planes(self, tri: dict, values: list, two_side: bool, t, d, rs, hit, gather=None,
                        make=None) -> list:
