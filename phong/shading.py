@@ -474,7 +474,7 @@ def shadow_factors(st: SceneState, fr: Fragments) -> list:
     """Per light, the shadow-map test (1 = lit) of each fragment: a Dr.Jit Float, or
     1.0 for a light whose map nothing casts into. The fragment's world position is
     interpolated in double from the world vertices, as the map's projection is."""
-    xp, dr = jit_ops(), jit_ops().dr
+    xp = jit_ops()
     F64 = xp.Float64
     pos = st.positions64()
     b = [F64(1.0 - fr.b1 - fr.b2), F64(fr.b1), F64(fr.b2)]
@@ -492,7 +492,7 @@ def shade(st: SceneState, fr: Fragments, mode_of_object: np.ndarray, shadow: lis
           terms: bool = True) -> Shaded:
     """Colour every fragment, each object in its own shading mode (Dr.Jit, lazily);
     the unclamped terms only when `terms`."""
-    xp, dr = jit_ops(), jit_ops().dr
+    xp = jit_ops()
     model = st.scene.light_model
     present = sorted(set(mode_of_object.tolist()))
     out = None

@@ -658,7 +658,6 @@ def test_depth_test_keeps_the_nearest_whatever_the_draw_order(monkeypatch):
     where they overlap (drawn first it is written first and the farther one's plain
     write must be undone by the second pass); at one depth the first drawn (GL_LESS)."""
     from phong import shading
-    from phong.lighting import jit_ops
 
     for near_first in (True, False):
         walls = [sheet("red", 0.5), sheet("green", -0.5, size=1.5)]
