@@ -29,6 +29,7 @@ gives a zero vector instead of NaN, an attenuation denominator of 0 is clamped t
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -300,6 +301,7 @@ class JitOps:
         self.dr, self.Float, self.Vector3f, self.UInt32, self.Bool = dr, mi.Float, mi.Vector3f, mi.UInt32, mi.Bool
         self.Vector4f, self.Float64, self.Int32, self.Array3f64 = mi.Vector4f, mi.Float64, mi.Int32, mi.Array3f64
         self.UInt64 = mi.UInt64
+        self.ArrayXf = getattr(importlib.import_module(type(mi.Float(0)).__module__), "ArrayXf")
         self._consts: dict = {}
 
     def vectors(self, x):

@@ -149,7 +149,11 @@ class Scanline:
 
     # -- stage 1: triangles -------------------------------------------------------------
 
-    def _triangles(self, normals: bool = False) -> dict:
+    def _triangles(self, normals: bool = False, pixel_rows: bool = False) -> dict:
+        """Stage 1, per triangle: its edge planes e0–e2, det, s = Σe, (with `normals`) its
+        normal planes nx–nz — with `pixel_rows` instead s, det and those packed in rows
+        of 16 ("pixel", `packed`) for the fragments one a lane — its rows, and its
+        bounding columns."""
         xp = jit_ops()
         dr, F64, V64 = xp.dr, xp.Float64, xp.Array3f64
         j = self.st.jit()
@@ -171,6 +175,10 @@ class Scanline:
             n = [V64(dr.gather(xp.Vector3f, j["n_eye"], v)) for v in vi]
             for i, c in enumerate("xyz"):
                 out[f"n{c}"] = xp.Vector3f(getattr(n[0], c) * e[0] + getattr(n[1], c) * e[1] + getattr(n[2], c) * e[2])
+            if pixel_rows:  # what a lit fragment reads of its triangle, one row (`packed`), not 13 gathers
+                flat, _ = packed([*out["s"], out["det"], *out["nx"], *out["ny"], *out["nz"]], self.M)
+                out["pixel"] = flat
+                del out["nx"], out["ny"], out["nz"]
         near, far = self.near, self.far
         z = [-v.z for v in p]
         inside = (z[0] > near) & (z[1] > near) & (z[2] > near) & (z[0] < far) & (z[1] < far) & (z[2] < far)
@@ -266,7 +274,7 @@ class Scanline:
     # -- stage 3: samples, and the frame's fragments --------------------------------------
 
     def nearest(self, normals: bool = False, depth_test: bool = True, fragments: bool = True,
-                census: bool = False):
+                census: bool = False, pixel_rows: bool = False):
         """Per sample (row-major) the packed winner: (1/depth bits, −draw order), 0 for
         none (UInt64, evaluated; None without `depth_test`, which only fragments that are
         `disjoint` may leave out); stage 1's arrays (with `normals`, the triangles'
@@ -275,7 +283,7 @@ class Scanline:
         reads them works them out from its rows — or None. With `census` (and the depth
         test) the fragments say too how many of them the plain scatter lost ("lost", a
         number)."""
-        buf, tri, rows, lost = self._visible(normals, depth_test, census)
+        buf, tri, rows, lost = self._visible(normals, depth_test, census, pixel_rows)
         if not fragments or rows is None:
             return buf, tri, None
         frag = self._fragments(tri, rows)
@@ -283,13 +291,13 @@ class Scanline:
             frag["lost"] = lost
         return buf, tri, frag
 
-    def _visible(self, normals: bool, depth_test: bool, census: bool = False) -> tuple:
+    def _visible(self, normals: bool, depth_test: bool, census: bool = False, pixel_rows: bool = False) -> tuple:
         """Stages 1 and 2, and the depth test (`nearest`): the depth buffer (None without
         `depth_test`), the triangles' and the rows' arrays (None without fragments), and
         with `census` how many fragments the plain scatter lost."""
         xp = jit_ops()
         dr, UInt64, UInt32 = xp.dr, xp.UInt64, xp.UInt32
-        tri = self._triangles(normals)
+        tri = self._triangles(normals, pixel_rows)
         buf = dr.zeros(UInt64, self.W * self.H) if depth_test else None
         if not self.T2:
             return buf, tri, None, None
@@ -436,7 +444,7 @@ class Scanline:
         dr, UInt32 = xp.dr, xp.UInt32
         unsorted = self.disjoint and rgba_only  # no depth test: the fragments as they come
         by_fragment = unsorted or (compact and self.on_fragments and rgba_only)
-        buf, tri, frag = self.nearest(normals, depth_test=not unsorted, fragments=by_fragment)
+        buf, tri, frag = self.nearest(normals, depth_test=not unsorted, fragments=by_fragment, pixel_rows=normals)
         S = self.W * self.H
         slot = None
         if unsorted:  # every fragment is its sample's nearest
@@ -460,13 +468,19 @@ class Scanline:
         row, col = (frag["row"], frag["col"]) if by_fragment else xp.row_col(idx, self.W)
         d = self.direction(col, row)
         g = lambda k: dr.gather(xp.Vector3f, tri[k], t, hit)  # noqa: E731
-        rs = xp.safe_rcp(dr.dot(d, g("s")))
-        depth = dr.gather(xp.Float, tri["det"], t, hit) * rs
+        if normals:  # the triangle's row: s, det and the normal planes
+            r = row_of((tri["pixel"], 16), t, hit)
+            s, det = xp.Vector3f(*r[0:3]), r[3]
+            n = [xp.Vector3f(*r[k:k + 3]) for k in (4, 7, 10)]
+        else:
+            s, det = g("s"), dr.gather(xp.Float, tri["det"], t, hit)
+        rs = xp.safe_rcp(dr.dot(d, s))
+        depth = det * rs
         out = dict(face=dr.gather(UInt32, self.faces_jit, t, hit), b1=dr.dot(d, g("e1")) * rs,
                    b2=dr.dot(d, g("e2")) * rs, hit=hit, t=depth - self.near, p=d * depth, slot=slot,
                    at=idx if by_fragment else None)
         if normals:
-            out["n"] = xp.Vector3f(dr.dot(d, g("nx")), dr.dot(d, g("ny")), dr.dot(d, g("nz")))
+            out["n"] = xp.Vector3f(*(dr.dot(d, N) for N in n))
         out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, d, rs, hit)
         return out
 
@@ -517,7 +531,7 @@ class Scanline:
         xp = jit_ops()
         dr, UInt32 = xp.dr, xp.UInt32
         j = self.st.jit()
-        gather = gather or (lambda T, a, i: dr.gather(T, a, i, hit))
+        one_a_lane = gather is None
 
         def per_triangle():
             face = dr.gather(UInt32, self.faces_jit, dr.arange(UInt32, self.M))
@@ -530,18 +544,25 @@ class Scanline:
             for v in values:
                 a = [dr.gather(type(v), v, c) for c in corner]
                 channels = [(a[0][c], a[1][c], a[2][c]) for c in range(3)] if dr.size_v(v) == 3 else [tuple(a)]
-                planes += [(v0, e1 * (v1 - v0) + e2 * (v2 - v0)) for v0, v1, v2 in channels]
-            dr.eval(*(x for pair in planes for x in pair))
+                value = [(v0, e1 * (v1 - v0) + e2 * (v2 - v0)) for v0, v1, v2 in channels]
+                # one a lane, a value's planes and s side by side in a row of its own (`packed`)
+                planes.append(packed([x for v0, P in value for x in (v0, *P)] + [*tri["s"]], self.M)
+                              if one_a_lane else value)
+            dr.eval(*(x for v in planes for x in ([v[0]] if one_a_lane else [y for pair in v for y in pair])))
             return planes
 
-        shapes = [3 if dr.size_v(v) == 3 else 1 for v in values]
         key = ("planes", two_side, tuple(id(v) for v in values))
         planes = per_triangle() if make is None else make(key, per_triangle)
-        at = [gather(xp.Float, v0, t) + dr.dot(d, gather(xp.Vector3f, P, t)) * rs for v0, P in planes]
-        out, k = [], 0
-        for n in shapes:
-            out.append(xp.Vector3f(*at[k:k + 3]) if n == 3 else at[k])
-            k += n
+        out = []
+        for v, value in zip(values, planes):
+            if one_a_lane:
+                r = row_of(value, t, hit)
+                k = 4 * (3 if dr.size_v(v) == 3 else 1)
+                rs_row = xp.safe_rcp(dr.dot(d, xp.Vector3f(*r[k:k + 3])))  # rs, as the row has s
+                at = [r[c] + dr.dot(d, xp.Vector3f(*r[c + 1:c + 4])) * rs_row for c in range(0, k, 4)]
+            else:
+                at = [gather(xp.Float, v0, t) + dr.dot(d, gather(xp.Vector3f, P, t)) * rs for v0, P in value]
+            out.append(xp.Vector3f(*at) if len(at) == 3 else at[0])
         return out
 
 
@@ -602,3 +623,28 @@ def runs_of(counts, L: int):
 def total(counts) -> int:
     """Σ counts, read back (the stages' sizes, once per scene)."""
     return int(jit_ops().dr.sum(counts)[0])
+
+
+def packed(columns: list, n: int):
+    """The Float arrays `columns` (n values each, at most 16 of them) as one flat array of
+    n rows, a row each element's values side by side, padded to a power of two (4, 8 or
+    16): written by the kernel that makes the columns, read by `row_of` with one packet
+    gather where each column would be a gather of its own. (A gather of a packet's lanes
+    from one array costs about 10 cycles on AVX2 — Zen 2 — against some 3 a column for a
+    row of 16 loaded whole; on AVX-512 the two are nearer, and a row is one cache line
+    where 16 arrays are 16.) The array and its row width."""
+    xp = jit_ops()
+    dr = xp.dr
+    width = next(w for w in (4, 8, 16) if w >= len(columns))
+    flat = dr.zeros(xp.Float, width * n)
+    dr.scatter(flat, xp.ArrayXf(*columns, *([0.0] * (width - len(columns)))), dr.arange(xp.UInt32, n))
+    return flat, width
+
+
+def row_of(rows: tuple, index, active) -> list:
+    """Row `index` of `packed` rows (flat, width) for each lane (masked by `active`): its
+    values, a Float each."""
+    xp = jit_ops()
+    flat, width = rows
+    row = xp.dr.gather(xp.ArrayXf, flat, index, active, shape=(width, xp.dr.width(index)))
+    return [row[k] for k in range(width)]
