@@ -299,8 +299,8 @@ def table(sizes, resolutions, repeat: int) -> list[dict]:
 
     warnings.filterwarnings("ignore", message=".*not fixed function.*")
     print("| triangles | mesh | size | lights | shading | phong, all layers | phong, RGBA only | OpenGL static "
-          "| ratio all | ratio RGBA |")
-    print("|---:|---|---:|---:|---|---:|---:|---:|---:|---:|", flush=True)
+          "| ratio all | ratio RGBA | OpenGL per-pixel program | ratio RGBA, same image |")
+    print("|---:|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|", flush=True)
     rows = []
     for size in sizes:
         for source in SOURCES:
@@ -308,20 +308,26 @@ def table(sizes, resolutions, repeat: int) -> list[dict]:
                 for lights in (1, 8):
                     sc = make_scene(size, lights, res, source)
                     tris = geometry.build(sc).triangle_count
-                    gl = _baseline(StaticGL, sc)
+                    gl, glsl = _baseline(StaticGL, sc), _baseline(StaticGLSL, sc)
                     for shading in ("flat", "smooth", "phong"):
-                        ms_all, ms_rgba, ms_gl = best_ms_side_by_side(
+                        per_pixel = (lambda: glsl.frame(shading)) if glsl and shading == "phong" else None
+                        ms_all, ms_rgba, ms_gl, ms_glsl = best_ms_side_by_side(
                             [lambda: phong.render(sc, shading=shading),
                              lambda: phong.render(sc, shading=shading, layers=()),
-                             (lambda: gl.frame(shading)) if gl else None], repeat)
+                             (lambda: gl.frame(shading)) if gl else None, per_pixel], repeat)
+                        # the same image's baseline: fixed function's own frame for flat and smooth,
+                        # OpenGL's per-pixel program for per-pixel shading (fixed function has none)
+                        same = ms_glsl if shading == "phong" else ms_gl
                         row = dict(triangles=tris, size=size, mesh=source, resolution=res, lights=lights,
                                    shading=shading, phong_all_ms=ms_all, phong_rgba_ms=ms_rgba, opengl_ms=ms_gl,
-                                   ratio_all=ms_all / ms_gl if ms_gl else None,
-                                   ratio_rgba=ms_rgba / ms_gl if ms_gl else None)
+                                   opengl_glsl_ms=ms_glsl, ratio_all=ms_all / ms_gl if ms_gl else None,
+                                   ratio_rgba=ms_rgba / ms_gl if ms_gl else None,
+                                   ratio_same=ms_rgba / same if same else None)
                         rows.append(row)
                         print(_row(row), flush=True)
-                    if gl:
-                        gl.close()
+                    for b in (gl, glsl):
+                        if b:
+                            b.close()
     return rows
 
 
@@ -387,21 +393,30 @@ def _row(r: dict) -> str:
     g = lambda x: "n/a" if x is None else f"{x:.2f}×"  # noqa: E731
     return (f"| {r['triangles']} | {MESH_NAMES[r['mesh']]} | {r['resolution']}² "
             f"| {r['lights']} | {r['shading']} | {f(r['phong_all_ms'])} | {f(r['phong_rgba_ms'])} "
-            f"| {f(r['opengl_ms'])} | {g(r['ratio_all'])} | {g(r['ratio_rgba'])} |")
+            f"| {f(r['opengl_ms'])} | {g(r['ratio_all'])} | {g(r['ratio_rgba'])} "
+            f"| {'' if r['shading'] != 'phong' else f(r.get('opengl_glsl_ms'))} | {g(r.get('ratio_same'))} |")
 
 
 def verdicts(rows: list[dict]) -> list[str]:
+    """Per size, the goal judged against the same image's baseline (`ratio_same`), and the
+    rows over it against fixed function's own frame (per-pixel rows: its smooth one, a
+    cheaper image) said too."""
     out = []
     for size, goal in GOALS.items():
-        mine = [r for r in rows if r["size"] == size and r["ratio_rgba"] is not None]
+        mine = [r for r in rows if r["size"] == size and r.get("ratio_same") is not None]
         if not mine:
             continue
-        worst = max(mine, key=lambda r: r["ratio_rgba"])
-        worst_all = max(r["ratio_all"] for r in mine)
-        met = "met" if worst["ratio_rgba"] <= goal else "NOT met"
-        out.append(f"{size} triangles: RGBA-only ≤ {goal}× the static-buffer baseline: {met} "
-                   f"(worst {worst['ratio_rgba']:.2f}×: {worst['mesh']}, {worst['resolution']}², "
-                   f"{worst['lights']} light(s), {worst['shading']}; with all layers worst {worst_all:.2f}×)")
+        worst = max(mine, key=lambda r: r["ratio_same"])
+        worst_all = max(r["ratio_all"] for r in mine if r["ratio_all"] is not None)
+        over = sum(r["ratio_same"] > goal for r in mine)
+        met = "met" if not over else f"NOT met in {over} of {len(mine)} rows"
+        ff = [r for r in mine if r["ratio_rgba"] is not None and r["ratio_rgba"] > goal]
+        out.append(f"{size} triangles: RGBA-only ≤ {goal}× OpenGL making the same image: {met} "
+                   f"(worst {worst['ratio_same']:.2f}×: {worst['mesh']}, {worst['resolution']}², "
+                   f"{worst['lights']} light(s), {worst['shading']}; with all layers worst {worst_all:.2f}× fixed "
+                   f"function's frame); against fixed function's frame alone (per-pixel rows: its smooth one) "
+                   f"{len(ff)} row(s) over {goal}×"
+                   + (f", worst {max(r['ratio_rgba'] for r in ff):.2f}×" if ff else ""))
     return out
 
 

@@ -200,10 +200,23 @@ class Scanline:
         some_far = (z[0] < far) | (z[1] < far) | (z[2] < far)
         keep = (det != 0) & some_near & some_far & (y1 >= y0) & (x1 >= x0)
         out["rows"] = dr.select(keep, xp.UInt32(y1 - y0 + 1.0), 0)
-        out["y0"], out["x0"], out["x1"] = xp.Int32(xp.maximum(y0, 0.0)), xp.Int32(x0), xp.Int32(x1)
-        out["clip"] = ~inside  # the near and far planes bound its spans
+        # what a row (stage 2) and an edge-tested sample read of their triangle, one row
+        # (`packed`): the edge planes, det, the first row and the bounding columns, and
+        # whether the near or far plane bounds its spans (clip)
+        bits = lambda v: dr.reinterpret_array(xp.Float, xp.Int32(v))  # noqa: E731
+        out["edges"] = packed([*out.pop("e0"), *out["e1"], *out["e2"], out["det"], bits(xp.maximum(y0, 0.0)),
+                               bits(x0), bits(x1), dr.select(inside, 0.0, 1.0)], self.M)[0]
         dr.eval(*out.values())
         return out
+
+    def _edges(self, tri: dict, t, active=True) -> dict:
+        """Triangle t's row of `tri["edges"]` (stage 1), unpacked: e (its three edge
+        planes), det, y0, x0, x1 (Int32), clip (Bool)."""
+        xp = jit_ops()
+        r = row_of((tri["edges"], 16), t, active)
+        i = lambda v: xp.dr.reinterpret_array(xp.Int32, v)  # noqa: E731
+        return dict(e=[xp.Vector3f(*r[k:k + 3]) for k in (0, 3, 6)], det=r[9], y0=i(r[10]), x0=i(r[11]),
+                    x1=i(r[12]), clip=r[13] != 0)
 
     # -- stage 2: rows ----------------------------------------------------------------
 
@@ -211,12 +224,12 @@ class Scanline:
         xp = jit_ops()
         dr, Int32, Float = xp.dr, xp.Int32, xp.Float
         t, r = expand(tri["rows"], self.T1)
-        g = lambda k, T: dr.gather(T, tri[k], t)  # noqa: E731
-        py = g("y0", Int32) + Int32(r)
-        bx0, bx1 = g("x0", Int32), g("x1", Int32)
+        edges = self._edges(tri, t)
+        py = edges["y0"] + Int32(r)
+        bx0, bx1 = edges["x0"], edges["x1"]
         lo, hi = bx0, bx1
         test = xp.Bool(False)
-        es = [g(f"e{k}", xp.Vector3f) for k in range(3)]
+        es = edges["e"]
         dx = xp.scalar(np.float32(2.0 / self.W) * self.sx)
         within = lambda px: (px >= bx0) & (px <= bx1)  # noqa: E731
         for e in es:
@@ -247,12 +260,12 @@ class Scanline:
             test = test | ((rising | (a < 0)) & ~ok)
             hi = dr.select((a == 0) & ~covers(c0, tl), lo - 1, hi)
         # 1/depth = Σ d·e_k / det, affine along the row: i0 + px·i1
-        det = g("det", Float)
+        det = edges["det"]
         esum = es[0] + es[1] + es[2]
         s0 = dr.dot(self.direction(Int32(0), py), esum)
         i0, i1 = s0 / det, esum.x * dx / det
         # a triangle the near or far plane cuts: its samples between them (1/far < 1/depth < 1/near)
-        clip = g("clip", xp.Bool)
+        clip = edges["clip"]
 
         def cut(lo, hi, i0, i1):  # in a symbolic conditional: packets of rows no plane cuts skip it
             safe = dr.select(i1 == 0, 1.0, i1)
@@ -267,9 +280,23 @@ class Scanline:
             return lo, dr.select(flat, lo - 1, hi)
 
         lo, hi = dr.if_stmt((lo, hi, i0, i1), clip, cut, lambda lo, hi, i0, i1: (lo, hi), label="near and far")
-        out = dict(tri=t, py=py, lo=lo, count=xp.UInt32(dr.maximum(hi - lo + 1, 0)), i0=i0, i1=i1, test=test)
+        count = xp.UInt32(dr.maximum(hi - lo + 1, 0))
+        # what a run or a fragment reads of its row, one row (`packed`) of 8
+        bits = lambda v: dr.reinterpret_array(Float, v)  # noqa: E731
+        out = dict(count=count, row=packed([bits(t), bits(py), bits(lo), bits(count), i0, i1,
+                                            dr.select(test, 1.0, 0.0)], self.T1)[0])
         dr.eval(*out.values())
         return out
+
+    def _row(self, rows: dict, k) -> dict:
+        """Row k of stage 2 (`rows["row"]`), unpacked: its triangle (tri), row (py), first
+        sample (lo), sample count, 1/depth = i0 + px·i1, and whether its samples are tested
+        against every edge (test)."""
+        xp = jit_ops()
+        r = row_of((rows["row"], 8), k, True)
+        i = lambda v, T=xp.Int32: xp.dr.reinterpret_array(T, v)  # noqa: E731
+        return dict(tri=i(r[0], xp.UInt32), py=i(r[1]), lo=i(r[2]), count=i(r[3], xp.UInt32), i0=r[4], i1=r[5],
+                    test=r[6] != 0)
 
     # -- stage 3: samples, and the frame's fragments --------------------------------------
 
@@ -350,8 +377,7 @@ class Scanline:
 
         def edges(px, py, t, inside):  # in a symbolic conditional: packets with no such row skip it
             d = self.direction(px, py)
-            for e in ("e0", "e1", "e2"):
-                ek = dr.gather(xp.Vector3f, tri[e], t)
+            for ek in self._edges(tri, t)["e"]:
                 inside = inside & covers(dr.dot(d, ek), top_left(ek))
             return inside
 
@@ -379,12 +405,12 @@ class Scanline:
         k, c = expand(counts, self.T2)
         if order is not None:
             k = UInt32(self.T1 - 1) - k
-        g = lambda name, T: dr.gather(T, rows[name], k)  # noqa: E731
-        px = g("lo", xp.Int32) + xp.Int32(c)
-        t = g("tri", UInt32)
-        inv = g("i0", xp.Float) + xp.Float(px) * g("i1", xp.Float)
-        py = g("py", xp.Int32)
-        key, at, inside = self._sample(tri, px, py, inv, t, g("test", xp.Bool))
+        row = self._row(rows, k)
+        px = row["lo"] + xp.Int32(c)
+        t = row["tri"]
+        inv = row["i0"] + xp.Float(px) * row["i1"]
+        py = row["py"]
+        key, at, inside = self._sample(tri, px, py, inv, t, row["test"])
         return dict(key=key, at=at, inside=inside, tri=t, col=UInt32(px), row=UInt32(py))
 
     def _run_list(self, rows: dict, kind: str) -> dict:
@@ -398,10 +424,9 @@ class Scanline:
         order, counts = self._order(rows["count"])
         k, r = expand(runs_of(counts, L), self.T3[kind])
         k = k if order is None else UInt32(self.T1 - 1) - k
-        g = lambda name, T: dr.gather(T, rows[name], k)  # noqa: E731
-        return dict(first=g("lo", Int32) + Int32(r * L), count=dr.minimum(g("count", UInt32) - r * L, L),
-                    py=g("py", Int32), t=g("tri", UInt32), test=g("test", xp.Bool), i0=g("i0", Float),
-                    i1=g("i1", Float))
+        row = self._row(rows, k)
+        return dict(first=row["lo"] + Int32(r * L), count=dr.minimum(row["count"] - r * L, L), py=row["py"],
+                    t=row["tri"], test=row["test"], i0=row["i0"], i1=row["i1"])
 
     def _fragment_of_run(self, tri: dict, run: dict, c) -> tuple:
         """Sample c of each run (`_run_list`): its column, key, sample, and whether it is a
@@ -636,7 +661,7 @@ def packed(columns: list, n: int):
     xp = jit_ops()
     dr = xp.dr
     width = next(w for w in (4, 8, 16) if w >= len(columns))
-    flat = dr.zeros(xp.Float, width * n)
+    flat = dr.empty(xp.Float, width * n)  # every entry written: the padding with zeros
     dr.scatter(flat, xp.ArrayXf(*columns, *([0.0] * (width - len(columns)))), dr.arange(xp.UInt32, n))
     return flat, width
 
