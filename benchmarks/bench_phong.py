@@ -8,7 +8,10 @@ reads back floats and draws id/depth passes for its layers) but OpenGL at its be
 `StaticGL` below: geometry uploaded once (static VBO/IBO, GL_STATIC_DRAW), one lit
 fixed-function pass per frame, only the 8-bit RGBA colour read back, on the same
 EGL context as the `opengl` backend. Fixed function has no per-pixel shading: its
-"phong" column draws smooth (its fallback).
+"phong" rows draw smooth (its fallback: a cheaper image), and are timed too against
+OpenGL making the same image, per-pixel — `StaticGLSL`, the built-in per-pixel GLSL
+program on the same static buffers ("ratio RGBA, same image"; for flat and smooth rows
+that is fixed function's own frame).
 
 For 1k, 100k and 1M triangles (a sphere: built-in shape, the same mesh read from a
 PLY file with its own normals, and the sphere before a wall that fills the frame —
@@ -30,8 +33,9 @@ map per point light), 1 and 8 lights, 512²; with the local model's first frame 
 each (cold: the scene's shadow maps are rendered in its first row, each row records
 its frame kernels). Goal (issue 10): warm shadow-mapped frames ≤ 1.0× OpenGL's.
 
-Goals (issue 10): RGBA-only ≤ 1.0× the baseline at 1k triangles, ≤ 0.5× at 100k,
-≤ 0.3× at 1M, every row. Issue 16: bytes per pixel down to what the layers need
+Goals (issue 10): RGBA-only ≤ 1.0× OpenGL making the same image at 1k triangles, ≤ 0.5×
+at 100k, ≤ 0.3× at 1M, every row; the verdicts say too how many rows are over against
+fixed function's frame alone. Issue 16: bytes per pixel down to what the layers need
 (RGBA 16, every layer 84).
 """
 

@@ -463,8 +463,9 @@ class Scanline:
         sample in order, slot and at None. Fragments that are `disjoint` need no depth
         test for the RGBA image alone, compact or not (with layers each sample is
         cheaper written once, after the test). Dr.Jit builds only what the frame uses of
-        them: per-pixel lighting reads p and n (a triangle's planes, 13 gathers) and not
-        the barycentrics (the corners' attributes, 21)."""
+        them: per-pixel lighting reads p and n (a triangle's planes: 13 numbers, one
+        packed row, `_triangles`' "pixel") and not the barycentrics (the corners'
+        attributes, 21)."""
         xp = jit_ops()
         dr, UInt32 = xp.dr, xp.UInt32
         unsorted = self.disjoint and rgba_only  # no depth test: the fragments as they come
@@ -507,6 +508,42 @@ class Scanline:
         if normals:
             out["n"] = xp.Vector3f(*(dr.dot(d, N) for N in n))
         out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, d, rs, hit)
+        out["faces"] = lambda values: self.of_faces(values, t, hit)
+        return out
+
+    def of_faces(self, values: list, t, hit) -> list:
+        """Values over the scene's faces (Float or Vector3f, evaluated) at fragments of
+        triangles t (masked by `hit`): per triangle its face's values packed side by side
+        in rows of up to 16 numbers (`packed`, made once per list of values in one small
+        kernel), a fragment reading its triangle's with a packet gather a row where each
+        number and the face's index would be gathers of their own."""
+        xp = jit_ops()
+        dr = xp.dr
+        groups, columns = [], []  # each value whole in one row of at most 16 numbers
+        for v in values:
+            n = 3 if dr.size_v(v) == 3 else 1
+            if len(columns) + n > 16:
+                groups.append(columns)
+                columns = []
+            columns += [(v, c) for c in range(n)] if n == 3 else [(v, None)]
+        groups.append(columns)
+        face = dr.gather(xp.UInt32, self.faces_jit, dr.arange(xp.UInt32, self.M))
+        rows = []
+        for group in groups:
+            picked = {}
+            for v, _ in group:
+                if id(v) not in picked:
+                    picked[id(v)] = dr.gather(type(v), v, face)
+            rows.append(packed([picked[id(v)] if c is None else picked[id(v)][c] for v, c in group], self.M))
+        dr.eval(*(flat for flat, _ in rows))
+        numbers = []
+        for r, group in zip(rows, groups):
+            numbers += row_of(r, t, hit)[:len(group)]
+        out, k = [], 0
+        for v in values:
+            n = 3 if dr.size_v(v) == 3 else 1
+            out.append(xp.Vector3f(*numbers[k:k + 3]) if n == 3 else numbers[k])
+            k += n
         return out
 
     def runs(self, normals: bool, depth_test: bool):
@@ -550,9 +587,12 @@ class Scanline:
         channel, made per triangle in one small kernel: a fragment gathers four numbers a
         channel, not the corners' indices, their three values and the barycentrics'.
         (Relative to v_0, so that d·P's rounding scales with the differences across the
-        triangle, as the barycentrics' does: a constant is interpolated exactly.) `gather`
-        and `make` as `runs` has them (Dr.Jit's gather masked by `hit`, and `make()`, by
-        default)."""
+        triangle, as the barycentrics' does: a constant is interpolated exactly.) With
+        `gather` and `make` as `runs` has them, each number is read through `gather`;
+        without (one fragment a lane), a value's planes and s lie in one packed row per
+        triangle (`packed`; 16 numbers for a vector, 8 for a scalar), read with one packet
+        gather masked by `hit`, and rs is worked out from that row's s, as `fragments`
+        works it out — the same numbers."""
         xp = jit_ops()
         dr, UInt32 = xp.dr, xp.UInt32
         j = self.st.jit()
@@ -660,6 +700,8 @@ def packed(columns: list, n: int):
     where 16 arrays are 16.) The array and its row width."""
     xp = jit_ops()
     dr = xp.dr
+    if len(columns) > 16:
+        raise ValueError(f"packed rows: {len(columns)} columns, at most 16 a row")
     width = next(w for w in (4, 8, 16) if w >= len(columns))
     flat = dr.empty(xp.Float, width * n)  # every entry written: the padding with zeros
     dr.scatter(flat, xp.ArrayXf(*columns, *([0.0] * (width - len(columns)))), dr.arange(xp.UInt32, n))

@@ -295,6 +295,9 @@ class Fragments:
     # once, before the loop
     take: object = None
     made: object = None
+    # values over the faces → those of each fragment's face, read as one packed row of its
+    # triangle (`Scanline.of_faces`), where the visibility can; else a gather a number
+    faces: object = None
 
     def gather(self, T, array, index):
         """array[index] (type T) where `index` is the fragment's triangle's own (its face,
@@ -415,6 +418,8 @@ def stage_flat(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded:
             return values
 
         values = fr.make(("faces", shadows, terms), faces)
+        if fr.faces is not None:
+            return _finish(xp, values, fr.faces, shadow, terms)
         return _finish(xp, values, lambda vs: [fr.gather(type(x), x, fr.face) for x in vs], shadow, terms)
     return _finish(xp, _light_faces(st, fr.face, fr.gather, model, shadows, terms), lambda vs: vs, shadow, terms)
 
@@ -644,7 +649,7 @@ def _scanline_frame(st, sl, mode_of_object, wanted, S: int, shadows: bool) -> di
         return _runs_frame(st, sl, mode_of_object, S, per_pixel)
     compact = shadows or per_pixel
     f = sl.fragments(compact, normals=per_pixel, rgba_only=not wanted)
-    fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"])
+    fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"], faces=f["faces"])
     t, slot, at = f["t"], f["slot"], f["at"]
     frag = shade(st, fr, mode_of_object, shadow_factors(st, fr) if shadows else None,
                  any(k in TERMS for k in wanted))

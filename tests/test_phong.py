@@ -589,6 +589,48 @@ def test_scan_conversion_sees_what_one_ray_a_sample_sees(name, monkeypatch):
         _assert_same_frame(*_scanned_and_traced(sc, monkeypatch, shading=shading))
 
 
+def test_flat_face_values_in_several_packed_rows_are_read_back_whole(monkeypatch):
+    """Flat shading reads a fragment's face values as packed rows of its triangle
+    (`Scanline.of_faces`, at most 16 numbers a row, each value whole in one row): with
+    every layer and 8 shadow-mapped lights (colour, alpha, four terms and three numbers
+    a light: six rows), the frame is the one a ray a sample sees."""
+    import math
+
+    from scenes import parse
+
+    lights = "".join(f"""
+[[lights]]
+position = [{3 * math.cos(k):.3f}, 2.0, {3 * math.sin(k) + 1:.3f}, 1.0]
+diffuse = [0.1, 0.1, 0.1]
+specular = [0.06, 0.06, 0.06]
+""" for k in range(8))
+    sc = parse(f"""
+[camera]
+eye = [0.0, 0.3, 3.2]
+target = [0.0, 0.0, 0.0]
+resolution = [96, 96]
+[materials.m]
+diffuse = [0.7, 0.5, 0.3]
+specular = [0.5, 0.5, 0.5]
+shininess = 24.0
+[[objects]]
+material = "m"
+shape = "sphere"
+tessellation = 12
+[[objects]]
+shape = "plane"
+material = "m"
+translate = [0.0, -1.05, 0.0]
+scale = 3.0
+[render]
+shadows = "map"
+shadow_map_size = 256
+""" + lights)
+    scanned, traced = _scanned_and_traced(sc, monkeypatch, shading="flat")
+    _assert_same_frame(scanned, traced)
+    assert scanned.layers["specular"].max() > 0 and (scanned.rgba[..., :3] > 0).any()
+
+
 def test_scan_conversion_clips_and_supersamples_like_rays(monkeypatch):
     """A small sphere off-centre, one across the frame's edge, one behind the eye, a
     triangle through the eye plane; 1 and 3 × 3 samples a pixel; every cull mode."""
@@ -895,6 +937,38 @@ def test_power_and_row_col_in_the_kernels():
     np.testing.assert_array_equal(xp.maximum(xp.Float(a), xp.Float(b)).numpy(), np.maximum(a, b))
     np.testing.assert_array_equal(xp.minimum(xp.Float(a), xp.Float(b)).numpy(), np.minimum(a, b))
     np.testing.assert_array_equal(xp.clamp01(xp.Float(a)).numpy(), np.clip(a, 0, 1))
+
+
+@pytest.mark.parametrize("columns", [1, 4, 5, 7, 8, 13, 16])
+def test_packed_rows_read_back_the_columns(columns):
+    """A triangle's numbers packed in rows (`scanline.packed`: 4, 8 or 16 side by side,
+    the padding zeros) read back by one packet gather a lane (`row_of`) as the columns
+    themselves, bit for bit (Int32s as their bits too); a masked lane reads zeros; more
+    than 16 columns are refused."""
+    from phong import scanline
+    from phong.lighting import jit_ops
+
+    xp = jit_ops()
+    dr = xp.dr
+    rng = np.random.default_rng(columns)
+    n = 37
+    cols = [rng.normal(size=n).astype(np.float32) for _ in range(columns)]
+    ints = rng.integers(-5000, 5000, n).astype(np.int32)
+    cols[0] = ints.view(np.float32)  # an Int32 column, as stage 1 packs its rows and columns
+    flat, width = scanline.packed([xp.Float(c) for c in cols], n)
+    assert width == next(w for w in (4, 8, 16) if w >= columns)
+    assert dr.width(flat) == width * n
+    index = rng.integers(0, n, 200).astype(np.uint32)
+    active = rng.random(200) < 0.8
+    row = scanline.row_of((flat, width), xp.UInt32(index), xp.Bool(active))
+    assert len(row) == width
+    for k in range(width):
+        want = np.where(active, cols[k][index] if k < columns else 0.0, 0.0).astype(np.float32)
+        np.testing.assert_array_equal(row[k].numpy().view(np.uint32), want.view(np.uint32))
+    np.testing.assert_array_equal(dr.reinterpret_array(xp.Int32, row[0]).numpy()[active], ints[index][active])
+    if columns == 16:
+        with pytest.raises(ValueError, match="at most 16"):
+            scanline.packed([xp.Float(c) for c in cols] + [xp.Float(cols[1])], n)
 
 
 def test_a_subset_is_traced_where_the_scene_covers_little(monkeypatch):
