@@ -607,27 +607,34 @@ class Scanline:
             e1, e2 = tri["e1"], tri["e2"]
             planes = []
             for v in values:
+                if v is None:  # a value not asked for
+                    planes.append(None)
+                    continue
                 a = [dr.gather(type(v), v, c) for c in corner]
                 channels = [(a[0][c], a[1][c], a[2][c]) for c in range(3)] if dr.size_v(v) == 3 else [tuple(a)]
                 value = [(v0, e1 * (v1 - v0) + e2 * (v2 - v0)) for v0, v1, v2 in channels]
                 # one a lane, a value's planes and s side by side in a row of its own (`packed`)
                 planes.append(packed([x for v0, P in value for x in (v0, *P)] + [*tri["s"]], self.M)
                               if one_a_lane else value)
-            dr.eval(*(x for v in planes for x in ([v[0]] if one_a_lane else [y for pair in v for y in pair])))
+            dr.eval(*(x for v in planes if v is not None
+                      for x in ([v[0]] if one_a_lane else [y for pair in v for y in pair])))
             return planes
 
         key = ("planes", two_side, tuple(id(v) for v in values))
         planes = per_triangle() if make is None else make(key, per_triangle)
         out = []
         for v, value in zip(values, planes):
-            if one_a_lane:
+            if v is None:
+                out.append(None)
+            elif one_a_lane:
                 r = row_of(value, t, hit)
                 k = 4 * (3 if dr.size_v(v) == 3 else 1)
                 rs_row = xp.safe_rcp(dr.dot(d, xp.Vector3f(*r[k:k + 3])))  # rs, as the row has s
                 at = [r[c] + dr.dot(d, xp.Vector3f(*r[c + 1:c + 4])) * rs_row for c in range(0, k, 4)]
             else:
                 at = [gather(xp.Float, v0, t) + dr.dot(d, gather(xp.Vector3f, P, t)) * rs for v0, P in value]
-            out.append(xp.Vector3f(*at) if len(at) == 3 else at[0])
+            if v is not None:
+                out.append(xp.Vector3f(*at) if len(at) == 3 else at[0])
         return out
 
 

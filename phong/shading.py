@@ -298,6 +298,9 @@ class Fragments:
     # values over the faces → those of each fragment's face, read as one packed row of its
     # triangle (`Scanline.of_faces`), where the visibility can; else a gather a number
     faces: object = None
+    # the opaque surfaces alone, whose frame's alpha is its coverage: the surfaces' own
+    # alpha is not interpolated (None)
+    opaque: bool = False
 
     def gather(self, T, array, index):
         """array[index] (type T) where `index` is the fragment's triangle's own (its face,
@@ -340,8 +343,8 @@ class Shaded:
 
     def select(self, m, other: "Shaded") -> "Shaded":
         dr = jit_ops().dr
-        return Shaded(*(None if getattr(self, k) is None else dr.select(m, getattr(other, k), getattr(self, k))
-                        for k in self.NAMES))
+        return Shaded(*(None if getattr(self, k) is None or getattr(other, k) is None
+                        else dr.select(m, getattr(other, k), getattr(self, k)) for k in self.NAMES))
 
 
 def _object_rows(st: SceneState, face, gather):
@@ -449,6 +452,8 @@ def stage_smooth(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded
     shadows = shadow is not None
     values = fr.make(("vertices", shadows, terms), lambda: vertex_stage(st, model, shadows, terms))
     if fr.planes is not None:
+        if fr.opaque:  # (no planes made nor read for it)
+            values = [None if k == 1 else v for k, v in enumerate(values)]
         return _finish(xp, values, lambda vs: fr.planes(vs, model.two_side), shadow, terms)
     idx = fr.corners(st)
     if model.two_side:
@@ -649,7 +654,8 @@ def _scanline_frame(st, sl, mode_of_object, wanted, S: int, shadows: bool) -> di
         return _runs_frame(st, sl, mode_of_object, S, per_pixel)
     compact = shadows or per_pixel
     f = sl.fragments(compact, normals=per_pixel, rgba_only=not wanted)
-    fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"], faces=f["faces"])
+    fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"], faces=f["faces"],
+                   opaque=True)
     t, slot, at = f["t"], f["slot"], f["at"]
     frag = shade(st, fr, mode_of_object, shadow_factors(st, fr) if shadows else None,
                  any(k in TERMS for k in wanted))
@@ -680,7 +686,8 @@ def _runs_frame(st, sl, mode_of_object, S: int, per_pixel: bool) -> dict:
 
     def shaded(c, gather, make):
         f = at(c, gather, make)
-        fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"], take=gather, made=make)
+        fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"], take=gather, made=make,
+                       opaque=True)
         return f, shade(st, fr, mode_of_object, None, False)
 
     shaded(dr.zeros(xp.UInt32, dr.width(count)), take, make)
