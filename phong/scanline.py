@@ -167,16 +167,17 @@ class Scanline:
         det = q[0].x * e[0].x + q[0].y * e[0].y + q[0].z * e[0].z
         sgn = dr.select(det < 0, F64(-1.0), F64(1.0))
         e = [v * sgn for v in e]
-        out = {f"e{k}": xp.Vector3f(e[k]) for k in range(3)}
-        out["det"] = xp.Float(det * sgn)
+        ev = [xp.Vector3f(v) for v in e]
+        det = xp.Float(det * sgn)
         # the plane's normal Σ e_k: 1/depth = d·Σe / det along ray d
-        out["s"] = xp.Vector3f(e[0] + e[1] + e[2])
+        s = xp.Vector3f(e[0] + e[1] + e[2])
+        out = {}
         if normals:  # Σ_k (d·e_k)·n_k = N·d, rows N_i = Σ_k n_k,i·e_k: the normal along d, unnormalized
             n = [V64(dr.gather(xp.Vector3f, j["n_eye"], v)) for v in vi]
             for i, c in enumerate("xyz"):
                 out[f"n{c}"] = xp.Vector3f(getattr(n[0], c) * e[0] + getattr(n[1], c) * e[1] + getattr(n[2], c) * e[2])
             if pixel_rows:  # what a lit fragment reads of its triangle, one row (`packed`), not 13 gathers
-                flat, _ = packed([*out["s"], out["det"], *out["nx"], *out["ny"], *out["nz"]], self.M)
+                flat, _ = packed([*s, det, *out["nx"], *out["ny"], *out["nz"]], self.M)
                 out["pixel"] = flat
                 del out["nx"], out["ny"], out["nz"]
         near, far = self.near, self.far
@@ -200,23 +201,32 @@ class Scanline:
         some_far = (z[0] < far) | (z[1] < far) | (z[2] < far)
         keep = (det != 0) & some_near & some_far & (y1 >= y0) & (x1 >= x0)
         out["rows"] = dr.select(keep, xp.UInt32(y1 - y0 + 1.0), 0)
-        # what a row (stage 2) and an edge-tested sample read of their triangle, one row
-        # (`packed`): the edge planes, det, the first row and the bounding columns, and
-        # whether the near or far plane bounds its spans (clip)
+        # what the rows (stage 2), an edge-tested sample and a fragment read of their
+        # triangle, one row (`packed`): the edge planes, det, s, the first row (−1 − it
+        # where the near or far plane bounds the triangle's spans: clip) and the bounding
+        # columns — stored once, nothing beside it
+        first = xp.Int32(xp.maximum(y0, 0.0))
         bits = lambda v: dr.reinterpret_array(xp.Float, xp.Int32(v))  # noqa: E731
-        out["edges"] = packed([*out.pop("e0"), *out["e1"], *out["e2"], out["det"], bits(xp.maximum(y0, 0.0)),
-                               bits(x0), bits(x1), dr.select(inside, 0.0, 1.0)], self.M)[0]
+        out["edges"] = packed([*ev[0], *ev[1], *ev[2], det, *s, bits(dr.select(inside, first, -1 - first)),
+                               bits(x0), bits(x1)], self.M)[0]
         dr.eval(*out.values())
         return out
 
+    # where `_triangles`' rows keep each number: e0–e2, det, s, the first row, the columns
+    EDGE_ROW = dict(e=(0, 3, 6), det=9, s=10, y0=13, x0=14, x1=15)
+
     def _edges(self, tri: dict, t, active=True) -> dict:
         """Triangle t's row of `tri["edges"]` (stage 1), unpacked: e (its three edge
-        planes), det, y0, x0, x1 (Int32), clip (Bool)."""
+        planes), det, s, y0, x0, x1 (Int32), clip (Bool)."""
         xp = jit_ops()
-        r = row_of((tri["edges"], 16), t, active)
-        i = lambda v: xp.dr.reinterpret_array(xp.Int32, v)  # noqa: E731
-        return dict(e=[xp.Vector3f(*r[k:k + 3]) for k in (0, 3, 6)], det=r[9], y0=i(r[10]), x0=i(r[11]),
-                    x1=i(r[12]), clip=r[13] != 0)
+        dr = xp.dr
+        r, at = row_of((tri["edges"], 16), t, active), self.EDGE_ROW
+        i = lambda v: dr.reinterpret_array(xp.Int32, v)  # noqa: E731
+        v3 = lambda k: xp.Vector3f(*r[k:k + 3])  # noqa: E731
+        y0 = i(r[at["y0"]])
+        clip = y0 < 0
+        return dict(e=[v3(k) for k in at["e"]], det=r[at["det"]], s=v3(at["s"]), y0=dr.select(clip, -1 - y0, y0),
+                    x0=i(r[at["x0"]]), x1=i(r[at["x1"]]), clip=clip)
 
     # -- stage 2: rows ----------------------------------------------------------------
 
@@ -493,17 +503,17 @@ class Scanline:
             t = NONE - UInt32(key & 0xFFFFFFFF)
         row, col = (frag["row"], frag["col"]) if by_fragment else xp.row_col(idx, self.W)
         d = self.direction(col, row)
-        g = lambda k: dr.gather(xp.Vector3f, tri[k], t, hit)  # noqa: E731
+        edges = self._edges(tri, t, hit)  # (Dr.Jit builds it where a frame reads it)
         if normals:  # the triangle's row: s, det and the normal planes
             r = row_of((tri["pixel"], 16), t, hit)
             s, det = xp.Vector3f(*r[0:3]), r[3]
             n = [xp.Vector3f(*r[k:k + 3]) for k in (4, 7, 10)]
         else:
-            s, det = g("s"), dr.gather(xp.Float, tri["det"], t, hit)
+            s, det = edges["s"], edges["det"]
         rs = xp.safe_rcp(dr.dot(d, s))
         depth = det * rs
-        out = dict(face=dr.gather(UInt32, self.faces_jit, t, hit), b1=dr.dot(d, g("e1")) * rs,
-                   b2=dr.dot(d, g("e2")) * rs, hit=hit, t=depth - self.near, p=d * depth, slot=slot,
+        out = dict(face=dr.gather(UInt32, self.faces_jit, t, hit), b1=dr.dot(d, edges["e"][1]) * rs,
+                   b2=dr.dot(d, edges["e"][2]) * rs, hit=hit, t=depth - self.near, p=d * depth, slot=slot,
                    at=idx if by_fragment else None)
         if normals:
             out["n"] = xp.Vector3f(*(dr.dot(d, N) for N in n))
@@ -566,10 +576,14 @@ class Scanline:
             hit = inside if buf is None else inside & (dr.gather(xp.UInt64, buf, sample, inside) == key)
             d = self.direction(px, run["py"])
             G = lambda name, T=xp.Vector3f: gather(T, tri[name], t)  # noqa: E731
-            rs = xp.safe_rcp(dr.dot(d, G("s")))
-            depth = G("det", Float) * rs
-            out = dict(face=gather(UInt32, self.faces_jit, t), b1=dr.dot(d, G("e1")) * rs, b2=dr.dot(d, G("e2")) * rs,
-                       hit=hit, t=depth - self.near, p=d * depth, slot=None, at=sample)
+            E = lambda k: gather(Float, tri["edges"], 16 * t + k)  # noqa: E731 (a number of t's row)
+            V = lambda k: xp.Vector3f(E(k), E(k + 1), E(k + 2))  # noqa: E731
+            rows = self.EDGE_ROW
+            rs = xp.safe_rcp(dr.dot(d, V(rows["s"])))
+            depth = E(rows["det"]) * rs
+            out = dict(face=gather(UInt32, self.faces_jit, t), b1=dr.dot(d, V(rows["e"][1])) * rs,
+                       b2=dr.dot(d, V(rows["e"][2])) * rs, hit=hit, t=depth - self.near, p=d * depth, slot=None,
+                       at=sample)
             if normals:
                 out["n"] = xp.Vector3f(dr.dot(d, G("nx")), dr.dot(d, G("ny")), dr.dot(d, G("nz")))
             out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, d, rs, hit,
@@ -604,7 +618,8 @@ class Scanline:
             if two_side:
                 off = dr.select(dr.gather(xp.Bool, j["facing_back"], face), UInt32(len(self.st.p_eye)), UInt32(0))
                 corner = [c + off for c in corner]
-            e1, e2 = tri["e1"], tri["e2"]
+            edges = self._edges(tri, dr.arange(UInt32, self.M))
+            e1, e2, s = edges["e"][1], edges["e"][2], edges["s"]
             planes = []
             for v in values:
                 if v is None:  # a value not asked for
@@ -614,7 +629,7 @@ class Scanline:
                 channels = [(a[0][c], a[1][c], a[2][c]) for c in range(3)] if dr.size_v(v) == 3 else [tuple(a)]
                 value = [(v0, e1 * (v1 - v0) + e2 * (v2 - v0)) for v0, v1, v2 in channels]
                 # one a lane, a value's planes and s side by side in a row of its own (`packed`)
-                planes.append(packed([x for v0, P in value for x in (v0, *P)] + [*tri["s"]], self.M)
+                planes.append(packed([x for v0, P in value for x in (v0, *P)] + [*s], self.M)
                               if one_a_lane else value)
             dr.eval(*(x for v in planes if v is not None
                       for x in ([v[0]] if one_a_lane else [y for pair in v for y in pair])))
