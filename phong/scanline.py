@@ -150,10 +150,10 @@ class Scanline:
     # -- stage 1: triangles -------------------------------------------------------------
 
     def _triangles(self, normals: bool = False, pixel_rows: bool = False) -> dict:
-        """Stage 1, per triangle: its edge planes e0–e2, det, s = Σe, (with `normals`) its
-        normal planes nx–nz — with `pixel_rows` instead s, det and those packed in rows
-        of 16 ("pixel", `packed`) for the fragments one a lane — its rows, and its
-        bounding columns."""
+        """Stage 1, per triangle: how many rows it spans ("rows"); its packed row
+        ("edges", `EDGE_ROW`: edge planes e0–e2, det, s = Σe, first row and clip, bounding
+        columns); with `normals` its normal planes nx–nz — with `pixel_rows` instead s,
+        det and those in a packed row of 16 ("pixel") for the fragments one a lane."""
         xp = jit_ops()
         dr, F64, V64 = xp.dr, xp.Float64, xp.Array3f64
         j = self.st.jit()
@@ -410,7 +410,7 @@ class Scanline:
         """Per fragment (the rows' spans laid end to end, in write order) its key, sample,
         triangle and whether it is one, as expressions (not evaluated)."""
         xp = jit_ops()
-        dr, UInt32 = xp.dr, xp.UInt32
+        UInt32 = xp.UInt32
         order, counts = self._order(rows["count"])
         k, c = expand(counts, self.T2)
         if order is not None:
@@ -429,7 +429,7 @@ class Scanline:
         has (count), the row (py), triangle (t), whether its samples are tested against
         every edge (test) and its 1/depth = i0 + px·i1."""
         xp = jit_ops()
-        dr, UInt32, Int32, Float = xp.dr, xp.UInt32, xp.Int32, xp.Float
+        dr, UInt32, Int32 = xp.dr, xp.UInt32, xp.Int32
         L = RUN[kind]
         order, counts = self._order(rows["count"])
         k, r = expand(runs_of(counts, L), self.T3[kind])

@@ -604,7 +604,7 @@ position = [{3 * math.cos(k):.3f}, 2.0, {3 * math.sin(k) + 1:.3f}, 1.0]
 diffuse = [0.1, 0.1, 0.1]
 specular = [0.06, 0.06, 0.06]
 """ for k in range(8))
-    sc = parse(f"""
+    sc = parse("""
 [camera]
 eye = [0.0, 0.3, 3.2]
 target = [0.0, 0.0, 0.0]
