@@ -493,7 +493,8 @@ def main(argv=None):
     load0 = _load()
     print(f"# {machine()}")
     print("# baseline: OpenGL at its best — static VBO/IBO uploaded once, one lit fixed-function pass, "
-          "8-bit RGBA read back (per-pixel rows: OpenGL draws smooth)")
+          "8-bit RGBA read back (per-pixel rows: fixed function draws smooth; the same image, per pixel, "
+          "by OpenGL's built-in GLSL program on the same buffers)")
     print(f"# warm ms per frame, best of {a.repeat} after one warm-up; load average at the start {load0}\n")
     rows = table(sizes, resolutions, a.repeat)
     print()
