@@ -529,31 +529,22 @@ class Scanline:
         number and the face's index would be gathers of their own."""
         xp = jit_ops()
         dr = xp.dr
-        groups, columns = [], []  # each value whole in one row of at most 16 numbers
+        width = lambda v: 3 if dr.size_v(v) == 3 else 1  # noqa: E731 (numbers a value has)
+        groups = [[]]  # each value whole in one row of at most 16 numbers
         for v in values:
-            n = 3 if dr.size_v(v) == 3 else 1
-            if len(columns) + n > 16:
-                groups.append(columns)
-                columns = []
-            columns += [(v, c) for c in range(n)] if n == 3 else [(v, None)]
-        groups.append(columns)
+            if sum(map(width, groups[-1])) + width(v) > 16:
+                groups.append([])
+            groups[-1].append(v)
         face = dr.gather(xp.UInt32, self.faces_jit, dr.arange(xp.UInt32, self.M))
-        rows = []
-        for group in groups:
-            picked = {}
-            for v, _ in group:
-                if id(v) not in picked:
-                    picked[id(v)] = dr.gather(type(v), v, face)
-            rows.append(packed([picked[id(v)] if c is None else picked[id(v)][c] for v, c in group], self.M))
+        numbers = lambda v: [v[c] for c in range(3)] if width(v) == 3 else [v]  # noqa: E731
+        rows = [packed([x for v in group for x in numbers(dr.gather(type(v), v, face))], self.M) for group in groups]
         dr.eval(*(flat for flat, _ in rows))
-        numbers = []
+        out = []
         for r, group in zip(rows, groups):
-            numbers += row_of(r, t, hit)[:len(group)]
-        out, k = [], 0
-        for v in values:
-            n = 3 if dr.size_v(v) == 3 else 1
-            out.append(xp.Vector3f(*numbers[k:k + 3]) if n == 3 else numbers[k])
-            k += n
+            row = iter(row_of(r, t, hit))
+            for v in group:
+                got = [next(row) for _ in range(width(v))]
+                out.append(xp.Vector3f(*got) if width(v) == 3 else got[0])
         return out
 
     def runs(self, normals: bool, depth_test: bool):
@@ -641,15 +632,15 @@ class Scanline:
         for v, value in zip(values, planes):
             if v is None:
                 out.append(None)
-            elif one_a_lane:
+                continue
+            if one_a_lane:
                 r = row_of(value, t, hit)
                 k = 4 * (3 if dr.size_v(v) == 3 else 1)
                 rs_row = xp.safe_rcp(dr.dot(d, xp.Vector3f(*r[k:k + 3])))  # rs, as the row has s
                 at = [r[c] + dr.dot(d, xp.Vector3f(*r[c + 1:c + 4])) * rs_row for c in range(0, k, 4)]
             else:
                 at = [gather(xp.Float, v0, t) + dr.dot(d, gather(xp.Vector3f, P, t)) * rs for v0, P in value]
-            if v is not None:
-                out.append(xp.Vector3f(*at) if len(at) == 3 else at[0])
+            out.append(xp.Vector3f(*at) if len(at) == 3 else at[0])
         return out
 
 
