@@ -462,7 +462,9 @@ class Scanline:
         """The frame's fragments, a dict: face (UInt32, global), b1, b2 (barycentrics along
         the ray), hit (Bool), t (depth − near), p (the eye-space point: the ray at its
         depth), n (with `normals`: the interpolated normal, unnormalized), planes (a
-        function: per-vertex values through the triangles' planes), slot and at.
+        function: per-vertex values through the triangles' planes), shown (the faces
+        this rasterizer's triangles are, `faces_jit`) and faces (a function: values over
+        those, `of_faces`), slot and at.
 
         With `compact`, only the covered samples: for the RGBA image alone (`rgba_only`)
         the fragments themselves, the losers of the depth test masked out
@@ -518,34 +520,37 @@ class Scanline:
         if normals:
             out["n"] = xp.Vector3f(*(dr.dot(d, N) for N in n))
         out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, d, rs, hit)
+        out["shown"] = self.faces_jit
         out["faces"] = lambda values: self.of_faces(values, t, hit)
         return out
 
     def of_faces(self, values: list, t, hit) -> list:
-        """Values over the scene's faces (Float or Vector3f, evaluated) at fragments of
-        triangles t (masked by `hit`): per triangle its face's values packed side by side
-        in rows of up to 16 numbers (`packed`, made once per list of values in one small
-        kernel), a fragment reading its triangle's with a packet gather a row where each
-        number and the face's index would be gathers of their own."""
+        """Values over this rasterizer's triangles (Float or Vector3f, one per element of
+        `faces_jit`, in its order; None for a value not asked for) at fragments of
+        triangles t (masked by `hit`): per triangle its values packed side by side in rows
+        of up to 16 numbers (`packed`, made in one small kernel with whatever computes
+        them), a fragment reading its triangle's with a packet gather a row where each
+        number would be a gather of its own."""
         xp = jit_ops()
         dr = xp.dr
         width = lambda v: 3 if dr.size_v(v) == 3 else 1  # noqa: E731 (numbers a value has)
+        asked = [v for v in values if v is not None]
         groups = [[]]  # each value whole in one row of at most 16 numbers
-        for v in values:
+        for v in asked:
             if sum(map(width, groups[-1])) + width(v) > 16:
                 groups.append([])
             groups[-1].append(v)
-        face = dr.gather(xp.UInt32, self.faces_jit, dr.arange(xp.UInt32, self.M))
         numbers = lambda v: [v[c] for c in range(3)] if width(v) == 3 else [v]  # noqa: E731
-        rows = [packed([x for v in group for x in numbers(dr.gather(type(v), v, face))], self.M) for group in groups]
+        rows = [packed([x for v in group for x in numbers(v)], self.M) for group in groups if group]
         dr.eval(*(flat for flat, _ in rows))
-        out = []
+        read = []
         for r, group in zip(rows, groups):
             row = iter(row_of(r, t, hit))
             for v in group:
                 got = [next(row) for _ in range(width(v))]
-                out.append(xp.Vector3f(*got) if width(v) == 3 else got[0])
-        return out
+                read.append(xp.Vector3f(*got) if width(v) == 3 else got[0])
+        read = iter(read)
+        return [None if v is None else next(read) for v in values]
 
     def runs(self, normals: bool, depth_test: bool):
         """The frame's fragments as runs of up to RUN["shade"] samples of a span, for shading

@@ -295,8 +295,10 @@ class Fragments:
     # once, before the loop
     take: object = None
     made: object = None
-    # values over the faces → those of each fragment's face, read as one packed row of its
-    # triangle (`Scanline.of_faces`), where the visibility can; else a gather a number
+    # Where the visibility can: the faces it can show (UInt32, global indices) and a
+    # function, values over those faces (in that order) → those of each fragment's face,
+    # read as one packed row of its triangle (`Scanline.of_faces`); else a gather a number
+    shown: object = None
     faces: object = None
     # the opaque surfaces alone, whose frame's alpha is its coverage: the surfaces' own
     # alpha is not interpolated (None)
@@ -407,11 +409,19 @@ def _light_faces(st, face, gather, model, shadows: bool, terms: bool) -> list:
 
 def stage_flat(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded:
     """GL_FLAT: the triangle's colour is the light at its provoking (last) vertex.
-    With fewer triangles than fragments that is a face stage (every triangle lit once,
-    evaluated, then gathered); otherwise each fragment is lit from that vertex's
-    attributes, which gives the same value."""
+    With fewer triangles than fragments that is a face stage: the triangles the
+    visibility can show lit once where it says which (`Fragments.shown`), else every
+    triangle, evaluated, then gathered; otherwise each fragment is lit from that
+    vertex's attributes, which gives the same value."""
     xp, dr = jit_ops(), jit_ops().dr
     shadows = shadow is not None
+    if fr.faces is not None and dr.width(fr.shown) < dr.width(fr.face):
+        # the faces the visibility can show, lit in the kernel that packs them for the
+        # fragments (the opaque surfaces' alpha, coverage in their frame, left out)
+        values = _light_faces(st, fr.shown, lambda T, a, i: dr.gather(T, a, i), model, shadows, terms)
+        if fr.opaque:
+            values[1] = None
+        return _finish(xp, values, fr.faces, shadow, terms)
     m = int(st.geom.triangle_count)
     if m < dr.width(fr.face) or fr.take is not None:  # (a run's fragments share their face)
         def faces():
@@ -421,8 +431,6 @@ def stage_flat(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded:
             return values
 
         values = fr.make(("faces", shadows, terms), faces)
-        if fr.faces is not None:
-            return _finish(xp, values, fr.faces, shadow, terms)
         return _finish(xp, values, lambda vs: [fr.gather(type(x), x, fr.face) for x in vs], shadow, terms)
     return _finish(xp, _light_faces(st, fr.face, fr.gather, model, shadows, terms), lambda vs: vs, shadow, terms)
 
@@ -654,8 +662,8 @@ def _scanline_frame(st, sl, mode_of_object, wanted, S: int, shadows: bool) -> di
         return _runs_frame(st, sl, mode_of_object, S, per_pixel)
     compact = shadows or per_pixel
     f = sl.fragments(compact, normals=per_pixel, rgba_only=not wanted)
-    fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"], faces=f["faces"],
-                   opaque=True)
+    fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"], shown=f["shown"],
+                   faces=f["faces"], opaque=True)
     t, slot, at = f["t"], f["slot"], f["at"]
     frag = shade(st, fr, mode_of_object, shadow_factors(st, fr) if shadows else None,
                  any(k in TERMS for k in wanted))
