@@ -66,6 +66,9 @@ VISIBILITY = "scanline"  # opaque scenes: "scanline" (`phong.scanline`) or "rays
 TILE = 8  # side, in samples, of the screen tiles that decide which samples are traced
 COMPACT_BELOW = 0.9  # trace a subset of the samples only when it is smaller than this share …
 COMPACT_MAX = 1 << 20  # … and the frame has at most this many samples: a subset is shaded into arrays
+# GL_FLAT by scan conversion: lit vertices (each side lit) per shown face up to which a face
+# takes its provoking vertex's light from the vertex stage rather than being lit itself
+FLAT_FROM_VERTICES = 2.0
 # of its own before the frame takes them (up to 84 more bytes a traced sample); a bigger
 # frame is traced whole, so that its peak memory is what its layers need.
 
@@ -416,9 +419,23 @@ def stage_flat(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded:
     xp, dr = jit_ops(), jit_ops().dr
     shadows = shadow is not None
     if fr.faces is not None and dr.width(fr.shown) < dr.width(fr.face):
-        # the faces the visibility can show, lit in the kernel that packs them for the
-        # fragments (the opaque surfaces' alpha, coverage in their frame, left out)
-        values = _light_faces(st, fr.shown, lambda T, a, i: dr.gather(T, a, i), model, shadows, terms)
+        # The faces the visibility can show, their values packed for the fragments
+        # (`Fragments.faces`; the opaque surfaces' alpha, coverage in their frame, left
+        # out). A face's light is its provoking vertex's, as GL_SMOOTH's vertex stage
+        # lights it on the side the face shows: where that stage lights no more than
+        # FLAT_FROM_VERTICES vertices a face, it is the cheaper (every vertex in order,
+        # measured 2–3× faster a vertex than a face whose point, normal and material
+        # are gathered), and the faces gather their vertex's values.
+        sides = 2 if model.two_side else 1
+        if sides * len(st.p_eye) <= FLAT_FROM_VERTICES * dr.width(fr.shown):
+            lit = fr.make(("vertices", shadows, terms), lambda: vertex_stage(st, model, shadows, terms))
+            j = st.jit()
+            v = dr.gather(xp.UInt32, j["faces"], 3 * fr.shown + 2)
+            if model.two_side:
+                v = v + dr.select(dr.gather(xp.Bool, j["facing_back"], fr.shown), xp.UInt32(len(st.p_eye)), 0)
+            values = [dr.gather(type(x), x, v) for x in lit]
+        else:
+            values = _light_faces(st, fr.shown, lambda T, a, i: dr.gather(T, a, i), model, shadows, terms)
         if fr.opaque:
             values[1] = None
         return _finish(xp, values, fr.faces, shadow, terms)

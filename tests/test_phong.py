@@ -589,6 +589,30 @@ def test_scan_conversion_sees_what_one_ray_a_sample_sees(name, monkeypatch):
         _assert_same_frame(*_scanned_and_traced(sc, monkeypatch, shading=shading))
 
 
+@pytest.mark.parametrize("name", ["two-sided", "teapot-shadow", "foley-room"])
+def test_flat_faces_lit_at_their_vertices_or_themselves_give_one_frame(name, monkeypatch):
+    """Scan-converted flat shading takes a face's light from the vertex stage (its
+    provoking vertex, on the side the face shows) or lights the face itself
+    (`FLAT_FROM_VERTICES`): the same frame, every layer, bit for bit."""
+    import dataclasses
+    from pathlib import Path
+
+    import scenes
+    from phong import shading
+
+    sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+    frames = []
+    for factor in (0.0, np.inf):
+        with monkeypatch.context() as m:
+            m.setattr(shading, "FLAT_FROM_VERTICES", factor)
+            frames.append(phong.render(dataclasses.replace(sc), shading="flat"))
+    np.testing.assert_array_equal(frames[0].rgba, frames[1].rgba)
+    assert frames[0].layers.keys() == frames[1].layers.keys()
+    for k in frames[0].layers:
+        np.testing.assert_array_equal(frames[0].layers[k], frames[1].layers[k])
+    assert (frames[0].rgba[..., :3] > 0).any()
+
+
 def test_flat_face_values_in_several_packed_rows_are_read_back_whole(monkeypatch):
     """Flat shading reads a fragment's face values as packed rows of its triangle
     (`Scanline.of_faces`, at most 16 numbers a row, each value whole in one row): with
