@@ -23,6 +23,9 @@ rasterizer does, per frame, in three stages (each a Dr.Jit kernel):
    first-drawn of equal depths: a plain scatter, then an atomic maximum for the
    fragments it left out. Each lane of these loops runs along up to `RUN["depth"]`
    samples of one span, its row's numbers in registers: nothing is stored per fragment.
+   Where the objects lie apart in depth and none covers a sample twice (a background
+   behind what stands before it: `Scanline._painter`, found on the first frame), the
+   plain scatters alone, the farthest object's first, are the depth test.
 
 Then, per sample, the winner's barycentrics along the sample's ray (b_k = d·e_k / Σ
 d·e_k, the perspective-correct ones) and its depth (det / Σ d·e_k), as
@@ -61,6 +64,7 @@ RUN_MIN = 4.0  # fragments a run, on average, from which the RGBA image alone is
 ROW_SLACK = 1e-3  # rows whose centre lies this close (in pixels) outside a triangle's extent are scanned too
 OVERDRAW_MAX = 1.25  # fragments per covered sample up to which the covered samples' work runs on the fragments
 DENSE_MIN = 0.8  # the covered share of the samples from which their work runs on every sample, unscanned
+PAINTER_MAX = 8  # objects up to which the first frame looks for a painter's order (`Scanline._painter`)
 
 
 def closed_objects(geom, objects) -> np.ndarray:
@@ -101,6 +105,7 @@ class Scanline:
         self.T1 = self.T2 = self.covered = 0
         self.T3 = dict.fromkeys(RUN, 0)  # how many runs of each kind
         self.disjoint = self.reverse = False
+        self.layers = None  # the depth test as plain writes, far to near (`_painter`)
         if self.M:
             tri = self._triangles()
             self.T1 = total(tri["rows"])
@@ -115,7 +120,8 @@ class Scanline:
             # depth test to make — every fragment is its sample's nearest — and a frame
             # of this scene, the same work on the same numbers, has none either.
             self.disjoint = total(xp.UInt32(frag["inside"])) == self.covered
-            if not self.disjoint:
+            self.layers = self._painter(tri, count, frag)
+            if not self.disjoint and self.layers is None:
                 # The plain scatter keeps roughly the last-written fragment of a sample; where
                 # the scene draws far surfaces after near ones (a floor listed last), most
                 # fragments are lost to it and the atomic pass redoes them. Written the
@@ -136,6 +142,49 @@ class Scanline:
         # each — a gather of 16 lanes costs as much as a dozen multiplications) than
         # one a lane, where the RGBA image alone is made on the fragments.
         self.in_runs = self.on_fragments and self.T2 >= RUN_MIN * self.T3["shade"]
+
+    def _painter(self, tri: dict, count, frag: dict) -> list | None:
+        """A painter's order for the depth test, found on the scene's first frame (the
+        same numbers in every frame): where no object covers a sample twice and the
+        objects' keys (1/depth, −draw order) lie in ranges that do not overlap — a
+        background behind the objects before it, say — writing the objects' fragments
+        with plain scatters, the farthest object's first, each in a kernel of its own,
+        leaves every sample the largest key: the nearest fragment is written last, and
+        no two fragments of one write meet. The depth test is then one plain pass (no
+        check, no atomic rewrite). Per object, far to near, the range of depth-test
+        runs (`_run_list`) that are its fragments; None where there is no such order
+        (objects whose depths interleave, one covering a sample twice, more than
+        PAINTER_MAX objects, or objects out of draw order)."""
+        xp = jit_ops()
+        dr, UInt32, UInt64 = xp.dr, xp.UInt32, xp.UInt64
+        objects = self.st.geom.face_object[self.face_ids]
+        if np.any(np.diff(objects) < 0):
+            return None
+        starts = np.concatenate([[0], np.flatnonzero(np.diff(objects)) + 1, [self.M]])
+        if len(starts) - 1 > PAINTER_MAX:
+            return None
+        owner = dr.gather(UInt32, UInt32(np.repeat(np.arange(len(starts) - 1), np.diff(starts)).astype(np.uint32)),
+                          frag["tri"])
+        spans = []
+        for i in range(len(starts) - 1):
+            mine = frag["inside"] & (owner == i)
+            n = total(UInt32(mine))
+            if not n:  # no fragment: nothing to write
+                continue
+            cover = dr.zeros(UInt32, self.W * self.H)
+            dr.scatter(cover, UInt32(1), frag["at"], mine)
+            if total(cover) != n:  # a sample the object covers twice
+                return None
+            lo = int(dr.min(dr.select(mine, frag["key"], UInt64(0xFFFFFFFFFFFFFFFF)))[0])
+            hi = int(dr.max(dr.select(mine, frag["key"], UInt64(0)))[0])
+            spans.append((lo, hi, i))
+        spans.sort()
+        if any(hi >= lo for (_, hi, _), (lo, _, _) in zip(spans, spans[1:])):
+            return None
+        # each object's runs: its triangles' rows, their runs (the rows in draw order)
+        rows = np.concatenate([[0], np.cumsum(np.array(tri["rows"], np.int64))])
+        runs = np.concatenate([[0], np.cumsum(np.array(runs_of(count, RUN["depth"]), np.int64))])
+        return [(int(runs[rows[starts[i]]]), int(runs[rows[starts[i + 1]]])) for _, _, i in spans]
 
     def inputs(self) -> dict:
         """What the frozen frame reads that exists before it (see `SceneState.replayed`)."""
@@ -366,6 +415,11 @@ class Scanline:
                 dr.if_stmt((key, at), ((bits >> c) & 1) != 0, atomic, lambda key, at: (), label="lost fragments")
                 return (bits,)
 
+            if self.layers is not None:  # a painter's order: plain writes, far to near (`_painter`)
+                for runs in self._run_list(rows, "depth", self.layers):
+                    self._runs(tri, runs, plain)
+                    dr.eval(buf)
+                return buf, tri, rows, 0 if census else None
             runs = self._run_list(rows, "depth")
             self._runs(tri, runs, plain)
             dr.eval(buf)
@@ -423,20 +477,29 @@ class Scanline:
         key, at, inside = self._sample(tri, px, py, inv, t, row["test"])
         return dict(key=key, at=at, inside=inside, tri=t, col=UInt32(px), row=UInt32(py))
 
-    def _run_list(self, rows: dict, kind: str) -> dict:
+    def _run_list(self, rows: dict, kind: str, ranges: list | None = None):
         """Per run of up to RUN[kind] samples of a span (in write order), its row's numbers
         (gathered once a run; Dr.Jit builds those used): its first sample, how many it
         has (count), the row (py), triangle (t), whether its samples are tested against
-        every edge (test) and its 1/depth = i0 + px·i1."""
+        every edge (test) and its 1/depth = i0 + px·i1. With `ranges` ((first, end)
+        pairs of run numbers), a list of such dicts, one a range, of one expansion."""
         xp = jit_ops()
         dr, UInt32, Int32 = xp.dr, xp.UInt32, xp.Int32
         L = RUN[kind]
         order, counts = self._order(rows["count"])
-        k, r = expand(runs_of(counts, L), self.T3[kind])
-        k = k if order is None else UInt32(self.T1 - 1) - k
-        row = self._row(rows, k)
-        return dict(first=row["lo"] + Int32(r * L), count=dr.minimum(row["count"] - r * L, L), py=row["py"],
-                    t=row["tri"], test=row["test"], i0=row["i0"], i1=row["i1"])
+        owner, off = expand(runs_of(counts, L), self.T3[kind], ranks=False)
+
+        def listed(lanes):
+            k = dr.gather(UInt32, owner, lanes)
+            r = lanes - dr.gather(UInt32, off, k)
+            k = k if order is None else UInt32(self.T1 - 1) - k
+            row = self._row(rows, k)
+            return dict(first=row["lo"] + Int32(r * L), count=dr.minimum(row["count"] - r * L, L), py=row["py"],
+                        t=row["tri"], test=row["test"], i0=row["i0"], i1=row["i1"])
+
+        if ranges is None:
+            return listed(dr.arange(UInt32, self.T3[kind]))
+        return [listed(dr.arange(UInt32, a, b)) for a, b in ranges]
 
     def _fragment_of_run(self, tri: dict, run: dict, c) -> tuple:
         """Sample c of each run (`_run_list`): its column, key, sample, and whether it is a
@@ -678,12 +741,13 @@ def eye_direction(cam, n: int, col, row):
     return xp.Vector3f(x * xp.scalar(np.float32(tan_half * cam.aspect)), y * xp.scalar(np.float32(tan_half)), -1.0)
 
 
-def expand(counts, total: int):
+def expand(counts, total: int, ranks: bool = True):
     """For each of `total` lanes, which element of `counts` it belongs to and its rank
     there: element i owns lanes offset_i … offset_i + counts_i − 1 (offsets the exclusive
     prefix sum). Each element writes its index into its lanes in a symbolic loop (a
     packet of elements runs as long as its longest; neighbours — rows of one triangle,
-    samples of one span — are much alike), no pass over the lanes but that."""
+    samples of one span — are much alike), no pass over the lanes but that. Without
+    `ranks`, the owners and the offsets (for lanes read a few at a time)."""
     xp = jit_ops()
     dr, UInt32 = xp.dr, xp.UInt32
     off = dr.prefix_sum(counts)
@@ -695,6 +759,8 @@ def expand(counts, total: int):
         return (i + 1,)
 
     dr.while_loop((dr.zeros(UInt32, dr.width(counts)),), lambda i: i < counts, write, label="expand")
+    if not ranks:
+        return owner, off
     return owner, dr.arange(UInt32, total) - dr.gather(UInt32, off, owner)
 
 

@@ -722,9 +722,11 @@ WALLS = ALL_AMBIENT + unlit("red", (1, 0, 0)) + unlit("green", (0, 1, 0))
 def test_depth_test_keeps_the_nearest_whatever_the_draw_order(monkeypatch):
     """Two overlapping walls, the nearer drawn first or last: the nearer one shows
     where they overlap (drawn first it is written first and the farther one's plain
-    write must be undone by the second pass); at one depth the first drawn (GL_LESS)."""
-    from phong import shading
+    write must be undone by the second pass); at one depth the first drawn (GL_LESS).
+    The depth test itself: no painter's order (`test_objects_apart_in_depth_...`)."""
+    from phong import scanline, shading
 
+    monkeypatch.setattr(scanline, "PAINTER_MAX", 0)
     for near_first in (True, False):
         walls = [sheet("red", 0.5), sheet("green", -0.5, size=1.5)]
         sc = scene(WALLS + "".join(walls if near_first else walls[::-1]))
@@ -750,6 +752,63 @@ def test_depth_test_keeps_the_nearest_whatever_the_draw_order(monkeypatch):
         other = "green" if first == "red" else "red"
         f = phong.render(scene(WALLS + sheet(first, 0.0) + sheet(other, 0.0)))
         assert (f.layers["object"][f.alpha > 0] == 0).all(), first
+
+
+def _painted_and_tested(sc, monkeypatch):
+    """The frame of `sc` and the rasterizer's painter's order (`Scanline.layers`), then
+    the same frame with the depth test made in full (no painter's order)."""
+    import dataclasses
+
+    from phong import scanline, shading
+
+    f = phong.render(sc)
+    layers = shading.scene_state(sc).scanline(1, sc.render.cull).layers
+    with monkeypatch.context() as m:
+        m.setattr(scanline, "PAINTER_MAX", 0)
+        again = dataclasses.replace(sc)
+        general = phong.render(again)
+        assert shading.scene_state(again).scanline(1, sc.render.cull).layers is None
+    return f, layers, general
+
+
+def _assert_identical(a, b):
+    np.testing.assert_array_equal(a.rgba, b.rgba)
+    assert a.layers.keys() == b.layers.keys()
+    for k in a.layers:
+        np.testing.assert_array_equal(a.layers[k], b.layers[k])
+
+
+def test_objects_apart_in_depth_are_written_far_to_near_as_the_depth_test(monkeypatch):
+    """Two walls one behind the other, each covering a sample once, drawn either way
+    round: the first frame finds a painter's order (`Scanline._painter`: the farther
+    wall's runs first) and the frames write them so, with no second pass — the same
+    frame, every layer, bit for bit, as the full depth test's. Coplanar walls (one
+    depth: the key's draw order apart) keep the first drawn. No such order where one
+    object covers a sample twice, or where depths interleave (a floor under a teapot)."""
+    from pathlib import Path
+
+    import scenes
+
+    for near_first in (True, False):
+        walls = [sheet("red", 0.5), sheet("green", -0.5, size=1.5)]
+        f, layers, general = _painted_and_tested(scene(WALLS + "".join(walls if near_first else walls[::-1])),
+                                                 monkeypatch)
+        _assert_identical(f, general)
+        assert layers is not None and len(layers) == 2
+        (a0, b0), (a1, b1) = layers  # far (green) wall's runs, then the near (red) one's
+        assert (a1 == 0 and b1 == a0) if near_first else (a0 == 0 and a1 == b0), layers
+        red = 0 if near_first else 1
+        assert (f.layers["object"] == red).any() and (f.layers["object"] == 1 - red).any()
+    for first in ("red", "green"):
+        other = "green" if first == "red" else "red"
+        f, layers, general = _painted_and_tested(scene(WALLS + sheet(first, 0.0) + sheet(other, 0.0)), monkeypatch)
+        _assert_identical(f, general)
+        assert layers is not None and (f.layers["object"][f.alpha > 0] == 0).all(), first
+    for name in ("two-sided", "teapot-shadow"):
+        sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+        f, layers, general = _painted_and_tested(sc, monkeypatch)
+        assert layers is None, name
+        _assert_identical(f, general)
 
 
 @pytest.mark.parametrize("name", ["emissive-object", "stress-peter-panning", "positional-vs-directional",
