@@ -14,9 +14,12 @@ program on the same static buffers ("ratio RGBA, same image"; for flat and smoot
 that is fixed function's own frame).
 
 For 1k, 100k and 1M triangles (a sphere: built-in shape, the same mesh read from a
-PLY file with its own normals, and the sphere before a wall that fills the frame —
-two fragments at every sample the sphere covers, so that the depth test decides;
-alone the sphere covers each sample once), 512² (and 1024² in the full run), flat /
+PLY file with its own normals, the sphere before a wall that fills the frame — two
+fragments at every sample the sphere covers; the two lie apart in depth, and plain
+writes far to near are the depth test (`phong.scanline.Scanline._painter`) — and the
+sphere cut by such a wall turned through it, whose depths interleave with the
+sphere's, so that the depth test decides in full; alone the sphere covers each sample
+once, and has none), 512² (and 1024² in the full run), flat /
 smooth / per-pixel with 1 and 8 lights: the warm milliseconds per frame (best of
 --repeat after one warm-up; the three sides timed in turn, so that each sees the
 machine's same spells) of `phong.render` with all its layers and with the RGBA
@@ -56,8 +59,9 @@ sys.path.insert(0, str(ROOT))
 # A sphere of 2·t·(t−2) triangles: t = 24 → ~1k, 224 → ~100k, 708 → ~1M.
 TESSELLATION = {"1k": 24, "100k": 224, "1M": 708}
 GOALS = {"1k": 1.0, "100k": 0.5, "1M": 0.3}  # RGBA-only phong / static-buffer OpenGL, at most
-SOURCES = ("shape", "file", "wall")  # the built-in sphere; read from a PLY file; the sphere before a wall
-MESH_NAMES = {"shape": "sphere", "file": "PLY file", "wall": "sphere + wall"}
+# the built-in sphere; read from a PLY file; the sphere before a wall; a wall through the sphere
+SOURCES = ("shape", "file", "wall", "cut")
+MESH_NAMES = {"shape": "sphere", "file": "PLY file", "wall": "sphere + wall", "cut": "sphere cut by a wall"}
 # Drawn after the sphere and behind it, filling the frame: every sample the sphere covers
 # has two fragments (the depth test decides, the farther one drawn last); alone, the
 # sphere's fragments cover each sample once and the local model needs no depth test.
@@ -70,11 +74,23 @@ translate = [0.0, 0.0, -1.5]
 scale = 4.0
 tessellation = 1
 """
+# Through the sphere's centre, turned 45° about the vertical: in front of the sphere on one
+# side, behind it on the other, its depths and the sphere's interleave — no painter's order
+# (`phong.scanline.Scanline._painter`, which the wall behind the sphere has), the depth test
+# in full: a plain pass, the check, the atomic rewrite of what the first lost.
+CUT = """
+[[objects]]
+material = "m"
+shape = "plane"
+rotate = [[45.0, 0.0, 1.0, 0.0], [90.0, 1.0, 0.0, 0.0]]
+scale = 4.0
+tessellation = 1
+"""
 _MESH_DIR = tempfile.TemporaryDirectory(prefix="bench_phong-")
 
 
 def scene_text(tessellation: int, lights: int, width: int, height: int, mesh_file: str | None = None,
-               wall: bool = False) -> str:
+               wall: bool = False, cut: bool = False) -> str:
     import math
 
     shape = (f'shape = "mesh"\nfile = "{mesh_file}"' if mesh_file
@@ -94,6 +110,8 @@ material = "m"
 """]
     if wall:
         parts.append(WALL)
+    if cut:
+        parts.append(CUT)
     for k in range(lights):
         a = 2 * math.pi * k / max(lights, 1)
         parts.append(f"""
@@ -129,7 +147,7 @@ def make_scene(size: str, lights: int, res: int, source: str = "shape"):
     from scenes import parse
 
     return parse(scene_text(TESSELLATION[size], lights, res, res, mesh_file(size) if source == "file" else None,
-                            wall=source == "wall"))
+                            wall=source == "wall", cut=source == "cut"))
 
 
 # -- OpenGL at its best -------------------------------------------------------------------
