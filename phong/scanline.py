@@ -100,6 +100,9 @@ class Scanline:
         self.sx, self.sy = np.float32(tan_half * cam.aspect), np.float32(tan_half)
         self.face_ids = np.asarray(face_ids, np.uint32)
         self.faces_jit = xp.UInt32(self.face_ids)
+        # the triangles' corners, as a static index buffer is: read in order, not looked up
+        corners = st.geom.faces[self.face_ids] if len(self.face_ids) else np.zeros((0, 3), np.uint32)
+        self.corners = [xp.UInt32(np.ascontiguousarray(corners[:, k], np.uint32)) for k in range(3)]
         self.M = len(self.face_ids)
         # The stages' sizes, from one run of the first two (the scene does not change).
         self.T1 = self.T2 = self.covered = 0
@@ -188,7 +191,7 @@ class Scanline:
 
     def inputs(self) -> dict:
         """What the frozen frame reads that exists before it (see `SceneState.replayed`)."""
-        return dict(faces=self.faces_jit)
+        return dict(faces=self.faces_jit, corners=self.corners)
 
     # -- the sample rays ------------------------------------------------------------
 
@@ -207,8 +210,7 @@ class Scanline:
         dr, F64, V64 = xp.dr, xp.Float64, xp.Array3f64
         j = self.st.jit()
         i = dr.arange(xp.UInt32, self.M)
-        face = dr.gather(xp.UInt32, self.faces_jit, i)
-        vi = [dr.gather(xp.UInt32, j["faces"], 3 * face + k) for k in range(3)]
+        vi = [dr.gather(xp.UInt32, c, i) for c in self.corners]
         p = [dr.gather(xp.Vector3f, j["p_eye"], v) for v in vi]
         q = [V64(v) for v in p]
         cross = lambda a, b: V64(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x)  # noqa: E731
@@ -672,8 +674,9 @@ class Scanline:
         one_a_lane = gather is None
 
         def per_triangle():
-            face = dr.gather(UInt32, self.faces_jit, dr.arange(UInt32, self.M))
-            corner = [dr.gather(UInt32, j["faces"], 3 * face + k) for k in range(3)]
+            i = dr.arange(UInt32, self.M)
+            face = dr.gather(UInt32, self.faces_jit, i)
+            corner = [dr.gather(UInt32, c, i) for c in self.corners]
             if two_side:
                 off = dr.select(dr.gather(xp.Bool, j["facing_back"], face), UInt32(len(self.st.p_eye)), UInt32(0))
                 corner = [c + off for c in corner]
