@@ -747,21 +747,16 @@ def eye_direction(cam, n: int, col, row):
 def expand(counts, total: int, ranks: bool = True):
     """For each of `total` lanes, which element of `counts` it belongs to and its rank
     there: element i owns lanes offset_i … offset_i + counts_i − 1 (offsets the exclusive
-    prefix sum). Each element writes its index into its lanes in a symbolic loop (a
-    packet of elements runs as long as its longest; neighbours — rows of one triangle,
-    samples of one span — are much alike), no pass over the lanes but that. Without
-    `ranks`, the owners and the offsets (for lanes read a few at a time)."""
+    prefix sum). Each element that owns any writes its index at its first lane, and a
+    running maximum over the lanes (a prefix scan, as fast as a copy) fills in the rest:
+    one store an element, not one a lane. Without `ranks`, the owners and the offsets
+    (for lanes read a few at a time)."""
     xp = jit_ops()
     dr, UInt32 = xp.dr, xp.UInt32
     off = dr.prefix_sum(counts)
-    owner = dr.empty(UInt32, total)
-    element = dr.arange(UInt32, dr.width(counts))
-
-    def write(i):
-        dr.scatter(owner, element, off + i)
-        return (i + 1,)
-
-    dr.while_loop((dr.zeros(UInt32, dr.width(counts)),), lambda i: i < counts, write, label="expand")
+    first = dr.zeros(UInt32, total)
+    dr.scatter(first, dr.arange(UInt32, dr.width(counts)), off, counts > 0)
+    owner = dr.prefix_reduce(dr.ReduceOp.Max, first, exclusive=False)
     if not ranks:
         return owner, off
     return owner, dr.arange(UInt32, total) - dr.gather(UInt32, off, owner)
