@@ -1022,6 +1022,30 @@ def test_power_and_row_col_in_the_kernels():
     np.testing.assert_array_equal(xp.clamp01(xp.Float(a)).numpy(), np.clip(a, 0, 1))
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_expand_gives_each_lane_its_element_and_rank(seed):
+    """`scanline.expand`: element i owns counts_i lanes in order (zeros own none: runs
+    of them, at the start and the end too), each lane its owner and its rank there —
+    NumPy's repeat — and without ranks the owners and exclusive offsets."""
+    from phong import scanline
+    from phong.lighting import jit_ops
+
+    xp = jit_ops()
+    rng = np.random.default_rng(seed)
+    counts = rng.integers(0, 5, 300) * (rng.random(300) < 0.6)
+    counts[:3] = 0
+    counts[-4:] = 0
+    counts[100] = 700  # a long span among short ones
+    total = int(counts.sum())
+    owner, rank = scanline.expand(xp.UInt32(counts.astype(np.uint32)), total)
+    want = np.repeat(np.arange(len(counts)), counts)
+    np.testing.assert_array_equal(np.array(owner), want)
+    np.testing.assert_array_equal(np.array(rank), np.arange(total) - np.concatenate([[0], np.cumsum(counts)])[want])
+    owner, off = scanline.expand(xp.UInt32(counts.astype(np.uint32)), total, ranks=False)
+    np.testing.assert_array_equal(np.array(owner), want)
+    np.testing.assert_array_equal(np.array(off), np.concatenate([[0], np.cumsum(counts)[:-1]]))
+
+
 @pytest.mark.parametrize("columns", [1, 4, 5, 7, 8, 13, 16])
 def test_packed_rows_read_back_the_columns(columns):
     """A triangle's numbers packed in rows (`scanline.packed`: 4, 8 or 16 side by side,
