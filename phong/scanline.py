@@ -64,6 +64,7 @@ RUN_MIN = 4.0  # fragments a run, on average, from which the RGBA image alone is
 ROW_SLACK = 1e-3  # rows whose centre lies this close (in pixels) outside a triangle's extent are scanned too
 OVERDRAW_MAX = 1.25  # fragments per covered sample up to which the covered samples' work runs on the fragments
 DENSE_MIN = 0.8  # the covered share of the samples from which their work runs on every sample, unscanned
+NARROW = 6  # bounding ranges up to this many samples wide: a row's samples tested one by one (`_rows`)
 PAINTER_MAX = 8  # objects up to which the first frame looks for a painter's order (`Scanline._painter`)
 
 
@@ -288,38 +289,63 @@ class Scanline:
         edges = self._edges(tri, t)
         py = edges["y0"] + Int32(r)
         bx0, bx1 = edges["x0"], edges["x1"]
-        lo, hi = bx0, bx1
-        test = xp.Bool(False)
         es = edges["e"]
         dx = xp.scalar(np.float32(2.0 / self.W) * self.sx)
-        within = lambda px: (px >= bx0) & (px <= bx1)  # noqa: E731
-        for e in es:
-            tl = top_left(e)
-            ins = lambda px: within(px) & covers(dr.dot(self.direction(px, py), e), tl)  # noqa: E731,B023
-            a = e.x * dx  # d·e grows by about this per sample along the row
-            c0 = dr.dot(self.direction(Int32(0), py), e)
-            bound = -c0 * dr.rcp(dr.select(a == 0, 1.0, a))  # an estimate: the step below settles it
-            # q: the first sample the edge covers where d·e grows along the row (a > 0), the
-            # last where it falls (a < 0); s: the way out of the edge from q
-            rising = a > 0
-            q = Int32(dr.select(rising, xp.clip(dr.ceil(bound), Float(bx0), Float(bx1 + 1)),
-                                xp.clip(dr.floor(bound), Float(bx0 - 1), Float(bx1))))
-            s = dr.select(rising, Int32(-1), Int32(1))
-            # one step from the line's estimate: outwards where the sample beyond q is
-            # covered, inwards where q is not
-            out, back = ins(q + s), within(q) & ~ins(q)
-            r = dr.select(out, q + 2 * s, q - s)  # the one sample the step has not looked at
-            q = dr.select(out, q + s, dr.select(back, q - s, q))
-            # settled when the sample beyond q is outside and q inside (or beyond the range);
-            # a step that moved knows one of the two, r is the other
-            ok = dr.select(out, ~ins(r), dr.select(back, ~within(r) | ins(r), True))
-            # An edge nearly parallel to the rows puts its line's estimate more than a
-            # sample off: that end is not settled; the row keeps the bounding range on that
-            # side and its samples are tested against every edge (stage 3).
-            lo = dr.select(rising & ok, dr.maximum(lo, q), lo)
-            hi = dr.select((a < 0) & ok, dr.minimum(hi, q), hi)
-            test = test | ((rising | (a < 0)) & ~ok)
-            hi = dr.select((a == 0) & ~covers(c0, tl), lo - 1, hi)
+
+        def narrow(bx0, bx1, py, *es):  # every sample of the bounding range against every edge
+            es = [xp.Vector3f(*es[k:k + 3]) for k in range(0, 9, 3)]
+            tls = [top_left(e) for e in es]
+            lo, hi = bx0, bx0 - 1
+            for c in range(NARROW):
+                px = bx0 + c
+                d = self.direction(px, py)
+                ok = px <= bx1
+                for e, tl in zip(es, tls):
+                    ok = ok & covers(dr.dot(d, e), tl)
+                lo = dr.select(ok & (hi < lo), px, lo)  # the first covered
+                hi = dr.select(ok, px, hi)  # the last
+            return lo, hi, xp.Bool(False)
+
+        def walk(bx0, bx1, py, *es):  # the ends from each edge's line, settled by a step
+            es = [xp.Vector3f(*es[k:k + 3]) for k in range(0, 9, 3)]
+            lo, hi = bx0, bx1
+            test = xp.Bool(False)
+            within = lambda px: (px >= bx0) & (px <= bx1)  # noqa: E731
+            for e in es:
+                tl = top_left(e)
+                ins = lambda px: within(px) & covers(dr.dot(self.direction(px, py), e), tl)  # noqa: E731,B023
+                a = e.x * dx  # d·e grows by about this per sample along the row
+                c0 = dr.dot(self.direction(Int32(0), py), e)
+                bound = -c0 * dr.rcp(dr.select(a == 0, 1.0, a))  # an estimate: the step below settles it
+                # q: the first sample the edge covers where d·e grows along the row (a > 0), the
+                # last where it falls (a < 0); s: the way out of the edge from q
+                rising = a > 0
+                q = Int32(dr.select(rising, xp.clip(dr.ceil(bound), Float(bx0), Float(bx1 + 1)),
+                                    xp.clip(dr.floor(bound), Float(bx0 - 1), Float(bx1))))
+                s = dr.select(rising, Int32(-1), Int32(1))
+                # one step from the line's estimate: outwards where the sample beyond q is
+                # covered, inwards where q is not
+                out, back = ins(q + s), within(q) & ~ins(q)
+                r = dr.select(out, q + 2 * s, q - s)  # the one sample the step has not looked at
+                q = dr.select(out, q + s, dr.select(back, q - s, q))
+                # settled when the sample beyond q is outside and q inside (or beyond the range);
+                # a step that moved knows one of the two, r is the other
+                ok = dr.select(out, ~ins(r), dr.select(back, ~within(r) | ins(r), True))
+                # An edge nearly parallel to the rows puts its line's estimate more than a
+                # sample off: that end is not settled; the row keeps the bounding range on that
+                # side and its samples are tested against every edge (stage 3).
+                lo = dr.select(rising & ok, dr.maximum(lo, q), lo)
+                hi = dr.select((a < 0) & ok, dr.minimum(hi, q), hi)
+                test = test | ((rising | (a < 0)) & ~ok)
+                hi = dr.select((a == 0) & ~covers(c0, tl), lo - 1, hi)
+            return lo, hi, test
+
+        # A row of a triangle at most NARROW samples wide (small triangles, the common case
+        # with many): each of its samples tested against the edges, one direction a sample
+        # for the three (the covered ones are contiguous: d·e_k is monotonic along a row);
+        # wider rows walk from each edge's line. The same covered samples either way.
+        flat_es = [x for e in es for x in e]
+        lo, hi, test = dr.if_stmt((bx0, bx1, py, *flat_es), bx1 - bx0 < NARROW, narrow, walk, label="row ends")
         # 1/depth = Σ d·e_k / det, affine along the row: i0 + px·i1
         det = edges["det"]
         esum = es[0] + es[1] + es[2]

@@ -1022,6 +1022,33 @@ def test_power_and_row_col_in_the_kernels():
     np.testing.assert_array_equal(xp.clamp01(xp.Float(a)).numpy(), np.clip(a, 0, 1))
 
 
+@pytest.mark.parametrize("name", ["stress-degenerate-triangles", "stress-clipping", "teapot-tessellation",
+                                  "stress-near-plane"])
+def test_row_ends_tested_sample_by_sample_or_walked_from_the_edges_agree(name, monkeypatch):
+    """A row's covered samples found by testing each sample of a narrow bounding range
+    against the edges (`scanline.NARROW`) or by walking from each edge's line: the same
+    depth buffer and the same frame, every layer, bit for bit — with every row one way,
+    then the other."""
+    import dataclasses
+    from pathlib import Path
+
+    import scenes
+    from phong import scanline, shading
+
+    sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+    frames, buffers = [], []
+    for narrow in (0, 12):
+        with monkeypatch.context() as m:
+            m.setattr(scanline, "NARROW", narrow)
+            s = dataclasses.replace(sc)
+            frames.append(phong.render(s))
+            sl = shading.scene_state(s).scanline(1, s.render.cull)
+            buffers.append(np.array(sl.nearest(fragments=False)[0]))
+    np.testing.assert_array_equal(buffers[0], buffers[1])
+    assert (buffers[0] != 0).any()
+    _assert_identical(frames[0], frames[1])
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_expand_gives_each_lane_its_element_and_rank(seed):
     """`scanline.expand`: element i owns counts_i lanes in order (zeros own none: runs
