@@ -554,8 +554,8 @@ class Scanline:
         the ray), hit (Bool), t (depth − near), p (the eye-space point: the ray at its
         depth), n (with `normals`: the interpolated normal, unnormalized), planes (a
         function: per-vertex values through the triangles' planes), shown (the faces
-        this rasterizer's triangles are, `faces_jit`) and faces (a function: values over
-        those, `of_faces`), slot and at.
+        this rasterizer's triangles are, `faces_jit`), provoking (their last corners)
+        and faces (a function: values over those, `of_faces`), slot and at.
 
         With `compact`, only the covered samples: for the RGBA image alone (`rgba_only`)
         the fragments themselves, the losers of the depth test masked out
@@ -611,7 +611,7 @@ class Scanline:
         if normals:
             out["n"] = xp.Vector3f(*(dr.dot(d, N) for N in n))
         out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, d, rs, hit)
-        out["shown"] = self.faces_jit
+        out["shown"], out["provoking"] = self.faces_jit, self.corners[2]
         out["faces"] = lambda values: self.of_faces(values, t, hit)
         return out
 

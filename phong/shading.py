@@ -302,6 +302,7 @@ class Fragments:
     # function, values over those faces (in that order) → those of each fragment's face,
     # read as one packed row of its triangle (`Scanline.of_faces`); else a gather a number
     shown: object = None
+    provoking: object = None  # each shown face's provoking (last) vertex, where `shown` is
     faces: object = None
     # the opaque surfaces alone, whose frame's alpha is its coverage: the surfaces' own
     # alpha is not interpolated (None)
@@ -429,10 +430,10 @@ def stage_flat(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded:
         sides = 2 if model.two_side else 1
         if sides * len(st.p_eye) <= FLAT_FROM_VERTICES * dr.width(fr.shown):
             lit = fr.make(("vertices", shadows, terms), lambda: vertex_stage(st, model, shadows, terms))
-            j = st.jit()
-            v = dr.gather(xp.UInt32, j["faces"], 3 * fr.shown + 2)
+            v = fr.provoking
             if model.two_side:
-                v = v + dr.select(dr.gather(xp.Bool, j["facing_back"], fr.shown), xp.UInt32(len(st.p_eye)), 0)
+                facing = dr.gather(xp.Bool, st.jit()["facing_back"], fr.shown)
+                v = v + dr.select(facing, xp.UInt32(len(st.p_eye)), 0)
             values = [dr.gather(type(x), x, v) for x in lit]
         else:
             values = _light_faces(st, fr.shown, lambda T, a, i: dr.gather(T, a, i), model, shadows, terms)
@@ -680,7 +681,7 @@ def _scanline_frame(st, sl, mode_of_object, wanted, S: int, shadows: bool) -> di
     compact = shadows or per_pixel
     f = sl.fragments(compact, normals=per_pixel, rgba_only=not wanted)
     fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"], shown=f["shown"],
-                   faces=f["faces"], opaque=True)
+                   provoking=f["provoking"], faces=f["faces"], opaque=True)
     t, slot, at = f["t"], f["slot"], f["at"]
     frag = shade(st, fr, mode_of_object, shadow_factors(st, fr) if shadows else None,
                  any(k in TERMS for k in wanted))
