@@ -156,32 +156,38 @@ class Scanline:
         leaves every sample the largest key: the nearest fragment is written last, and
         no two fragments of one write meet. The depth test is then one plain pass (no
         check, no atomic rewrite). Per object, far to near, the range of depth-test
-        runs (`_run_list`) that are its fragments; None where there is no such order
+        runs (`_run_list`) that are its fragments — where no two fragments of the scene
+        meet (`disjoint`), one range, every run; None where there is no such order
         (objects whose depths interleave, one covering a sample twice, more than
         PAINTER_MAX objects, or objects out of draw order)."""
         xp = jit_ops()
         dr, UInt32, UInt64 = xp.dr, xp.UInt32, xp.UInt64
+        if self.disjoint:  # no two fragments meet: one plain pass, in any order
+            return [(0, self.T3["depth"])]
         objects = self.st.geom.face_object[self.face_ids]
         if np.any(np.diff(objects) < 0):
             return None
         starts = np.concatenate([[0], np.flatnonzero(np.diff(objects)) + 1, [self.M]])
-        if len(starts) - 1 > PAINTER_MAX:
+        L = len(starts) - 1
+        if L > PAINTER_MAX:
             return None
-        owner = dr.gather(UInt32, UInt32(np.repeat(np.arange(len(starts) - 1), np.diff(starts)).astype(np.uint32)),
-                          frag["tri"])
+        owner = dr.gather(UInt32, UInt32(np.repeat(np.arange(L), np.diff(starts)).astype(np.uint32)), frag["tri"])
+        # per object: its fragments, their smallest and largest keys (one pass, no array
+        # of the fragments' size kept), then the samples it covers
+        inside, key = frag["inside"], frag["key"]
+        n, lo, hi = dr.zeros(UInt32, L), dr.full(UInt64, 0xFFFFFFFFFFFFFFFF, L), dr.zeros(UInt64, L)
+        dr.scatter_reduce(dr.ReduceOp.Add, n, UInt32(1), owner, inside)
+        dr.scatter_reduce(dr.ReduceOp.Min, lo, key, owner, inside)
+        dr.scatter_reduce(dr.ReduceOp.Max, hi, key, owner, inside)
+        dr.eval(n, lo, hi)
+        n, lo, hi = (np.array(a) for a in (n, lo, hi))
         spans = []
-        for i in range(len(starts) - 1):
-            mine = frag["inside"] & (owner == i)
-            n = total(UInt32(mine))
-            if not n:  # no fragment: nothing to write
-                continue
-            cover = dr.zeros(UInt32, self.W * self.H)
-            dr.scatter(cover, UInt32(1), frag["at"], mine)
-            if total(cover) != n:  # a sample the object covers twice
+        for i in np.flatnonzero(n):  # (an object with no fragment has nothing to write)
+            cover = dr.zeros(xp.Bool, self.W * self.H)
+            dr.scatter(cover, True, frag["at"], inside & (owner == int(i)))
+            if int(dr.count(cover)[0]) != n[i]:  # a sample the object covers twice
                 return None
-            lo = int(dr.min(dr.select(mine, frag["key"], UInt64(0xFFFFFFFFFFFFFFFF)))[0])
-            hi = int(dr.max(dr.select(mine, frag["key"], UInt64(0)))[0])
-            spans.append((lo, hi, i))
+            spans.append((int(lo[i]), int(hi[i]), int(i)))
         spans.sort()
         if any(hi >= lo for (_, hi, _), (lo, _, _) in zip(spans, spans[1:])):
             return None
