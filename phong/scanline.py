@@ -110,6 +110,7 @@ class Scanline:
         self.T3 = dict.fromkeys(RUN, 0)  # how many runs of each kind
         self.disjoint = self.reverse = False
         self.layers = None  # the depth test as plain writes, far to near (`_painter`)
+        self.unchecked = 0  # depth-test runs at the end of the write order checked for none lost (`_unchecked`)
         if self.M:
             tri = self._triangles()
             self.T1 = total(tri["rows"])
@@ -124,7 +125,8 @@ class Scanline:
             # depth test to make — every fragment is its sample's nearest — and a frame
             # of this scene, the same work on the same numbers, has none either.
             self.disjoint = total(xp.UInt32(frag["inside"])) == self.covered
-            self.layers = self._painter(tri, count, frag)
+            objects = self._objects(tri, count, frag) if not self.disjoint else None
+            self.layers = self._painter(objects)
             if not self.disjoint and self.layers is None:
                 # The plain scatter keeps roughly the last-written fragment of a sample; where
                 # the scene draws far surfaces after near ones (a floor listed last), most
@@ -134,6 +136,7 @@ class Scanline:
                 # races, which are few).
                 self.reverse = True
                 self.reverse = self.nearest(census=True)[2]["lost"] < frag["lost"]
+                self.unchecked = self._unchecked(objects)
         # Per-sample work on the covered samples only: on the fragments themselves where
         # few samples have more than one (no scan of the coverage), else on the covered
         # samples gathered by a scan.
@@ -147,23 +150,14 @@ class Scanline:
         # one a lane, where the RGBA image alone is made on the fragments.
         self.in_runs = self.on_fragments and self.T2 >= RUN_MIN * self.T3["shade"]
 
-    def _painter(self, tri: dict, count, frag: dict) -> list | None:
-        """A painter's order for the depth test, found on the scene's first frame (the
-        same numbers in every frame): where no object covers a sample twice and the
-        objects' keys (1/depth, −draw order) lie in ranges that do not overlap — a
-        background behind the objects before it, say — writing the objects' fragments
-        with plain scatters, the farthest object's first, each in a kernel of its own,
-        leaves every sample the largest key: the nearest fragment is written last, and
-        no two fragments of one write meet. The depth test is then one plain pass (no
-        check, no atomic rewrite). Per object, far to near, the range of depth-test
-        runs (`_run_list`) that are its fragments — where no two fragments of the scene
-        meet (`disjoint`), one range, every run; None where there is no such order
-        (objects whose depths interleave, one covering a sample twice, more than
-        PAINTER_MAX objects, or objects out of draw order)."""
+    def _objects(self, tri: dict, count, frag: dict) -> dict | None:
+        """The first frame's census of the objects (the same numbers in every frame), in
+        draw order: per object its fragments (n), their smallest and largest keys (lo,
+        hi), whether it covers no sample twice (alone) and its range of depth-test runs
+        in draw order (runs); None for objects out of draw order or more than
+        PAINTER_MAX of them."""
         xp = jit_ops()
         dr, UInt32, UInt64 = xp.dr, xp.UInt32, xp.UInt64
-        if self.disjoint:  # no two fragments meet: one plain pass, in any order
-            return [(0, self.T3["depth"])]
         objects = self.st.geom.face_object[self.face_ids]
         if np.any(np.diff(objects) < 0):
             return None
@@ -172,8 +166,8 @@ class Scanline:
         if L > PAINTER_MAX:
             return None
         owner = dr.gather(UInt32, UInt32(np.repeat(np.arange(L), np.diff(starts)).astype(np.uint32)), frag["tri"])
-        # per object: its fragments, their smallest and largest keys (one pass, no array
-        # of the fragments' size kept), then the samples it covers
+        # the counts and key ranges in one pass (no array of the fragments' size kept),
+        # then the samples each object covers
         inside, key = frag["inside"], frag["key"]
         n, lo, hi = dr.zeros(UInt32, L), dr.full(UInt64, 0xFFFFFFFFFFFFFFFF, L), dr.zeros(UInt64, L)
         dr.scatter_reduce(dr.ReduceOp.Add, n, UInt32(1), owner, inside)
@@ -181,20 +175,50 @@ class Scanline:
         dr.scatter_reduce(dr.ReduceOp.Max, hi, key, owner, inside)
         dr.eval(n, lo, hi)
         n, lo, hi = (np.array(a) for a in (n, lo, hi))
-        spans = []
-        for i in np.flatnonzero(n):  # (an object with no fragment has nothing to write)
+        alone = np.ones(L, bool)
+        for i in np.flatnonzero(n):
             cover = dr.zeros(xp.Bool, self.W * self.H)
             dr.scatter(cover, True, frag["at"], inside & (owner == int(i)))
-            if int(dr.count(cover)[0]) != n[i]:  # a sample the object covers twice
-                return None
-            spans.append((int(lo[i]), int(hi[i]), int(i)))
-        spans.sort()
-        if any(hi >= lo for (_, hi, _), (lo, _, _) in zip(spans, spans[1:])):
-            return None
+            alone[i] = int(dr.count(cover)[0]) == n[i]
         # each object's runs: its triangles' rows, their runs (the rows in draw order)
         rows = np.concatenate([[0], np.cumsum(np.array(tri["rows"], np.int64))])
         runs = np.concatenate([[0], np.cumsum(np.array(runs_of(count, RUN["depth"]), np.int64))])
-        return [(int(runs[rows[starts[i]]]), int(runs[rows[starts[i + 1]]])) for _, _, i in spans]
+        return dict(n=n, lo=lo, hi=hi, alone=alone,
+                    runs=[(int(runs[rows[starts[i]]]), int(runs[rows[starts[i + 1]]])) for i in range(L)])
+
+    def _painter(self, objects: dict | None) -> list | None:
+        """A painter's order for the depth test: where no object covers a sample twice
+        and the objects' keys (1/depth, −draw order) lie in ranges that do not overlap
+        — a background behind the objects before it, say — writing the objects'
+        fragments with plain scatters, the farthest object's first, each in a kernel of
+        its own, leaves every sample the largest key: the nearest fragment is written
+        last, and no two fragments of one write meet. The depth test is then one plain
+        pass (no check, no atomic rewrite). Per object, far to near, its range of
+        depth-test runs (`_run_list`) — where no two fragments of the scene meet
+        (`disjoint`), one range, every run; None where there is no such order (objects
+        whose depths interleave, one covering a sample twice, no census `objects`)."""
+        if self.disjoint:  # no two fragments meet: one plain pass, in any order
+            return [(0, self.T3["depth"])]
+        if objects is None or not objects["alone"].all():
+            return None
+        spans = sorted((int(objects["lo"][i]), int(objects["hi"][i]), i) for i in np.flatnonzero(objects["n"]))
+        if any(hi >= lo for (_, hi, _), (lo, _, _) in zip(spans, spans[1:])):
+            return None
+        return [objects["runs"][i] for _, _, i in spans]
+
+    def _unchecked(self, objects: dict | None) -> int:
+        """How many depth-test runs at the end of the write order need no check: the
+        last object written, where it covers no sample twice, in a plain pass of its
+        own after the others' — nothing written after it, its fragments keep their
+        samples but where a nearer one's atomic rewrite raises them (the first drawn
+        object with `reverse`, else the last)."""
+        if objects is None or not len(objects["runs"]):
+            return 0
+        last = 0 if self.reverse else len(objects["runs"]) - 1
+        if not objects["alone"][last]:
+            return 0
+        a, b = objects["runs"][last]
+        return b - a
 
     def inputs(self) -> dict:
         """What the frozen frame reads that exists before it (see `SceneState.replayed`)."""
@@ -454,10 +478,17 @@ class Scanline:
                     self._runs(tri, runs, plain)
                     dr.eval(buf)
                 return buf, tri, rows, 0 if census else None
-            runs = self._run_list(rows, "depth")
-            self._runs(tri, runs, plain)
+            T3, u = self.T3["depth"], self.unchecked
+            if u:  # the last object written in a pass of its own, its runs not checked (`_unchecked`)
+                runs, last = self._run_list(rows, "depth", [(0, T3 - u), (T3 - u, T3)])
+                self._runs(tri, runs, plain)
+                dr.eval(buf)
+                self._runs(tri, last, plain)
+            else:
+                runs = self._run_list(rows, "depth")
+                self._runs(tri, runs, plain)
             dr.eval(buf)
-            bits = self._runs(tri, runs, check, (dr.zeros(UInt32, self.T3["depth"]),))[0]
+            bits = self._runs(tri, runs, check, (dr.zeros(UInt32, T3 - u),))[0]
             dr.eval(bits)  # (a kernel of its own: the same kernel may not read buf and write it)
             if census:
                 lost = total(dr.popcnt(bits))

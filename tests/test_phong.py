@@ -1022,6 +1022,45 @@ def test_power_and_row_col_in_the_kernels():
     np.testing.assert_array_equal(xp.clamp01(xp.Float(a)).numpy(), np.clip(a, 0, 1))
 
 
+@pytest.mark.parametrize("name", ["emissive-object", "stress-near-plane", "two-directional-lights", "foley-room",
+                                  "stress-fireflies"])
+def test_the_last_object_written_unchecked_leaves_the_depth_test_as_it_was(name, monkeypatch):
+    """The depth test's last-written object, one covering no sample twice, written in a
+    plain pass of its own and not checked for lost fragments (`Scanline._unchecked`):
+    the same depth buffer and frame, every layer, bit for bit, as with every run
+    checked."""
+    import dataclasses
+    from pathlib import Path
+
+    import scenes
+    from phong import scanline, shading
+
+    sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+    frames, buffers, unchecked = [], [], []
+    for skip in (True, False):
+        with monkeypatch.context() as m:
+            if not skip:
+                m.setattr(scanline.Scanline, "_unchecked", lambda self, objects: 0)
+            s = dataclasses.replace(sc)
+            frames.append(phong.render(s))
+            sl = shading.scene_state(s).scanline(1, s.render.cull)
+            buffers.append(np.array(sl.nearest(fragments=False)[0]))
+            unchecked.append(sl.unchecked)
+            if skip:  # the unchecked runs: the last-written object's, all of them; it covers no sample twice
+                st = shading.scene_state(s)
+                tri = sl._triangles()
+                t = np.array(sl._run_list(sl._rows(tri), "depth")["t"])
+                obj = st.geom.face_object[sl.face_ids[t]]
+                assert (obj[-sl.unchecked:] == obj[-1]).all() and obj[-sl.unchecked - 1] != obj[-1]
+                frag = sl.nearest()[2]
+                mine = np.array(frag["inside"]) & (st.geom.face_object[sl.face_ids[np.array(frag["tri"])]] == obj[-1])
+                at = np.array(frag["at"])[mine]
+                assert len(at) and len(np.unique(at)) == len(at)
+    assert unchecked[0] > 0 and unchecked[1] == 0
+    np.testing.assert_array_equal(buffers[0], buffers[1])
+    _assert_identical(frames[0], frames[1])
+
+
 @pytest.mark.parametrize("name", ["stress-degenerate-triangles", "stress-clipping", "teapot-tessellation",
                                   "stress-near-plane"])
 def test_row_ends_tested_sample_by_sample_or_walked_from_the_edges_agree(name, monkeypatch):
