@@ -25,7 +25,9 @@ rasterizer does, per frame, in three stages (each a Dr.Jit kernel):
    samples of one span, its row's numbers in registers: nothing is stored per fragment.
    Where the objects lie apart in depth and none covers a sample twice (a background
    behind what stands before it: `Scanline._painter`, found on the first frame), the
-   plain scatters alone, the farthest object's first, are the depth test.
+   plain scatters alone, the farthest object's first, are the depth test; elsewhere
+   the last object written, where it covers no sample twice, is written after the
+   others and not checked (nothing overwrites it: `Scanline._unchecked`).
 
 Then, per sample, the winner's barycentrics along the sample's ray (b_k = d·e_k / Σ
 d·e_k, the perspective-correct ones) and its depth (det / Σ d·e_k), as
