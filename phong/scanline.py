@@ -112,7 +112,7 @@ class Scanline:
         self.T3 = dict.fromkeys(RUN, 0)  # how many runs of each kind
         self.disjoint = self.reverse = False
         self.layers = None  # the depth test as plain writes, far to near (`_painter`)
-        self.unchecked = 0  # depth-test runs at the end of the write order checked for none lost (`_unchecked`)
+        self.unchecked = 0  # depth-test runs at the end of the write order that need no check (`_unchecked`)
         if self.M:
             tri = self._triangles()
             self.T1 = total(tri["rows"])

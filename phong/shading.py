@@ -66,11 +66,11 @@ VISIBILITY = "scanline"  # opaque scenes: "scanline" (`phong.scanline`) or "rays
 TILE = 8  # side, in samples, of the screen tiles that decide which samples are traced
 COMPACT_BELOW = 0.9  # trace a subset of the samples only when it is smaller than this share …
 COMPACT_MAX = 1 << 20  # … and the frame has at most this many samples: a subset is shaded into arrays
+# of its own before the frame takes them (up to 84 more bytes a traced sample); a bigger
+# frame is traced whole, so that its peak memory is what its layers need.
 # GL_FLAT by scan conversion: lit vertices (each side lit) per shown face up to which a face
 # takes its provoking vertex's light from the vertex stage rather than being lit itself
 FLAT_FROM_VERTICES = 2.0
-# of its own before the frame takes them (up to 84 more bytes a traced sample); a bigger
-# frame is traced whole, so that its peak memory is what its layers need.
 
 
 # -- what is fixed per scene ------------------------------------------------------------
