@@ -444,7 +444,10 @@ class Scanline:
         xp = jit_ops()
         dr, UInt64, UInt32 = xp.dr, xp.UInt64, xp.UInt32
         tri = self._triangles(normals, pixel_rows)
-        buf = dr.zeros(UInt64, self.W * self.H) if depth_test else None
+        # Where every sample has a fragment (the first frame's census, the same in every
+        # frame) the plain pass writes every element: no zeros to write first.
+        S = self.W * self.H
+        buf = None if not depth_test else dr.empty(UInt64, S) if self.covered == S else dr.zeros(UInt64, S)
         if not self.T2:
             return buf, tri, None, None
         rows = self._rows(tri)

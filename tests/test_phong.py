@@ -778,6 +778,43 @@ def _assert_identical(a, b):
         np.testing.assert_array_equal(a.layers[k], b.layers[k])
 
 
+def test_a_frame_every_sample_of_which_is_covered_needs_no_zeroed_depth_buffer(monkeypatch):
+    """Where every sample has a fragment (`Scanline.covered`, the first frame's census)
+    the depth buffer is not zeroed first — the plain pass writes every element — and the
+    frame is the one made on a zeroed buffer, every layer, bit for bit, though the
+    memory it is given held large keys just before (a wall through a sphere: the full
+    depth test; behind it: the painter's order)."""
+    from phong import shading
+    from phong.lighting import jit_ops
+
+    xp = jit_ops()
+    for z, tilt in ((-1.0, 40.0), (-1.0, 0.0)):
+        wall = f"""
+[[objects]]
+shape = "plane"
+material = "green"
+rotate = [[{tilt}, 0.0, 1.0, 0.0], [90.0, 1.0, 0.0, 0.0]]
+translate = [0.0, 0.0, {z if not tilt else 0.0}]
+scale = 4.0
+"""
+        text = WALLS + '[[objects]]\nshape = "sphere"\nmaterial = "red"\ntessellation = 16\n' + wall
+        frames = []
+        for zeroed in (False, True):
+            sc = scene(text)
+            st = shading.scene_state(sc)
+            sl = st.scanline(1, sc.render.cull)
+            S = sl.W * sl.H
+            assert sl.covered == S and (sl.layers is None) == bool(tilt)
+            if zeroed:
+                sl.covered = S - 1  # (the buffer zeroed first, as where a sample has none)
+            junk = xp.dr.full(xp.UInt64, 0xFFFFFFFFFFFFFFFF, S)  # freed memory full of large keys
+            xp.dr.eval(junk)
+            del junk
+            frames.append(phong.render(sc))
+        _assert_identical(frames[0], frames[1])
+        assert (frames[0].layers["object"] == 0).any() and (frames[0].layers["object"] == 1).any()
+
+
 def test_objects_apart_in_depth_are_written_far_to_near_as_the_depth_test(monkeypatch):
     """Two walls one behind the other, each covering a sample once, drawn either way
     round: the first frame finds a painter's order (`Scanline._painter`: the farther
