@@ -463,11 +463,9 @@ def test_layers_option_makes_only_the_layers_asked_for():
 
 @pytest.mark.parametrize("name", ["teapot-shadow", "transparency"])
 def test_layers_option_with_shadow_maps_and_transparency(name):
-    from pathlib import Path
 
-    import scenes
 
-    sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+    sc = _suite(name)
     for shading, n in (("flat", 1), ("smooth", 1), ("phong", 1), ("smooth", 2)):  # (2: the object from the depth)
         full = phong.render(sc, shading=shading, supersampling=n)
         alone = phong.render(sc, shading=shading, supersampling=n, layers=())
@@ -504,6 +502,15 @@ def test_replayed_frames_are_the_same_frames():
         assert any(isinstance(e, tuple) for e in st._frozen.values())  # a frozen function, replayed
 
 
+def _suite(name: str):
+    """The built-in suite's scene `name` (scenes/suite/NAME.toml)."""
+    from pathlib import Path
+
+    import scenes
+
+    return scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+
+
 def _whole_and_subset(sc, monkeypatch, **kw):
     """The frame with every sample traced, and as rendered (a subset where it may)."""
     import dataclasses
@@ -524,11 +531,8 @@ def _whole_and_subset(sc, monkeypatch, **kw):
 def test_tracing_a_subset_of_the_samples_loses_none(name, monkeypatch):
     """Only samples in screen tiles that a visible triangle's bounding box touches are
     traced: the frame is bit for bit the one where every sample is traced."""
-    from pathlib import Path
 
-    import scenes
-
-    sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+    sc = _suite(name)
     for shading in ("flat", "smooth", "phong"):
         whole, sub, _ = _whole_and_subset(sc, monkeypatch, shading=shading)
         np.testing.assert_array_equal(sub.rgba, whole.rgba)
@@ -580,11 +584,8 @@ def test_scan_conversion_sees_what_one_ray_a_sample_sees(name, monkeypatch):
     """Visibility by scan conversion (`phong.scanline`) against one ray a sample
     through Mitsuba's BVH (`phong.raster`): near-plane and frustum clipping, degenerate
     triangles, two-sided and closed meshes, shadow maps, every shading mode."""
-    from pathlib import Path
 
-    import scenes
-
-    sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+    sc = _suite(name)
     for shading in ("flat", "smooth", "phong"):
         _assert_same_frame(*_scanned_and_traced(sc, monkeypatch, shading=shading))
 
@@ -595,21 +596,16 @@ def test_flat_faces_lit_at_their_vertices_or_themselves_give_one_frame(name, mon
     provoking vertex, on the side the face shows) or lights the face itself
     (`FLAT_FROM_VERTICES`): the same frame, every layer, bit for bit."""
     import dataclasses
-    from pathlib import Path
 
-    import scenes
     from phong import shading
 
-    sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+    sc = _suite(name)
     frames = []
     for factor in (0.0, np.inf):
         with monkeypatch.context() as m:
             m.setattr(shading, "FLAT_FROM_VERTICES", factor)
             frames.append(phong.render(dataclasses.replace(sc), shading="flat"))
-    np.testing.assert_array_equal(frames[0].rgba, frames[1].rgba)
-    assert frames[0].layers.keys() == frames[1].layers.keys()
-    for k in frames[0].layers:
-        np.testing.assert_array_equal(frames[0].layers[k], frames[1].layers[k])
+    _assert_identical(frames[0], frames[1])
     assert (frames[0].rgba[..., :3] > 0).any()
 
 
@@ -822,9 +818,6 @@ def test_objects_apart_in_depth_are_written_far_to_near_as_the_depth_test(monkey
     frame, every layer, bit for bit, as the full depth test's. Coplanar walls (one
     depth: the key's draw order apart) keep the first drawn. No such order where one
     object covers a sample twice, or where depths interleave (a floor under a teapot)."""
-    from pathlib import Path
-
-    import scenes
 
     for near_first in (True, False):
         walls = [sheet("red", 0.5), sheet("green", -0.5, size=1.5)]
@@ -842,7 +835,7 @@ def test_objects_apart_in_depth_are_written_far_to_near_as_the_depth_test(monkey
         _assert_identical(f, general)
         assert layers is not None and (f.layers["object"][f.alpha > 0] == 0).all(), first
     for name in ("two-sided", "teapot-shadow"):
-        sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+        sc = _suite(name)
         f, layers, general = _painted_and_tested(sc, monkeypatch)
         assert layers is None, name
         _assert_identical(f, general)
@@ -857,12 +850,10 @@ def test_covered_samples_worked_on_the_fragments_after_a_scan_or_all_alike(name,
     coverage otherwise: the same frame, bit for bit, with every layer and a background
     that is not black."""
     import dataclasses
-    from pathlib import Path
 
-    import scenes
     from phong import scanline, shading
 
-    sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+    sc = _suite(name)
     sc = dataclasses.replace(sc, camera=dataclasses.replace(sc.camera, background=(0.2, 0.3, 0.4)))
     ways = {"fragments": dict(OVERDRAW_MAX=1e9, DENSE_MIN=2.0), "scan": dict(OVERDRAW_MAX=0.0, DENSE_MIN=2.0),
             "every sample": dict(OVERDRAW_MAX=0.0, DENSE_MIN=0.0)}
@@ -894,12 +885,10 @@ def test_the_rgba_image_alone_shaded_along_runs_is_the_one_shaded_a_fragment_a_l
     objects in different shading modes, two-sided lighting, several materials, the
     near plane cutting triangles, overlapping surfaces (the depth test) and not."""
     import dataclasses
-    from pathlib import Path
 
-    import scenes
     from phong import scanline, shading
 
-    sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+    sc = _suite(name)
     sc = dataclasses.replace(sc, camera=dataclasses.replace(sc.camera, background=(0.2, 0.3, 0.4)))
     ran = set()
     for kw in (dict(), dict(shading="flat"), dict(shading="smooth"), dict(shading="phong")):
@@ -1067,12 +1056,10 @@ def test_the_last_object_written_unchecked_leaves_the_depth_test_as_it_was(name,
     the same depth buffer and frame, every layer, bit for bit, as with every run
     checked."""
     import dataclasses
-    from pathlib import Path
 
-    import scenes
     from phong import scanline, shading
 
-    sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+    sc = _suite(name)
     frames, buffers, unchecked = [], [], []
     for skip in (True, False):
         with monkeypatch.context() as m:
@@ -1106,12 +1093,10 @@ def test_row_ends_tested_sample_by_sample_or_walked_from_the_edges_agree(name, m
     depth buffer and the same frame, every layer, bit for bit — with every row one way,
     then the other."""
     import dataclasses
-    from pathlib import Path
 
-    import scenes
     from phong import scanline, shading
 
-    sc = scenes.load(Path(__file__).resolve().parents[1] / "scenes" / "suite" / f"{name}.toml")
+    sc = _suite(name)
     frames, buffers = [], []
     for narrow in (0, 12):
         with monkeypatch.context() as m:
