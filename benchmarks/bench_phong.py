@@ -6,8 +6,12 @@
 The baseline is not `phong.opengl.render` (which re-uploads the geometry every call,
 reads back floats and draws id/depth passes for its layers) but OpenGL at its best,
 `StaticGL` below: geometry uploaded once (static VBO/IBO, GL_STATIC_DRAW), one lit
-fixed-function pass per frame, only the 8-bit RGBA colour read back, on the same
-EGL context as the `opengl` backend. Fixed function has no per-pixel shading: its
+fixed-function pass per frame, back faces culled (GL_CULL_FACE) on objects whose back
+faces are never seen — closed and beyond the near plane, the rule by which the local
+model leaves them out; the benchmark checks that the image is the same byte for byte —
+only the 8-bit RGBA colour read back, on the same EGL context as the `opengl` backend.
+(Earlier rounds culled nothing in the baseline: 1.3–1.6× slower for the sphere; that
+frame is timed too, "nothing culled".) Fixed function has no per-pixel shading: its
 "phong" rows draw smooth (its fallback: a cheaper image), and are timed too against
 OpenGL making the same image, per-pixel — `StaticGLSL`, the built-in per-pixel GLSL
 program on the same static buffers ("ratio RGBA, same image"; for flat and smooth rows
@@ -160,9 +164,13 @@ class StaticGL:
     frame sets the scene's lights, light model and materials, draws one lit pass into
     an RGBA8 framebuffer and reads back only the 8-bit colour — no id or depth passes,
     no float read-back, no re-upload. The EGL context and the GL state are those of
-    `phong.opengl` (`phong.egl` where that module exists)."""
+    `phong.opengl` (`phong.egl` where that module exists). With `cull` (and a scene
+    that culls nothing itself) an object whose back faces are never seen
+    (`SceneState.back_faces_hidden`: closed, beyond the near plane — the local model
+    leaves them out by the same rule) is drawn with GL_CULL_FACE on: the same image,
+    which `culling_keeps_image` checks, for less work."""
 
-    def __init__(self, scene):
+    def __init__(self, scene, cull: bool = True):
         import ctypes
 
         import numpy as np
@@ -189,6 +197,11 @@ class StaticGL:
         ranges = opengl.upload(g, self.vbo, self.ibo, GL.GL_STATIC_DRAW)  # once
         self.meshes = [(m, first, count) for m, (first, count) in zip(g.meshes, ranges)]
         self.pixels = np.empty((self.h, self.w, 4), np.uint8)
+        self.hidden = None
+        if cull and scene.render.cull == "none":
+            from phong.shading import scene_state
+
+            self.hidden = scene_state(scene).back_faces_hidden()
 
     def frame(self, shading: str, programs: list | None = None):
         """One frame: lit pass, 8-bit colour read back (bottom row first, as GL has it).
@@ -215,6 +228,9 @@ class StaticGL:
         mode = GL.GL_FLAT if shading == "flat" else GL.GL_SMOOTH  # per-pixel: smooth, its fallback
         for m, first, count in self.meshes:
             GL.glUseProgram(programs[m.index].id if programs and programs[m.index] else 0)
+            if self.hidden is not None:  # back faces never seen: culled, as the local model leaves them out
+                (GL.glEnable if self.hidden[m.index] else GL.glDisable)(GL.GL_CULL_FACE)
+                GL.glCullFace(GL.GL_BACK)
             GL.glShadeModel(mode)
             gl._set_material(GL.GL_FRONT, m.material)
             gl._set_material(GL.GL_BACK, m.back_material)
@@ -223,6 +239,20 @@ class StaticGL:
         GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
         GL.glReadPixels(0, 0, self.w, self.h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, self.pixels)
         return self.pixels
+
+    def culling_keeps_image(self, shading: str) -> bool:
+        """The frame with this baseline's culling is the frame without, byte for byte."""
+        if self.hidden is None or not self.hidden.any():
+            return True
+        return bool((self.frame(shading).copy() == self.unculled(shading)).all())
+
+    def unculled(self, shading: str):
+        """The frame with no face culled (unless the scene culls): earlier rounds' baseline."""
+        hidden, self.hidden = self.hidden, None
+        try:
+            return self.frame(shading)
+        finally:
+            self.hidden = hidden
 
     def close(self):
         GL = self.gl
@@ -237,8 +267,8 @@ class StaticGLSL(StaticGL):
     lighting, and shadow maps rendered by OpenGL once (as `phong` keeps its own per
     scene) and tested per fragment."""
 
-    def __init__(self, scene):
-        super().__init__(scene)
+    def __init__(self, scene, cull: bool = True):
+        super().__init__(scene, cull)
         from phong import glsl
 
         self.glsl = glsl
@@ -321,8 +351,9 @@ def table(sizes, resolutions, repeat: int) -> list[dict]:
 
     warnings.filterwarnings("ignore", message=".*not fixed function.*")
     print("| triangles | mesh | size | lights | shading | phong, all layers | phong, RGBA only | OpenGL static "
-          "| ratio all | ratio RGBA | OpenGL per-pixel program | ratio RGBA, same image |")
-    print("|---:|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|", flush=True)
+          "| ratio all | ratio RGBA | OpenGL per-pixel program | ratio RGBA, same image "
+          "| OpenGL static, nothing culled | ratio RGBA to it |")
+    print("|---:|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|", flush=True)
     rows = []
     for size in sizes:
         for source in SOURCES:
@@ -332,11 +363,17 @@ def table(sizes, resolutions, repeat: int) -> list[dict]:
                     tris = geometry.build(sc).triangle_count
                     gl, glsl = _baseline(StaticGL, sc), _baseline(StaticGLSL, sc)
                     for shading in ("flat", "smooth", "phong"):
+                        for b in (gl, glsl):
+                            if b and not b.culling_keeps_image(shading):  # then it is no baseline: cull nothing
+                                print(f"# {MESH_NAMES[source]}, {shading}: OpenGL's culling changed its image; "
+                                      "timed with nothing culled", file=sys.stderr)
+                                b.hidden = None
                         per_pixel = (lambda: glsl.frame(shading)) if glsl and shading == "phong" else None
-                        ms_all, ms_rgba, ms_gl, ms_glsl = best_ms_side_by_side(
+                        ms_all, ms_rgba, ms_gl, ms_glsl, ms_plain = best_ms_side_by_side(
                             [lambda: phong.render(sc, shading=shading),
                              lambda: phong.render(sc, shading=shading, layers=()),
-                             (lambda: gl.frame(shading)) if gl else None, per_pixel], repeat)
+                             (lambda: gl.frame(shading)) if gl else None, per_pixel,
+                             (lambda: gl.unculled(shading)) if gl else None], repeat)
                         # the same image's baseline: fixed function's own frame for flat and smooth,
                         # OpenGL's per-pixel program for per-pixel shading (fixed function has none)
                         same = ms_glsl if shading == "phong" else ms_gl
@@ -344,7 +381,8 @@ def table(sizes, resolutions, repeat: int) -> list[dict]:
                                    shading=shading, phong_all_ms=ms_all, phong_rgba_ms=ms_rgba, opengl_ms=ms_gl,
                                    opengl_glsl_ms=ms_glsl, ratio_all=ms_all / ms_gl if ms_gl else None,
                                    ratio_rgba=ms_rgba / ms_gl if ms_gl else None,
-                                   ratio_same=ms_rgba / same if same else None)
+                                   ratio_same=ms_rgba / same if same else None, opengl_unculled_ms=ms_plain,
+                                   ratio_unculled=ms_rgba / ms_plain if ms_plain else None)
                         rows.append(row)
                         print(_row(row), flush=True)
                     for b in (gl, glsl):
@@ -416,7 +454,8 @@ def _row(r: dict) -> str:
     return (f"| {r['triangles']} | {MESH_NAMES[r['mesh']]} | {r['resolution']}² "
             f"| {r['lights']} | {r['shading']} | {f(r['phong_all_ms'])} | {f(r['phong_rgba_ms'])} "
             f"| {f(r['opengl_ms'])} | {g(r['ratio_all'])} | {g(r['ratio_rgba'])} "
-            f"| {'' if r['shading'] != 'phong' else f(r.get('opengl_glsl_ms'))} | {g(r.get('ratio_same'))} |")
+            f"| {'' if r['shading'] != 'phong' else f(r.get('opengl_glsl_ms'))} | {g(r.get('ratio_same'))} "
+            f"| {f(r.get('opengl_unculled_ms'))} | {g(r.get('ratio_unculled'))} |")
 
 
 def verdicts(rows: list[dict]) -> list[str]:
@@ -438,8 +477,19 @@ def verdicts(rows: list[dict]) -> list[str]:
                    f"{worst['lights']} light(s), {worst['shading']}; with all layers worst {worst_all:.2f}× fixed "
                    f"function's frame); against fixed function's frame alone (per-pixel rows: its smooth one) "
                    f"{len(ff)} row(s) over {goal}×"
-                   + (f", worst {max(r['ratio_rgba'] for r in ff):.2f}×" if ff else ""))
+                   + (f", worst {max(r['ratio_rgba'] for r in ff):.2f}×" if ff else "")
+                   + _unculled(mine, goal))
     return out
+
+
+def _unculled(rows: list[dict], goal: float) -> str:
+    """The same goal against the frame with nothing culled (earlier rounds' baseline), for
+    flat and smooth rows — a few words for the verdict line."""
+    ratios = [r["ratio_unculled"] for r in rows if r["shading"] != "phong" and r.get("ratio_unculled") is not None]
+    if not ratios:
+        return ""
+    return (f"; flat and smooth against fixed function with nothing culled: {sum(x > goal for x in ratios)} of "
+            f"{len(ratios)} over, worst {max(ratios):.2f}×")
 
 
 # -- a fresh process ------------------------------------------------------------------------
@@ -511,8 +561,9 @@ def main(argv=None):
     load0 = _load()
     print(f"# {machine()}")
     print("# baseline: OpenGL at its best — static VBO/IBO uploaded once, one lit fixed-function pass, "
-          "8-bit RGBA read back (per-pixel rows: fixed function draws smooth; the same image, per pixel, "
-          "by OpenGL's built-in GLSL program on the same buffers)")
+          "back faces culled where they are never seen (closed objects; the local model's rule; the image "
+          "checked the same), 8-bit RGBA read back (per-pixel rows: fixed function draws smooth; the same "
+          "image, per pixel, by OpenGL's built-in GLSL program on the same buffers)")
     print(f"# warm ms per frame, best of {a.repeat} after one warm-up; load average at the start {load0}\n")
     rows = table(sizes, resolutions, a.repeat)
     print()

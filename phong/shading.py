@@ -154,17 +154,23 @@ class SceneState:
             ~self.facing_back if cull == "back" else self.facing_back)
         return np.flatnonzero(kept & (self.transparent[fo] if key == "transparent" else ~self.transparent[fo]))
 
-    def visible_faces(self, cull: str) -> np.ndarray:
-        """`face_ids("opaque", cull)` less the back faces of closed objects wholly beyond
-        the near plane (`phong.scanline`: they are never the nearest surface)."""
-        ids = self.face_ids("opaque", cull)
-        if cull != "none" or not len(ids):
-            return ids
+    def back_faces_hidden(self) -> np.ndarray:
+        """Per object: its back faces are never the nearest surface — its mesh is closed
+        (`scanline.closed_objects`) and wholly beyond the near plane — so culling them
+        leaves the image as it is (what OpenGL's GL_CULL_FACE would do for it)."""
         if self._closed is None:
             beyond = np.ones(len(self.scene.objects), bool)
             np.logical_and.at(beyond, self.vertex_object, -self.p_eye[:, 2] > self.scene.camera.near)
             self._closed = beyond & scanline.closed_objects(self.geom, self.scene.objects)
-        hidden = self._closed[self.geom.face_object[ids]] & self.facing_back[ids]
+        return self._closed
+
+    def visible_faces(self, cull: str) -> np.ndarray:
+        """`face_ids("opaque", cull)` less the back faces that are never seen
+        (`back_faces_hidden`)."""
+        ids = self.face_ids("opaque", cull)
+        if cull != "none" or not len(ids):
+            return ids
+        hidden = self.back_faces_hidden()[self.geom.face_object[ids]] & self.facing_back[ids]
         return ids[~hidden]
 
     def scanline(self, n: int, cull: str) -> scanline.Scanline:

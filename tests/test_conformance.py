@@ -332,3 +332,68 @@ def test_opengl_supersampling_is_a_box_over_the_grid():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert opengl.render(scene).rgba.shape == (scene.camera.height, scene.camera.width, 4)
+
+
+def _static_gl(scene):
+    """The speed benchmark's baseline (`benchmarks/bench_phong.StaticGL`) for `scene`."""
+    import sys
+
+    root = str(Path(__file__).resolve().parents[1])
+    if root not in sys.path:
+        sys.path.insert(0, root)
+    from benchmarks.bench_phong import StaticGL
+
+    return StaticGL(scene)
+
+
+@pytest.mark.parametrize("name", [n for n in SCENE_NAMES if "cull" not in n])
+def test_back_faces_the_local_model_leaves_out_are_culled_by_opengl_without_a_change(name):
+    """`SceneState.back_faces_hidden` — the rule by which the local model leaves back faces
+    out, and by which the speed benchmark's OpenGL baseline culls them — holds for real
+    OpenGL: with GL_CULL_FACE on exactly those objects its 8-bit frame is the frame with
+    nothing culled, byte for byte, in every conformance scene."""
+    gl = _static_gl(load(name))
+    try:
+        for shading in ("flat", "smooth"):
+            assert gl.culling_keeps_image(shading), (name, shading)
+    finally:
+        gl.close()
+
+
+def test_back_faces_are_kept_where_they_can_show():
+    """The rule says no where a back face can be the nearest surface — the camera inside
+    the sphere, a sphere through the near plane, an open plane — and says yes for the
+    sphere seen from outside; inside the sphere, culling its back faces anyway does change
+    OpenGL's frame (so the check above can fail)."""
+    from phong.shading import scene_state
+
+    def sphere(eye, target=(0.0, 0.0, 0.0), extra=""):
+        return scenes.parse(f"""
+[camera]
+eye = {list(eye)}
+target = {list(target)}
+resolution = [48, 48]
+near = 0.1
+[materials.m]
+diffuse = [0.8, 0.6, 0.4]
+[[lights]]
+position = [0.5, 0.5, 0.5, 1.0]
+[[objects]]
+shape = "sphere"
+material = "m"
+tessellation = 24
+{extra}""")
+
+    plane = '[[objects]]\nshape = "plane"\nmaterial = "m"\ntranslate = [0.0, 0.0, -3.0]\n'
+    cases = {"outside": (sphere([0, 0, 4]), [True]), "inside": (sphere([0, 0, 0.3], [0, 0, -1]), [False]),
+             "through the near plane": (sphere([0, 0, 1.05]), [False]),
+             "an open plane beside it": (sphere([0, 0, 4], extra=plane), [True, False])}
+    for label, (sc, want) in cases.items():
+        assert scene_state(sc).back_faces_hidden().tolist() == want, label
+    gl = _static_gl(cases["inside"][0])
+    try:
+        assert gl.culling_keeps_image("smooth")  # nothing culled: nothing to change
+        gl.hidden = np.array([True])  # the sphere's back faces culled against the rule
+        assert not gl.culling_keeps_image("smooth")
+    finally:
+        gl.close()
