@@ -12,12 +12,15 @@ rasterizer does, per frame, in three stages (each a Dr.Jit kernel):
    opposite vectors: a sample on the edge belongs to exactly one of them — no cracks,
    no sample drawn twice.
 2. *rows*: per (triangle, row) the span of samples inside all three edges and
-   between the near and far planes. Each end comes from the edge's line and is then
-   settled by evaluating d·e_k at the samples beside it, the same arithmetic every
-   other triangle on that edge uses (d·e_k is monotonic along a row: the row's part
-   of it is one number). Where one step does not settle it (an edge nearly parallel
-   to the rows), the row keeps its bounding range and stage 3 tests its samples
-   against every edge.
+   between the near and far planes. Along a row, d·e_k is one number at column 0 and
+   a step a sample (`Scanline.edge_line`): every coverage test, here and in stage 3,
+   is that line at the sample's column, one fused multiply-add (`edge_value`) — the
+   same arithmetic every other triangle on the edge uses, exactly negated for its
+   opposite vector, and monotonic along the row. Each end comes from the edge's line
+   and is then settled by the test at the samples beside it; where one step does not
+   settle it (an edge nearly parallel to the rows), the row keeps its bounding range
+   and stage 3 tests its samples against every edge. Rows at most `NARROW` samples
+   wide test each of their samples instead.
 3. *samples*: per (triangle, sample) of the spans, 1/depth; each sample keeps the
    largest (1/depth, −draw order) on 64 bits — the depth test GL_LESS, which keeps the
    first-drawn of equal depths: a plain scatter, then an atomic maximum for the
@@ -101,6 +104,7 @@ class Scanline:
         self.near, self.far = float(cam.near), float(cam.far)
         tan_half = np.tan(np.radians(cam.fov) / 2.0)
         self.sx, self.sy = np.float32(tan_half * cam.aspect), np.float32(tan_half)
+        self.dx = np.float32(2.0 / self.W) * self.sx  # how much a ray's x grows a sample along a row
         self.face_ids = np.asarray(face_ids, np.uint32)
         self.faces_jit = xp.UInt32(self.face_ids)
         # the triangles' corners, as a static index buffer is: read in order, not looked up
@@ -312,6 +316,15 @@ class Scanline:
         return dict(e=[v3(k) for k in at["e"]], det=r[at["det"]], s=v3(at["s"]), y0=dr.select(clip, -1 - y0, y0),
                     x0=i(r[at["x0"]]), x1=i(r[at["x1"]]), clip=clip)
 
+    def edge_line(self, e, py) -> tuple:
+        """Edge e's test along sample row py: d·e at column 0 (c0) and its step a sample
+        (a = e_x·dx), so that a sample px is inside where fma(px, a, c0) > 0 (`covers`,
+        `edge_value`). Every coverage decision of the scan conversion uses this one form:
+        it is exactly negated for the exactly opposite vector of the neighbour across a
+        shared edge (no crack, no double cover), and monotonic along the row."""
+        xp = jit_ops()
+        return xp.dr.dot(self.direction(xp.Int32(0), py), e), e.x * xp.scalar(self.dx)
+
     # -- stage 2: rows ----------------------------------------------------------------
 
     def _rows(self, tri: dict) -> dict:
@@ -322,32 +335,26 @@ class Scanline:
         py = edges["y0"] + Int32(r)
         bx0, bx1 = edges["x0"], edges["x1"]
         es = edges["e"]
-        dx = xp.scalar(np.float32(2.0 / self.W) * self.sx)
+        lines = [x for e in es for x in (*self.edge_line(e, py), top_left(e))]  # c0, a, top-left an edge
 
-        def narrow(bx0, bx1, py, *es):  # every sample of the bounding range against every edge
-            es = [xp.Vector3f(*es[k:k + 3]) for k in range(0, 9, 3)]
-            tls = [top_left(e) for e in es]
+        def narrow(bx0, bx1, *lines):  # every sample of the bounding range against every edge
             lo, hi = bx0, bx0 - 1
             for c in range(NARROW):
                 px = bx0 + c
-                d = self.direction(px, py)
                 ok = px <= bx1
-                for e, tl in zip(es, tls):
-                    ok = ok & covers(dr.dot(d, e), tl)
+                for k in range(0, 9, 3):
+                    ok = ok & covers(edge_value(px, *lines[k:k + 2]), lines[k + 2])
                 lo = dr.select(ok & (hi < lo), px, lo)  # the first covered
                 hi = dr.select(ok, px, hi)  # the last
             return lo, hi, xp.Bool(False)
 
-        def walk(bx0, bx1, py, *es):  # the ends from each edge's line, settled by a step
-            es = [xp.Vector3f(*es[k:k + 3]) for k in range(0, 9, 3)]
+        def walk(bx0, bx1, *lines):  # the ends from each edge's line, settled by a step
             lo, hi = bx0, bx1
             test = xp.Bool(False)
             within = lambda px: (px >= bx0) & (px <= bx1)  # noqa: E731
-            for e in es:
-                tl = top_left(e)
-                ins = lambda px: within(px) & covers(dr.dot(self.direction(px, py), e), tl)  # noqa: E731,B023
-                a = e.x * dx  # d·e grows by about this per sample along the row
-                c0 = dr.dot(self.direction(Int32(0), py), e)
+            for k in range(0, 9, 3):
+                c0, a, tl = lines[k:k + 3]  # d·e at column 0, and its growth a sample along the row
+                ins = lambda px: within(px) & covers(edge_value(px, c0, a), tl)  # noqa: E731,B023
                 bound = -c0 * dr.rcp(dr.select(a == 0, 1.0, a))  # an estimate: the step below settles it
                 # q: the first sample the edge covers where d·e grows along the row (a > 0), the
                 # last where it falls (a < 0); s: the way out of the edge from q
@@ -376,13 +383,12 @@ class Scanline:
         # with many): each of its samples tested against the edges, one direction a sample
         # for the three (the covered ones are contiguous: d·e_k is monotonic along a row);
         # wider rows walk from each edge's line. The same covered samples either way.
-        flat_es = [x for e in es for x in e]
-        lo, hi, test = dr.if_stmt((bx0, bx1, py, *flat_es), bx1 - bx0 < NARROW, narrow, walk, label="row ends")
+        lo, hi, test = dr.if_stmt((bx0, bx1, *lines), bx1 - bx0 < NARROW, narrow, walk, label="row ends")
         # 1/depth = Σ d·e_k / det, affine along the row: i0 + px·i1
         det = edges["det"]
         esum = es[0] + es[1] + es[2]
         s0 = dr.dot(self.direction(Int32(0), py), esum)
-        i0, i1 = s0 / det, esum.x * dx / det
+        i0, i1 = s0 / det, esum.x * xp.scalar(self.dx) / det
         # a triangle the near or far plane cuts: its samples between them (1/far < 1/depth < 1/near)
         clip = edges["clip"]
 
@@ -510,9 +516,8 @@ class Scanline:
         key = (UInt64(dr.reinterpret_array(UInt32, inv)) << 32) | UInt64(NONE - t)
 
         def edges(px, py, t, inside):  # in a symbolic conditional: packets with no such row skip it
-            d = self.direction(px, py)
             for ek in self._edges(tri, t)["e"]:
-                inside = inside & covers(dr.dot(d, ek), top_left(ek))
+                inside = inside & covers(edge_value(px, *self.edge_line(ek, py)), top_left(ek))
             return inside
 
         inside = dr.if_stmt((px, py, t, inv > 0), test, edges, lambda px, py, t, inside: inside,
@@ -790,6 +795,13 @@ def top_left(e):
     one has it so: a sample exactly on the edge (d·e = 0) is the triangle's where it
     is (OpenGL's rule: one triangle, never both, never neither)."""
     return (e.x > 0) | ((e.x == 0) & (e.y < 0))
+
+
+def edge_value(px, c0, a):
+    """An edge's d·e at sample column px (Int32) of the row whose line is (c0, a)
+    (`Scanline.edge_line`): one fused multiply-add, the same numbers wherever it is asked."""
+    xp = jit_ops()
+    return xp.dr.fma(xp.Float(px), a, c0)
 
 
 def covers(E, tl):

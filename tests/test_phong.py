@@ -973,6 +973,35 @@ def test_a_shared_edge_covers_each_sample_once():
         assert sl.disjoint
 
 
+def test_the_edge_test_is_exactly_negated_across_a_shared_edge():
+    """Every coverage test of the scan conversion is an edge's line along the row at the
+    sample's column (`Scanline.edge_line`, `scanline.edge_value`): for the exactly
+    opposite vector of the neighbour across the edge it gives exactly the negated
+    number at every column and row — so that the top-left rule gives a sample on the
+    edge to exactly one of the two — and it is monotonic along the row."""
+    from phong import scanline, shading
+    from phong.lighting import jit_ops
+
+    xp = jit_ops()
+    sc = scene(SPHERE_LAMBERT, res=(256, 256))
+    phong.render(sc, layers=())
+    sl = shading.scene_state(sc).scanline(1, sc.render.cull)
+    tri = sl._triangles()
+    n = sl.M * 40
+    t = xp.UInt32(np.arange(n, dtype=np.uint32) % sl.M)
+    py = xp.Int32(np.arange(n, dtype=np.int32) % sl.H)
+    cols = [xp.Int32(np.full(n, c, np.int32)) for c in (0, 1, 17, 128, 255)]
+    for e in sl._edges(tri, t)["e"]:
+        c0, a = sl.edge_line(e, py)
+        c0n, an = sl.edge_line(-e, py)
+        values = [np.array(scanline.edge_value(c, c0, a)) for c in cols]
+        for c, v in zip(cols, values):
+            np.testing.assert_array_equal(np.array(scanline.edge_value(c, c0n, an)), -v)
+        rising = np.array(a) > 0
+        steps = np.diff(np.stack(values), axis=0)
+        assert (steps[:, rising] >= 0).all() and (steps[:, ~rising] <= 0).all()
+
+
 def test_disjoint_fragments_skip_the_depth_test_and_give_the_same_frame():
     """One closed convex mesh: no sample has two fragments, so the scene's frames make
     no depth test (`Scanline.disjoint`) — and are the frames the depth test gives, bit
