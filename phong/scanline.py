@@ -50,7 +50,10 @@ which changes no sample.
 
 Per-scene work (made once, like the vertex buffers): the triangle list and how many
 rows and samples the stages will have (the stages' array sizes; the contents are
-worked out every frame).
+worked out every frame). A triangle that has no fragment in the first frame (smaller
+than a sample and between samples, or out of the frame) has none in any: where more
+than `1 − TRIM_BELOW` of them are such, the triangle list is the others alone (at 1M
+triangles and 512², three in five).
 """
 
 from __future__ import annotations
@@ -70,6 +73,7 @@ ROW_SLACK = 1e-3  # rows whose centre lies this close (in pixels) outside a tria
 OVERDRAW_MAX = 1.25  # fragments per covered sample up to which the covered samples' work runs on the fragments
 DENSE_MIN = 0.8  # the covered share of the samples from which their work runs on every sample, unscanned
 NARROW = 6  # bounding ranges up to this many samples wide: a row's samples tested one by one (`_rows`)
+TRIM_BELOW = 0.95  # the share of triangles with fragments below which the rest are left out (`Scanline`)
 PAINTER_MAX = 8  # objects up to which the first frame looks for a painter's order (`Scanline._painter`)
 
 
@@ -96,7 +100,7 @@ class Scanline:
     """The rasterizer of one scene's opaque triangles `face_ids` (global indices, in
     draw order) for an (width·n) × (height·n) sample grid."""
 
-    def __init__(self, st, face_ids: np.ndarray, n: int):
+    def __init__(self, st, face_ids: np.ndarray, n: int, trimmed: bool = False):
         xp = jit_ops()
         cam = st.scene.camera
         self.st, self.n = st, n
@@ -123,6 +127,17 @@ class Scanline:
         if self.T1:
             count = self._rows(tri)["count"]
             self.T2 = total(count)
+            if self.T2 and not trimmed:
+                # Triangles that have no fragment (smaller than a sample, between the
+                # samples, or outside the frame) have none in any frame of this scene:
+                # where they are many, the rasterizer is made of the others alone, and
+                # every per-triangle kernel (set-up, rows, planes, faces) skips them.
+                rows = np.array(tri["rows"]).astype(np.int64)
+                per = np.bincount(np.repeat(np.arange(self.M), rows), weights=np.array(count), minlength=self.M)
+                keep = per > 0
+                if keep.sum() < TRIM_BELOW * self.M:
+                    self.__init__(st, self.face_ids[keep], n, trimmed=True)
+                    return
             self.T3 = {kind: total(runs_of(count, L)) for kind, L in RUN.items()}
         if self.T2:
             buf, _, frag = self.nearest(census=True)

@@ -1002,6 +1002,31 @@ def test_the_edge_test_is_exactly_negated_across_a_shared_edge():
         assert (steps[:, rising] >= 0).all() and (steps[:, ~rising] <= 0).all()
 
 
+def test_triangles_without_a_fragment_are_left_out_of_the_rasterizer(monkeypatch):
+    """A 100k-triangle sphere at 64² (most triangles fall between the samples) and the
+    same before a wall: the rasterizer is made of the triangles that have fragments
+    alone (`scanline.TRIM_BELOW`, found on the first frame) — and every frame, every
+    shading and layer, is the frame made with all of them, bit for bit."""
+    import dataclasses
+
+    from phong import scanline, shading
+
+    sphere = SPHERE_LAMBERT.replace("tessellation = 96", "tessellation = 224")
+    wall = '[[objects]]\nshape = "plane"\nmaterial = "m"\ntranslate = [0.0, 0.0, -1.5]\nscale = 4.0\n'
+    for text in (sphere, sphere + wall):
+        sc = scene(text)
+        for kw in (dict(shading="flat"), dict(shading="smooth"), dict(shading="phong"), dict(shading="smooth", layers=())):
+            trimmed = phong.render(sc, **kw)
+            sl = shading.scene_state(sc).scanline(1, sc.render.cull)
+            with monkeypatch.context() as m:
+                m.setattr(scanline, "TRIM_BELOW", 0.0)
+                other = dataclasses.replace(sc)
+                whole = phong.render(other, **kw)
+                full = shading.scene_state(other).scanline(1, sc.render.cull)
+            assert sl.M < 0.5 * full.M and sl.T2 == full.T2, kw
+            _assert_identical(trimmed, whole)
+
+
 def test_disjoint_fragments_skip_the_depth_test_and_give_the_same_frame():
     """One closed convex mesh: no sample has two fragments, so the scene's frames make
     no depth test (`Scanline.disjoint`) — and are the frames the depth test gives, bit
