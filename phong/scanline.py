@@ -53,7 +53,8 @@ rows and samples the stages will have (the stages' array sizes; the contents are
 worked out every frame). A triangle that has no fragment in the first frame (smaller
 than a sample and between samples, or out of the frame) has none in any: where more
 than `1 − TRIM_BELOW` of them are such, the triangle list is the others alone (at 1M
-triangles and 512², three in five).
+triangles and 512², three in five). So with rows: where many have no sample (a third
+at 1M triangles and 1024²), stage 2 runs over a list of the others, made once.
 """
 
 from __future__ import annotations
@@ -121,6 +122,8 @@ class Scanline:
         self.disjoint = self.reverse = False
         self.layers = None  # the depth test as plain writes, far to near (`_painter`)
         self.unchecked = 0  # depth-test runs at the end of the write order that need no check (`_unchecked`)
+        self.row_list = None  # the rows that have samples, (triangle, row of it), where many have none
+        self.row_tris = None  # then how many of them each triangle has (NumPy)
         if self.M:
             tri = self._triangles()
             self.T1 = total(tri["rows"])
@@ -138,6 +141,8 @@ class Scanline:
                 if keep.sum() < TRIM_BELOW * self.M:
                     self.__init__(st, self.face_ids[keep], n, trimmed=True)
                     return
+            if self.T2:
+                count = self._rows_with_samples(tri, count)
             self.T3 = {kind: total(runs_of(count, L)) for kind, L in RUN.items()}
         if self.T2:
             buf, _, frag = self.nearest(census=True)
@@ -202,7 +207,8 @@ class Scanline:
             dr.scatter(cover, True, frag["at"], inside & (owner == int(i)))
             alone[i] = int(dr.count(cover)[0]) == n[i]
         # each object's runs: its triangles' rows, their runs (the rows in draw order)
-        rows = np.concatenate([[0], np.cumsum(np.array(tri["rows"], np.int64))])
+        per = np.array(tri["rows"], np.int64) if self.row_tris is None else self.row_tris
+        rows = np.concatenate([[0], np.cumsum(per)])
         runs = np.concatenate([[0], np.cumsum(np.array(runs_of(count, RUN["depth"]), np.int64))])
         return dict(n=n, lo=lo, hi=hi, alone=alone,
                     runs=[(int(runs[rows[starts[i]]]), int(runs[rows[starts[i + 1]]])) for i in range(L)])
@@ -241,9 +247,29 @@ class Scanline:
         a, b = objects["runs"][last]
         return b - a
 
+    def _rows_with_samples(self, tri: dict, count):
+        """Where more than `1 − TRIM_BELOW` of the rows have no sample (a row's span can
+        fall between samples, or outside the frame), the same in every frame: stage 2
+        runs over the others alone, listed once (`row_list`, in order) — the frames'
+        rows, spans and fragments are those it had, less the empty rows. The rows'
+        sample counts, as they are then."""
+        xp = jit_ops()
+        counts = np.array(count)
+        keep = counts > 0
+        if keep.sum() >= TRIM_BELOW * len(counts):
+            return count
+        per = np.array(tri["rows"]).astype(np.int64)
+        t = np.repeat(np.arange(self.M, dtype=np.uint32), per)
+        r = np.arange(len(t), dtype=np.int64) - np.repeat(np.cumsum(per) - per, per)
+        self.row_list = (xp.UInt32(t[keep]), xp.UInt32(r[keep].astype(np.uint32)))
+        self.row_tris = np.bincount(t[keep], minlength=self.M)
+        self.T1 = int(keep.sum())
+        return self._rows(tri)["count"]
+
     def inputs(self) -> dict:
         """What the frozen frame reads that exists before it (see `SceneState.replayed`)."""
-        return dict(faces=self.faces_jit, corners=self.corners)
+        return dict(faces=self.faces_jit, corners=self.corners, **({} if self.row_list is None else
+                                                                     {"rows": self.row_list}))
 
     # -- the sample rays ------------------------------------------------------------
 
@@ -345,7 +371,7 @@ class Scanline:
     def _rows(self, tri: dict) -> dict:
         xp = jit_ops()
         dr, Int32, Float = xp.dr, xp.Int32, xp.Float
-        t, r = expand(tri["rows"], self.T1)
+        t, r = expand(tri["rows"], self.T1) if self.row_list is None else self.row_list
         edges = self._edges(tri, t)
         py = edges["y0"] + Int32(r)
         bx0, bx1 = edges["x0"], edges["x1"]

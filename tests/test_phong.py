@@ -1003,17 +1003,18 @@ def test_the_edge_test_is_exactly_negated_across_a_shared_edge():
 
 
 def test_triangles_without_a_fragment_are_left_out_of_the_rasterizer(monkeypatch):
-    """A 100k-triangle sphere at 64² (most triangles fall between the samples) and the
-    same before a wall: the rasterizer is made of the triangles that have fragments
-    alone (`scanline.TRIM_BELOW`, found on the first frame) — and every frame, every
-    shading and layer, is the frame made with all of them, bit for bit."""
+    """Spheres of 10k and 100k triangles at 64² (most fall between the samples), the
+    finer before a wall: the rasterizer is made of the triangles that have fragments
+    alone, and its rows of the rows that have samples (`scanline.TRIM_BELOW`, found on
+    the first frame) — and every frame, every shading and layer, is the frame made
+    with all of them, bit for bit."""
     import dataclasses
 
     from phong import scanline, shading
 
-    sphere = SPHERE_LAMBERT.replace("tessellation = 96", "tessellation = 224")
+    fine = SPHERE_LAMBERT.replace("tessellation = 96", "tessellation = 224")
     wall = '[[objects]]\nshape = "plane"\nmaterial = "m"\ntranslate = [0.0, 0.0, -1.5]\nscale = 4.0\n'
-    for text in (sphere, sphere + wall):
+    for text, rows in ((SPHERE_LAMBERT, True), (fine, False), (fine + wall, False)):  # rows: empty rows left out
         sc = scene(text)
         for kw in (dict(shading="flat"), dict(shading="smooth"), dict(shading="phong"), dict(shading="smooth", layers=())):
             trimmed = phong.render(sc, **kw)
@@ -1023,7 +1024,8 @@ def test_triangles_without_a_fragment_are_left_out_of_the_rasterizer(monkeypatch
                 other = dataclasses.replace(sc)
                 whole = phong.render(other, **kw)
                 full = shading.scene_state(other).scanline(1, sc.render.cull)
-            assert sl.M < 0.5 * full.M and sl.T2 == full.T2, kw
+            assert sl.M < 0.75 * full.M and sl.T2 == full.T2, kw
+            assert (sl.row_list is not None) == rows and full.row_list is None and sl.T1 < full.T1, kw
             _assert_identical(trimmed, whole)
 
 
