@@ -135,9 +135,12 @@ class Scanline:
                 # samples, or outside the frame) have none in any frame of this scene:
                 # where they are many, the rasterizer is made of the others alone, and
                 # every per-triangle kernel (set-up, rows, planes, faces) skips them.
-                rows = np.array(tri["rows"]).astype(np.int64)
-                per = np.bincount(np.repeat(np.arange(self.M), rows), weights=np.array(count), minlength=self.M)
-                keep = per > 0
+                # (per triangle, the sum of its rows' counts: no array of the rows' size but theirs)
+                rows = np.array(tri["rows"])
+                spanned = rows > 0
+                keep = np.zeros(self.M, bool)
+                starts = (np.cumsum(rows, dtype=np.int64) - rows)[spanned]
+                keep[spanned] = np.add.reduceat(np.array(count), starts) > 0
                 if keep.sum() < TRIM_BELOW * self.M:
                     self.__init__(st, self.face_ids[keep], n, trimmed=True)
                     return
@@ -254,16 +257,16 @@ class Scanline:
         rows, spans and fragments are those it had, less the empty rows. The rows'
         sample counts, as they are then."""
         xp = jit_ops()
-        counts = np.array(count)
-        keep = counts > 0
-        if keep.sum() >= TRIM_BELOW * len(counts):
+        dr = xp.dr
+        kept = total(xp.UInt32(count > 0))
+        if kept >= TRIM_BELOW * self.T1:
             return count
-        per = np.array(tri["rows"]).astype(np.int64)
-        t = np.repeat(np.arange(self.M, dtype=np.uint32), per)
-        r = np.arange(len(t), dtype=np.int64) - np.repeat(np.cumsum(per) - per, per)
-        self.row_list = (xp.UInt32(t[keep]), xp.UInt32(r[keep].astype(np.uint32)))
-        self.row_tris = np.bincount(t[keep], minlength=self.M)
-        self.T1 = int(keep.sum())
+        at = dr.compress(count > 0)  # the rows with samples, in order (in Dr.Jit: no NumPy copies)
+        t, r = expand(tri["rows"], self.T1)
+        self.row_list = (dr.gather(xp.UInt32, t, at), dr.gather(xp.UInt32, r, at))
+        dr.eval(*self.row_list)
+        self.row_tris = np.bincount(np.array(self.row_list[0]), minlength=self.M)
+        self.T1 = kept
         return self._rows(tri)["count"]
 
     def inputs(self) -> dict:
