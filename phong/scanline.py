@@ -74,7 +74,7 @@ ROW_SLACK = 1e-3  # rows whose centre lies this close (in pixels) outside a tria
 OVERDRAW_MAX = 1.25  # fragments per covered sample up to which the covered samples' work runs on the fragments
 DENSE_MIN = 0.8  # the covered share of the samples from which their work runs on every sample, unscanned
 NARROW = 6  # bounding ranges up to this many samples wide: a row's samples tested one by one (`_rows`)
-TRIM_BELOW = 0.95  # the share of triangles with fragments below which the rest are left out (`Scanline`)
+TRIM_BELOW = 0.95  # the share of triangles with fragments (rows with samples) below which the others are left out
 PAINTER_MAX = 8  # objects up to which the first frame looks for a painter's order (`Scanline._painter`)
 
 
@@ -133,14 +133,9 @@ class Scanline:
             if self.T2 and not trimmed:
                 # Triangles that have no fragment (smaller than a sample, between the
                 # samples, or outside the frame) have none in any frame of this scene:
-                # where they are many, the rasterizer is made of the others alone, and
-                # every per-triangle kernel (set-up, rows, planes, faces) skips them.
-                # (per triangle, the sum of its rows' counts: no array of the rows' size but theirs)
-                rows = np.array(tri["rows"])
-                spanned = rows > 0
-                keep = np.zeros(self.M, bool)
-                starts = (np.cumsum(rows, dtype=np.int64) - rows)[spanned]
-                keep[spanned] = np.add.reduceat(np.array(count), starts) > 0
+                # where they are many, the rasterizer is made again of the others alone,
+                # and every per-triangle kernel (set-up, rows, planes, faces) skips them.
+                keep = self._with_fragments(tri, count)
                 if keep.sum() < TRIM_BELOW * self.M:
                     self.__init__(st, self.face_ids[keep], n, trimmed=True)
                     return
@@ -249,6 +244,16 @@ class Scanline:
             return 0
         a, b = objects["runs"][last]
         return b - a
+
+    def _with_fragments(self, tri: dict, count) -> np.ndarray:
+        """Per triangle (NumPy Bool): whether any of its rows (stage 2's `count`, the
+        rows laid out triangle after triangle) has a sample — no array of the rows'
+        size made but theirs."""
+        rows = np.array(tri["rows"])
+        spanned = rows > 0
+        keep = np.zeros(self.M, bool)
+        keep[spanned] = np.add.reduceat(np.array(count), (np.cumsum(rows, dtype=np.int64) - rows)[spanned]) > 0
+        return keep
 
     def _rows_with_samples(self, tri: dict, count):
         """Where more than `1 − TRIM_BELOW` of the rows have no sample (a row's span can
@@ -424,8 +429,8 @@ class Scanline:
             return lo, hi, test
 
         # A row of a triangle at most NARROW samples wide (small triangles, the common case
-        # with many): each of its samples tested against the edges, one direction a sample
-        # for the three (the covered ones are contiguous: d·e_k is monotonic along a row);
+        # with many): each of its samples tested against the edges' lines, a fused
+        # multiply-add an edge (the covered ones are contiguous: d·e_k is monotonic along a row);
         # wider rows walk from each edge's line. The same covered samples either way.
         lo, hi, test = dr.if_stmt((bx0, bx1, *lines), bx1 - bx0 < NARROW, narrow, walk, label="row ends")
         # 1/depth = Σ d·e_k / det, affine along the row: i0 + px·i1
