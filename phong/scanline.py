@@ -26,11 +26,13 @@ rasterizer does, per frame, in three stages (each a Dr.Jit kernel):
    first-drawn of equal depths: a plain scatter, then an atomic maximum for the
    fragments it left out. Each lane of these loops runs along up to `RUN["depth"]`
    samples of one span, its row's numbers in registers: nothing is stored per fragment.
-   Where the objects lie apart in depth and none covers a sample twice (a background
-   behind what stands before it: `Scanline._painter`, found on the first frame), the
-   plain scatters alone, the farthest object's first, are the depth test; elsewhere
-   the last object written, where it covers no sample twice, is written after the
-   others and not checked (nothing overwrites it: `Scanline._unchecked`).
+   Where no object covers a sample twice (`Scanline._painter`, found on the first
+   frame), the plain scatters alone are the depth test: objects that lie apart in
+   depth (a background behind what stands before it) into one buffer, the farthest
+   object's first; objects whose depths overlap (a wall through a sphere) each into a
+   buffer of its own (up to `BUFFERS_MAX`), the test their per-sample maximum.
+   Elsewhere the last object written, where it covers no sample twice, is written
+   after the others and not checked (nothing overwrites it: `Scanline._unchecked`).
 
 Then, per sample, the winner's barycentrics along the sample's ray (b_k = d·e_k / Σ
 d·e_k, the perspective-correct ones) and its depth (det / Σ d·e_k), as
@@ -76,6 +78,7 @@ DENSE_MIN = 0.8  # the covered share of the samples from which their work runs o
 NARROW = 6  # bounding ranges up to this many samples wide: a row's samples tested one by one (`_rows`)
 TRIM_BELOW = 0.95  # the share of triangles with fragments (rows with samples) below which the others are left out
 PAINTER_MAX = 8  # objects up to which the first frame looks for a painter's order (`Scanline._painter`)
+BUFFERS_MAX = 3  # depth buffers, at most, a painter's order may take (objects whose depths overlap in separate ones)
 
 
 def closed_objects(geom, objects) -> np.ndarray:
@@ -120,7 +123,8 @@ class Scanline:
         self.T1 = self.T2 = self.covered = 0
         self.T3 = dict.fromkeys(RUN, 0)  # how many runs of each kind
         self.disjoint = self.reverse = False
-        self.layers = None  # the depth test as plain writes, far to near (`_painter`)
+        self.layers = None  # the depth test as plain writes, far to near, into one buffer or a few (`_painter`)
+        self.first_full = False  # the first of those is written at every sample (no zeros needed first)
         self.unchecked = 0  # depth-test runs at the end of the write order that need no check (`_unchecked`)
         self.row_list = None  # the rows that have samples, (triangle, row of it), where many have none
         self.row_tris = None  # then how many of them each triangle has (NumPy)
@@ -212,24 +216,39 @@ class Scanline:
                     runs=[(int(runs[rows[starts[i]]]), int(runs[rows[starts[i + 1]]])) for i in range(L)])
 
     def _painter(self, objects: dict | None) -> list | None:
-        """A painter's order for the depth test: where no object covers a sample twice
-        and the objects' keys (1/depth, −draw order) lie in ranges that do not overlap
-        — a background behind the objects before it, say — writing the objects'
-        fragments with plain scatters, the farthest object's first, each in a kernel of
-        its own, leaves every sample the largest key: the nearest fragment is written
-        last, and no two fragments of one write meet. The depth test is then one plain
-        pass (no check, no atomic rewrite). Per object, far to near, its range of
-        depth-test runs (`_run_list`) — where no two fragments of the scene meet
-        (`disjoint`), one range, every run; None where there is no such order (objects
-        whose depths interleave, one covering a sample twice, no census `objects`)."""
+        """A painter's order for the depth test: where no object covers a sample twice,
+        writing objects whose keys (1/depth, −draw order) lie in ranges that do not
+        overlap — a background behind the objects before it, say — with plain
+        scatters, the farthest object's first, each in a kernel of its own, leaves every
+        sample the largest key: the nearest fragment is written last, and no two
+        fragments of one write meet. Objects whose ranges do overlap (a wall through a
+        sphere) go to depth buffers of their own, each such a painter's order; the
+        depth test is then the per-sample maximum of those buffers — no check, no
+        atomic rewrite, no fragment written twice. Per buffer (at most BUFFERS_MAX; the
+        one with the object covering the most samples first), its objects' ranges of
+        depth-test runs (`_run_list`), far to near — where no two fragments of the
+        scene meet (`disjoint`), one buffer, one range, every run; None where there is
+        no such order (an object covering a sample twice, more buffers, no census
+        `objects`)."""
         if self.disjoint:  # no two fragments meet: one plain pass, in any order
-            return [(0, self.T3["depth"])]
+            return [[(0, self.T3["depth"])]]
         if objects is None or not objects["alone"].all():
             return None
-        spans = sorted((int(objects["lo"][i]), int(objects["hi"][i]), i) for i in np.flatnonzero(objects["n"]))
-        if any(hi >= lo for (_, hi, _), (lo, _, _) in zip(spans, spans[1:])):
+        buffers = []  # per buffer [the largest key written, its objects far to near]
+        for lo, hi, i in sorted((int(objects["lo"][i]), int(objects["hi"][i]), i)
+                                for i in np.flatnonzero(objects["n"])):
+            into = next((b for b in buffers if b[0] < lo), None)  # the first that lies wholly behind it
+            if into is None:
+                buffers.append([hi, [i]])
+            else:
+                into[0] = hi
+                into[1].append(i)
+        if not buffers or len(buffers) > BUFFERS_MAX:
             return None
-        return [objects["runs"][i] for _, _, i in spans]
+        most = lambda b: max(int(objects["n"][i]) for i in b[1])  # noqa: E731 (samples its largest covers)
+        buffers.sort(key=most, reverse=True)
+        self.first_full = most(buffers[0]) == self.W * self.H
+        return [[objects["runs"][i] for i in b[1]] for b in buffers]
 
     def _unchecked(self, objects: dict | None) -> int:
         """How many depth-test runs at the end of the write order need no check: the
@@ -477,8 +496,9 @@ class Scanline:
     def nearest(self, normals: bool = False, depth_test: bool = True, fragments: bool = True,
                 census: bool = False, pixel_rows: bool = False):
         """Per sample (row-major) the packed winner: (1/depth bits, −draw order), 0 for
-        none (UInt64, evaluated; None without `depth_test`, which only fragments that are
-        `disjoint` may leave out); stage 1's arrays (with `normals`, the triangles'
+        none (UInt64, evaluated — or, from several depth buffers (`_painter`), their
+        maximum, which a kernel reading it evaluates; None without `depth_test`, which
+        only fragments that are `disjoint` may leave out); stage 1's arrays (with `normals`, the triangles'
         normal planes too); and (with `fragments`) per fragment its key, sample (and its
         row and column), triangle and whether it is one — not evaluated: the kernel that
         reads them works them out from its rows — or None. With `census` (and the depth
@@ -502,7 +522,8 @@ class Scanline:
         # Where every sample has a fragment (the first frame's census, the same in every
         # frame) the plain pass writes every element: no zeros to write first.
         S = self.W * self.H
-        buf = None if not depth_test else dr.empty(UInt64, S) if self.covered == S else dr.zeros(UInt64, S)
+        full = self.covered == S if self.layers is None or len(self.layers) == 1 else self.first_full
+        buf = None if not depth_test else dr.empty(UInt64, S) if full else dr.zeros(UInt64, S)
         if not self.T2:
             return buf, tri, None, None
         rows = self._rows(tri)
@@ -534,10 +555,22 @@ class Scanline:
                 return (bits,)
 
             if self.layers is not None:  # a painter's order: plain writes, far to near (`_painter`)
-                for runs in self._run_list(rows, "depth", self.layers):
-                    self._runs(tri, runs, plain)
-                    dr.eval(buf)
-                return buf, tri, rows, 0 if census else None
+                merged = None
+                listed = iter(self._run_list(rows, "depth", [r for ranges in self.layers for r in ranges]))
+                for k, ranges in enumerate(self.layers):
+                    into = buf if k == 0 else cleared(UInt64, S)  # (a buffer of its own: its objects')
+
+                    def plain_into(c, key, at, inside, into=into):
+                        dr.scatter(into, key, at, inside)
+                        return ()
+
+                    for _ in ranges:
+                        self._runs(tri, next(listed), plain_into)
+                        dr.eval(into)
+                    # the nearest of the buffers' (not evaluated: a kernel reading every
+                    # sample in order reads them all; a gather evaluates it first)
+                    merged = into if merged is None else dr.maximum(merged, into)
+                return merged, tri, rows, 0 if census else None
             T3, u = self.T3["depth"], self.unchecked
             if u:  # the last object written in a pass of its own, its runs not checked (`_unchecked`)
                 runs, last = self._run_list(rows, "depth", [(0, T3 - u), (T3 - u, T3)])
@@ -899,6 +932,14 @@ def runs_of(counts, L: int):
 def total(counts) -> int:
     """Σ counts, read back (the stages' sizes, once per scene)."""
     return int(jit_ops().dr.sum(counts)[0])
+
+
+def cleared(T, n: int):
+    """n zeros of type T, written by a kernel (its threads: 0.4 ms for 8 MB on the
+    2-core machine) where Dr.Jit's zeros would be its memset when first written into
+    (0.75 ms)."""
+    xp = jit_ops()
+    return xp.dr.zeros(T, n) | xp.constant(T, 0)
 
 
 def packed(columns: list, n: int):

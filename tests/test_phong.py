@@ -778,31 +778,36 @@ def test_a_frame_every_sample_of_which_is_covered_needs_no_zeroed_depth_buffer(m
     """Where every sample has a fragment (`Scanline.covered`, the first frame's census)
     the depth buffer is not zeroed first — the plain pass writes every element — and the
     frame is the one made on a zeroed buffer, every layer, bit for bit, though the
-    memory it is given held large keys just before (a wall through a sphere: the full
-    depth test; behind it: the painter's order)."""
-    from phong import shading
+    memory it is given held large keys just before: a wall through a sphere, by the
+    full depth test and in two buffers (the wall's first: it covers every sample);
+    behind it: the painter's order, one buffer."""
+    from phong import scanline, shading
     from phong.lighting import jit_ops
 
     xp = jit_ops()
-    for z, tilt in ((-1.0, 40.0), (-1.0, 0.0)):
+    for tilt, buffers in ((40.0, 1), (40.0, 2), (0.0, 1)):
         wall = f"""
 [[objects]]
 shape = "plane"
 material = "green"
 rotate = [[{tilt}, 0.0, 1.0, 0.0], [90.0, 1.0, 0.0, 0.0]]
-translate = [0.0, 0.0, {z if not tilt else 0.0}]
+translate = [0.0, 0.0, {0.0 if tilt else -1.0}]
 scale = 4.0
 """
         text = WALLS + '[[objects]]\nshape = "sphere"\nmaterial = "red"\ntessellation = 16\n' + wall
         frames = []
         for zeroed in (False, True):
-            sc = scene(text)
-            st = shading.scene_state(sc)
-            sl = st.scanline(1, sc.render.cull)
+            with monkeypatch.context() as m:
+                m.setattr(scanline, "BUFFERS_MAX", buffers)
+                sc = scene(text)
+                st = shading.scene_state(sc)
+                sl = st.scanline(1, sc.render.cull)
             S = sl.W * sl.H
-            assert sl.covered == S and (sl.layers is None) == bool(tilt)
+            full_test = tilt and buffers == 1
+            assert sl.covered == S and (sl.layers is None) == full_test
+            assert full_test or (len(sl.layers) == buffers and sl.first_full)
             if zeroed:
-                sl.covered = S - 1  # (the buffer zeroed first, as where a sample has none)
+                sl.covered, sl.first_full = S - 1, False  # (the buffer zeroed first, as where a sample has none)
             junk = xp.dr.full(xp.UInt64, 0xFFFFFFFFFFFFFFFF, S)  # freed memory full of large keys
             xp.dr.eval(junk)
             del junk
@@ -824,8 +829,8 @@ def test_objects_apart_in_depth_are_written_far_to_near_as_the_depth_test(monkey
         f, layers, general = _painted_and_tested(scene(WALLS + "".join(walls if near_first else walls[::-1])),
                                                  monkeypatch)
         _assert_identical(f, general)
-        assert layers is not None and len(layers) == 2
-        (a0, b0), (a1, b1) = layers  # far (green) wall's runs, then the near (red) one's
+        assert layers is not None and len(layers) == 1 and len(layers[0]) == 2  # one buffer, two objects
+        (a0, b0), (a1, b1) = layers[0]  # far (green) wall's runs, then the near (red) one's
         assert (a1 == 0 and b1 == a0) if near_first else (a0 == 0 and a1 == b0), layers
         red = 0 if near_first else 1
         assert (f.layers["object"] == red).any() and (f.layers["object"] == 1 - red).any()
@@ -833,12 +838,61 @@ def test_objects_apart_in_depth_are_written_far_to_near_as_the_depth_test(monkey
         other = "green" if first == "red" else "red"
         f, layers, general = _painted_and_tested(scene(WALLS + sheet(first, 0.0) + sheet(other, 0.0)), monkeypatch)
         _assert_identical(f, general)
-        assert layers is not None and (f.layers["object"][f.alpha > 0] == 0).all(), first
+        assert layers is not None and len(layers) == 1 and (f.layers["object"][f.alpha > 0] == 0).all(), first
     for name in ("two-sided", "teapot-shadow"):
         sc = _suite(name)
         f, layers, general = _painted_and_tested(sc, monkeypatch)
         assert layers is None, name
         _assert_identical(f, general)
+
+
+CUT = """
+[[objects]]
+shape = "sphere"
+material = "red"
+tessellation = 24
+
+[[objects]]
+shape = "plane"
+material = "green"
+rotate = [[40.0, 0.0, 1.0, 0.0], [90.0, 1.0, 0.0, 0.0]]
+scale = 4.0
+"""
+
+
+@pytest.mark.parametrize("name", ["cut", "two-directional-lights", "emissive-object"])
+def test_objects_whose_depths_overlap_go_to_depth_buffers_of_their_own(name, monkeypatch):
+    """Objects that each cover a sample once but whose depths overlap (a wall through a
+    sphere; objects on a floor) are written each into a depth buffer of its own, or
+    with those apart from it in depth (`Scanline._painter`), and the depth test is the
+    buffers' per-sample maximum: the same depth buffer and the same frames, every
+    shading and layer, bit for bit, as the full depth test's (one buffer: a plain pass,
+    the check, the atomic rewrite). Where they would need more than BUFFERS_MAX
+    buffers, the full depth test."""
+    import dataclasses
+
+    from phong import scanline, shading
+
+    sc = scene(WALLS + CUT, res=(96, 96)) if name == "cut" else _suite(name)
+    runs = []
+    for most in (scanline.BUFFERS_MAX, 1):
+        monkeypatch.setattr(scanline, "BUFFERS_MAX", most)
+        s = dataclasses.replace(sc)
+        frames = [phong.render(s, shading=sh, **kw) for sh in ("flat", "smooth", "phong") for kw in ({}, {"layers": ()})]
+        sl = shading.scene_state(s).scanline(1, s.render.cull)
+        runs.append((frames, np.array(sl.nearest(fragments=False)[0]), sl.layers))
+    (frames, buf, layers), (general, general_buf, none) = runs
+    assert none is None and layers is not None and len(layers) == {"cut": 2}.get(name, 3), layers
+    np.testing.assert_array_equal(buf, general_buf)
+    for a, b in zip(frames, general):
+        _assert_identical(a, b)
+    if name == "cut":  # each buffer one object; the wall's first: it covers every sample, no zeros needed
+        assert [len(b) for b in layers] == [1, 1] and shading.scene_state(s).scanline(1, s.render.cull).covered
+        assert (frames[0].layers["object"] == 0).any() and (frames[0].layers["object"] == 1).any()
+    monkeypatch.setattr(scanline, "BUFFERS_MAX", len(layers) - 1)
+    s = dataclasses.replace(sc)
+    _assert_identical(phong.render(s, shading="flat"), general[0])
+    assert shading.scene_state(s).scanline(1, s.render.cull).layers is None
 
 
 @pytest.mark.parametrize("name", ["emissive-object", "stress-peter-panning", "positional-vs-directional",
@@ -1110,11 +1164,13 @@ def test_the_last_object_written_unchecked_leaves_the_depth_test_as_it_was(name,
     """The depth test's last-written object, one covering no sample twice, written in a
     plain pass of its own and not checked for lost fragments (`Scanline._unchecked`):
     the same depth buffer and frame, every layer, bit for bit, as with every run
-    checked."""
+    checked. (One depth buffer: objects whose depths overlap would go to buffers of
+    their own, `test_objects_whose_depths_overlap_...`.)"""
     import dataclasses
 
     from phong import scanline, shading
 
+    monkeypatch.setattr(scanline, "BUFFERS_MAX", 1)
     sc = _suite(name)
     frames, buffers, unchecked = [], [], []
     for skip in (True, False):
