@@ -22,8 +22,9 @@ PLY file with its own normals, the sphere before a wall that fills the frame —
 fragments at every sample the sphere covers; the two lie apart in depth, and plain
 writes far to near are the depth test (`phong.scanline.Scanline._painter`) — and the
 sphere cut by such a wall turned through it, whose depths interleave with the
-sphere's, so that the depth test decides in full; alone the sphere covers each sample
-once, and has none), 512² (and 1024² in the full run), flat /
+sphere's — no painter's order in one buffer: each object goes to a depth buffer of its
+own, the test their per-sample maximum; alone the sphere covers each sample once, and
+has none), 512² (and 1024² in the full run), flat /
 smooth / per-pixel with 1 and 8 lights: the warm milliseconds per frame (best of
 --repeat after one warm-up; the three sides timed in turn, so that each sees the
 machine's same spells) of `phong.render` with all its layers and with the RGBA
@@ -80,8 +81,10 @@ tessellation = 1
 """
 # Through the sphere's centre, turned 45° about the vertical: in front of the sphere on one
 # side, behind it on the other, its depths and the sphere's interleave — no painter's order
-# (`phong.scanline.Scanline._painter`, which the wall behind the sphere has), the depth test
-# in full: a plain pass, the check, the atomic rewrite of what the first lost.
+# in one buffer (`phong.scanline.Scanline._painter`, which the wall behind the sphere has):
+# each covers a sample once, and each is written into a depth buffer of its own, the test
+# their per-sample maximum. (Before that round: the depth test in full — a plain pass, the
+# check, the atomic rewrite of what the first lost.)
 CUT = """
 [[objects]]
 material = "m"
