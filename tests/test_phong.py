@@ -866,7 +866,8 @@ def test_objects_whose_depths_overlap_go_to_depth_buffers_of_their_own(name, mon
     sphere; objects on a floor) are written each into a depth buffer of its own, or
     with those apart from it in depth (`Scanline._painter`), and the depth test is the
     buffers' per-sample maximum: the same depth buffer and the same frames, every
-    shading and layer, bit for bit, as the full depth test's (one buffer: a plain pass,
+    shading and layer, supersampled and shadow-mapped too, bit for bit, as the full
+    depth test's (one buffer: a plain pass,
     the check, the atomic rewrite). Where they would need more than BUFFERS_MAX
     buffers, the full depth test."""
     import dataclasses
@@ -879,6 +880,7 @@ def test_objects_whose_depths_overlap_go_to_depth_buffers_of_their_own(name, mon
         monkeypatch.setattr(scanline, "BUFFERS_MAX", most)
         s = dataclasses.replace(sc)
         frames = [phong.render(s, shading=sh, **kw) for sh in ("flat", "smooth", "phong") for kw in ({}, {"layers": ()})]
+        frames += [phong.render(s, supersampling=2), phong.render(s, shading="phong", shadows="map")]
         sl = shading.scene_state(s).scanline(1, s.render.cull)
         runs.append((frames, np.array(sl.nearest(fragments=False)[0]), sl.layers))
     (frames, buf, layers), (general, general_buf, none) = runs
