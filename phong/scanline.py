@@ -39,7 +39,11 @@ d·e_k, the perspective-correct ones) and its depth (det / Σ d·e_k), as
 `Fragments` for the shading stages — for the RGBA image alone, where spans are long,
 along the runs too (`runs`): every fragment of a run reads the same triangle, whose
 numbers are then read once a run (a gather of 16 lanes costs a dozen
-multiplications). Where no sample has two fragments (a closed convex mesh, say:
+multiplications) — and, where the objects lie in a painter's order in one buffer, their
+spans are long and they overdraw little, as each object is written, far to near, with no
+depth test at all (`runs_in_turn`: the last colour written at a sample is its nearest's;
+a colour written a fragment is cheaper there than a key a fragment and a shading of
+every sample after). Where no sample has two fragments (a closed convex mesh, say:
 `Scanline.disjoint`, found on the scene's first frame) there is no depth test to
 make, and the frames make none. The rays are those of `phong.shading`'s camera
 (sample centres nudged by `raster.EDGE_NUDGE`), in eye space.
@@ -78,6 +82,10 @@ DENSE_MIN = 0.8  # the covered share of the samples from which their work runs o
 NARROW = 6  # bounding ranges up to this many samples wide: a row's samples tested one by one (`_rows`)
 TRIM_BELOW = 0.95  # the share of triangles with fragments (rows with samples) below which the others are left out
 PAINTER_MAX = 8  # objects up to which the first frame looks for a painter's order (`Scanline._painter`)
+# The RGBA image alone shaded as the painter's order writes its objects (`Scanline.in_turn`),
+# where there are up to TURN_MAX fragments a covered sample and TURN_RUNS a depth-test run
+TURN_MAX = 2.0
+TURN_RUNS = 8.0
 BUFFERS_MAX = 3  # depth buffers, at most, a painter's order may take (objects whose depths overlap in separate ones)
 
 
@@ -122,7 +130,7 @@ class Scanline:
         # The stages' sizes, from one run of the first two (the scene does not change).
         self.T1 = self.T2 = self.covered = 0
         self.T3 = dict.fromkeys(RUN, 0)  # how many runs of each kind
-        self.disjoint = self.reverse = False
+        self.disjoint = self.reverse = self.in_runs = self.in_turn = False
         self.layers = None  # the depth test as plain writes, far to near, into one buffer or a few (`_painter`)
         self.first_full = False  # the first of those is written at every sample (no zeros needed first)
         self.unchecked = 0  # depth-test runs at the end of the write order that need no check (`_unchecked`)
@@ -177,6 +185,12 @@ class Scanline:
         # each — a gather of 16 lanes costs as much as a dozen multiplications) than
         # one a lane, where the RGBA image alone is made on the fragments.
         self.in_runs = self.on_fragments and self.T2 >= RUN_MIN * self.T3["shade"]
+        # Objects in a painter's order, their spans long (large triangles) and little
+        # overdraw: the RGBA image alone is cheaper shaded as each object is written, far
+        # to near (`runs_in_turn`: a colour written a fragment), than its keys written
+        # and every sample shaded after.
+        self.in_turn = (not self.disjoint and self.layers is not None and len(self.layers) == 1
+                        and self.T2 <= TURN_MAX * self.covered and self.T2 >= TURN_RUNS * self.T3["depth"])
 
     def _objects(self, tri: dict, count, frag: dict) -> dict | None:
         """The first frame's census of the objects (the same numbers in every frame), in
@@ -781,15 +795,37 @@ class Scanline:
         numbers come through `gather(T, array, index)` and its evaluated inputs through
         `make(key, make)` (see `shading.Fragments`). With `depth_test` a fragment is one
         where it is its sample's nearest; without, every fragment must be (`disjoint`)."""
-        xp = jit_ops()
-        dr, UInt32, Float = xp.dr, xp.UInt32, xp.Float
+        dr = jit_ops().dr
         buf, tri, rows, _ = self._visible(normals, depth_test)
         run = self._run_list(rows, "shade")
+        if buf is None:
+            return run["count"], self._run_fragments(tri, run, normals, lambda key, sample, inside: inside)
+        return run["count"], self._run_fragments(
+            tri, run, normals, lambda key, sample, inside: inside & (dr.gather(jit_ops().UInt64, buf, sample, inside)
+                                                                     == key))
+
+    def runs_in_turn(self, normals: bool):
+        """The frame's fragments as the depth test's runs, object after object far to near
+        as the painter's order writes them into its one buffer (`_painter`), for shading
+        each as it is written, with no depth test: per object (count, at) as `runs`
+        gives them, every fragment one — the last written at a sample is its nearest.
+        Each object's shading must be evaluated before the next object's."""
+        _, tri, rows, _ = self._visible(normals, depth_test=False)
+        (ranges,) = self.layers
+        for run in self._run_list(rows, "depth", ranges):
+            yield run["count"], self._run_fragments(tri, run, normals, lambda key, sample, inside: inside)
+
+    def _run_fragments(self, tri: dict, run: dict, normals: bool, hits):
+        """`at(c, gather, make)` for the runs `run` (`_run_list`): sample c of every run as
+        `fragments` gives it, `hits(key, sample, inside)` saying which are fragments to
+        shade (see `runs`)."""
+        xp = jit_ops()
+        dr, UInt32, Float = xp.dr, xp.UInt32, xp.Float
         t = run["t"]
 
         def at(c, gather, make):
             px, key, sample, inside = self._fragment_of_run(tri, run, c)
-            hit = inside if buf is None else inside & (dr.gather(xp.UInt64, buf, sample, inside) == key)
+            hit = hits(key, sample, inside)
             d = self.direction(px, run["py"])
             G = lambda name, T=xp.Vector3f: gather(T, tri[name], t)  # noqa: E731
             E = lambda k: gather(Float, tri["edges"], 16 * t + k)  # noqa: E731 (a number of t's row)
@@ -806,7 +842,7 @@ class Scanline:
                                                                          gather, make)
             return out
 
-        return run["count"], at
+        return at
 
     def through_planes(self, tri: dict, values: list, two_side: bool, t, d, rs, hit, gather=None,
                        make=None) -> list:

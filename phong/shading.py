@@ -680,10 +680,13 @@ def _scanline_frame(st, sl, mode_of_object, wanted, S: int, shadows: bool) -> di
     (`Scanline.fragments`: the winning fragments, their values scattered to their
     samples, or the covered samples of a scan, spread by a second kernel); flat and
     smooth shading without them run over every sample in one kernel (on the fragments
-    where those are disjoint and the RGBA image is all the frame makes)."""
+    where those are disjoint and the RGBA image is all the frame makes; for that image
+    alone, along the fragments' runs where spans are long: `_runs_frame`)."""
     per_pixel = SHADINGS.index("phong") in mode_of_object
-    if not wanted and not shadows and sl.in_runs:
-        return _runs_frame(st, sl, mode_of_object, S, per_pixel)
+    if not wanted and not shadows and (sl.in_runs or (sl.in_turn and not per_pixel)):
+        # (per-pixel lighting, costly a fragment, is not made for the fragments of the
+        # objects behind: in turn only flat and smooth)
+        return _runs_frame(st, sl, mode_of_object, S, per_pixel, in_turn=not sl.in_runs)
     compact = shadows or per_pixel
     f = sl.fragments(compact, normals=per_pixel, rgba_only=not wanted)
     fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"], shown=f["shown"],
@@ -694,54 +697,65 @@ def _scanline_frame(st, sl, mode_of_object, wanted, S: int, shadows: bool) -> di
     return _frame_arrays(st, fr, frag, t, wanted, sl.n, S, slot, at)
 
 
-def _runs_frame(st, sl, mode_of_object, S: int, per_pixel: bool) -> dict:
+def _runs_frame(st, sl, mode_of_object, S: int, per_pixel: bool, in_turn: bool = False) -> dict:
     """The RGBA image alone, its fragments shaded along their runs (`Scanline.runs`):
     a loop over the runs, each step one sample of every run. Everything a fragment
     reads of its triangle (its face, object and material rows, corners, planes, lit
     face or vertex values) is the same along a run: `shade` is traced once outside the
     loop, its gathers kept as they come (on any sample: they do not depend on it), and
     once inside, each gather answered by the one it made outside, in the same order;
-    the evaluated inputs it makes (lit vertices, planes) made that first time alone."""
+    the evaluated inputs it makes (lit vertices, planes) made that first time alone.
+    With `in_turn`, there is no depth test: the objects are shaded as the painter's
+    order writes them (`Scanline.runs_in_turn`), far to near, a loop an object, each
+    fragment's colour written — the last written at a sample is its nearest."""
     xp, dr = jit_ops(), jit_ops().dr
-    count, at = sl.runs(normals=per_pixel, depth_test=not sl.disjoint)
-    taken, made = [], {}
-
-    def take(T, array, index):  # outside the loop: the gather, kept
-        v = dr.gather(T, array, index)
-        taken.append((array, v))
-        return v
+    if in_turn:
+        objects = sl.runs_in_turn(normals=per_pixel)
+    else:
+        objects = [sl.runs(normals=per_pixel, depth_test=not sl.disjoint)]
+    # (where one of the objects covers every sample, each is written: no background first)
+    full = in_turn and sl.first_full
+    rgba = dr.empty(xp.Float, 4 * S) if full else _filled(xp, [*st.scene.camera.background, 0.0], S)
+    made = {}
 
     def make(key, make):
         if key not in made:
             made[key] = make()
         return made[key]
 
-    def shaded(c, gather, make):
-        f = at(c, gather, make)
-        fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"], take=gather, made=make,
-                       opaque=True)
-        return f, shade(st, fr, mode_of_object, None, False)
+    for count, at in objects:
+        taken = []
 
-    shaded(dr.zeros(xp.UInt32, dr.width(count)), take, make)
-    rgba = _filled(xp, [*st.scene.camera.background, 0.0], S)
-
-    def step(c):
-        kept = iter(taken)
-
-        def again(T, array, index):  # inside: the one made outside, the same array in the same order
-            a, v = next(kept, (None, None))
-            if a is not array:
-                raise RuntimeError("shading along runs: the loop's gathers are not those made before it")
+        def take(T, array, index):  # outside the loop: the gather, kept
+            v = dr.gather(T, array, index)
+            taken.append((array, v))
             return v
 
-        f, frag = shaded(c, again, lambda key, make: made[key])
-        if next(kept, None) is not None:
-            raise RuntimeError("shading along runs: the loop made fewer gathers than before it")
-        dr.scatter(rgba, _rgba(frag), f["at"], f["hit"])  # a vector's channels side by side: [4·at + c]
-        return (c + 1,)
+        def shaded(c, gather, make, at=at):
+            f = at(c, gather, make)
+            fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"], take=gather,
+                           made=make, opaque=True)
+            return f, shade(st, fr, mode_of_object, None, False)
 
-    dr.while_loop((dr.zeros(xp.UInt32, dr.width(count)),), lambda c: c < count, step, label="shading runs")
-    dr.eval(rgba)
+        shaded(dr.zeros(xp.UInt32, dr.width(count)), take, make)
+
+        def step(c, taken=taken, shaded=shaded):
+            kept = iter(taken)
+
+            def again(T, array, index):  # inside: the one made outside, the same array in the same order
+                a, v = next(kept, (None, None))
+                if a is not array:
+                    raise RuntimeError("shading along runs: the loop's gathers are not those made before it")
+                return v
+
+            f, frag = shaded(c, again, lambda key, make: made[key])
+            if next(kept, None) is not None:
+                raise RuntimeError("shading along runs: the loop made fewer gathers than before it")
+            dr.scatter(rgba, _rgba(frag), f["at"], f["hit"])  # a vector's channels side by side: [4·at + c]
+            return (c + 1,)
+
+        dr.while_loop((dr.zeros(xp.UInt32, dr.width(count)),), lambda c: c < count, step, label="shading runs")
+        dr.eval(rgba)
     return {"rgba": rgba}
 
 

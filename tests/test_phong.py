@@ -897,6 +897,50 @@ def test_objects_whose_depths_overlap_go_to_depth_buffers_of_their_own(name, mon
     assert shading.scene_state(s).scanline(1, s.render.cull).layers is None
 
 
+@pytest.mark.parametrize("wall", [4.0, 1.5])
+def test_objects_in_a_painters_order_are_shaded_as_they_are_written(wall, monkeypatch):
+    """A low-poly sphere before a wall (a painter's order, long spans, little overdraw):
+    the RGBA image alone is shaded as the objects are written, far to near, each
+    fragment's colour written and no depth test (`Scanline.in_turn`) — the same image,
+    bit for bit, as the depth test's and the shading of every sample after it, flat
+    and smooth (per-pixel is not made in turn), whether the wall fills the frame (no
+    background written first) or the background shows around it; and not where the
+    spans are short."""
+    import dataclasses
+
+    from phong import scanline, shading
+
+    text = SPHERE_LAMBERT.replace("tessellation = 96", "tessellation = 8") + f"""
+[[objects]]
+shape = "plane"
+material = "m"
+rotate = [[90.0, 1.0, 0.0, 0.0]]
+translate = [0.0, 0.0, -1.5]
+scale = {wall}
+tessellation = 1
+"""
+    sc = scene(text, res=(160, 120))
+    sc = dataclasses.replace(sc, camera=dataclasses.replace(sc.camera, background=(0.2, 0.3, 0.4)))
+    frames = {}
+    for turn in (True, False):
+        with monkeypatch.context() as m:
+            if not turn:
+                m.setattr(scanline, "TURN_MAX", 0.0)
+            s = dataclasses.replace(sc)
+            frames[turn] = [phong.render(s, shading=sh, layers=()) for sh in ("flat", "smooth", "phong")]
+            sl = shading.scene_state(s).scanline(1, s.render.cull)
+            assert sl.in_turn == turn and sl.layers is not None and len(sl.layers) == 1
+            assert sl.first_full == (wall == 4.0)
+    for a, b in zip(frames[True], frames[False]):
+        np.testing.assert_array_equal(a.rgba, b.rgba)
+    assert len(np.unique(frames[True][1].rgba[..., 0])) > 100  # lit, smooth: not one colour
+    assert (wall == 4.0) == (frames[True][0].alpha > 0).all()
+    monkeypatch.setattr(scanline, "TURN_RUNS", 1e9)  # as where the spans are short
+    s = dataclasses.replace(sc)
+    np.testing.assert_array_equal(phong.render(s, shading="smooth", layers=()).rgba, frames[False][1].rgba)
+    assert not shading.scene_state(s).scanline(1, s.render.cull).in_turn
+
+
 @pytest.mark.parametrize("name", ["emissive-object", "stress-peter-panning", "positional-vs-directional",
                                   "foley-room"])
 def test_covered_samples_worked_on_the_fragments_after_a_scan_or_all_alike(name, monkeypatch):
