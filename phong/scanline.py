@@ -512,8 +512,8 @@ class Scanline:
         """Per sample (row-major) the packed winner: (1/depth bits, −draw order), 0 for
         none (UInt64, evaluated — or, from several depth buffers (`_painter`), their
         maximum, which a kernel reading it evaluates; None without `depth_test`, which
-        only fragments that are `disjoint` may leave out); stage 1's arrays (with `normals`, the triangles'
-        normal planes too); and (with `fragments`) per fragment its key, sample (and its
+        only fragments that are `disjoint` may leave out); stage 1's arrays (with
+        `normals`, the triangles' normal planes too); and (with `fragments`) per fragment its key, sample (and its
         row and column), triangle and whether it is one — not evaluated: the kernel that
         reads them works them out from its rows — or None. With `census` (and the depth
         test) the fragments say too how many of them the plain scatter lost ("lost", a
@@ -795,14 +795,14 @@ class Scanline:
         numbers come through `gather(T, array, index)` and its evaluated inputs through
         `make(key, make)` (see `shading.Fragments`). With `depth_test` a fragment is one
         where it is its sample's nearest; without, every fragment must be (`disjoint`)."""
-        dr = jit_ops().dr
+        xp = jit_ops()
         buf, tri, rows, _ = self._visible(normals, depth_test)
         run = self._run_list(rows, "shade")
-        if buf is None:
-            return run["count"], self._run_fragments(tri, run, normals, lambda key, sample, inside: inside)
-        return run["count"], self._run_fragments(
-            tri, run, normals, lambda key, sample, inside: inside & (dr.gather(jit_ops().UInt64, buf, sample, inside)
-                                                                     == key))
+
+        def nearest(key, sample, inside):  # a fragment where its key is what its sample holds
+            return inside if buf is None else inside & (xp.dr.gather(xp.UInt64, buf, sample, inside) == key)
+
+        return run["count"], self._run_fragments(tri, run, normals, nearest)
 
     def runs_in_turn(self, normals: bool):
         """The frame's fragments as the depth test's runs, object after object far to near

@@ -879,7 +879,8 @@ def test_objects_whose_depths_overlap_go_to_depth_buffers_of_their_own(name, mon
     for most in (scanline.BUFFERS_MAX, 1):
         monkeypatch.setattr(scanline, "BUFFERS_MAX", most)
         s = dataclasses.replace(sc)
-        frames = [phong.render(s, shading=sh, **kw) for sh in ("flat", "smooth", "phong") for kw in ({}, {"layers": ()})]
+        frames = [phong.render(s, shading=sh, **kw) for sh in ("flat", "smooth", "phong")
+                  for kw in ({}, {"layers": ()})]
         frames += [phong.render(s, supersampling=2), phong.render(s, shading="phong", shadows="map")]
         sl = shading.scene_state(s).scanline(1, s.render.cull)
         runs.append((frames, np.array(sl.nearest(fragments=False)[0]), sl.layers))
