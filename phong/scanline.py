@@ -83,7 +83,8 @@ NARROW = 6  # bounding ranges up to this many samples wide: a row's samples test
 TRIM_BELOW = 0.95  # the share of triangles with fragments (rows with samples) below which the others are left out
 PAINTER_MAX = 8  # objects up to which the first frame looks for a painter's order (`Scanline._painter`)
 # The RGBA image alone shaded as the painter's order writes its objects (`Scanline.in_turn`),
-# where there are up to TURN_MAX fragments a covered sample and TURN_RUNS a depth-test run
+# where there are up to TURN_MAX fragments a covered sample — for flat shading only where
+# there are TURN_RUNS a depth-test run too (`Scanline.turn_long`; Gouraud's with any)
 TURN_MAX = 2.0
 TURN_RUNS = 8.0
 BUFFERS_MAX = 3  # depth buffers, at most, a painter's order may take (objects whose depths overlap in separate ones)
@@ -185,12 +186,16 @@ class Scanline:
         # each — a gather of 16 lanes costs as much as a dozen multiplications) than
         # one a lane, where the RGBA image alone is made on the fragments.
         self.in_runs = self.on_fragments and self.T2 >= RUN_MIN * self.T3["shade"]
-        # Objects in a painter's order, their spans long (large triangles) and little
-        # overdraw: the RGBA image alone is cheaper shaded as each object is written, far
-        # to near (`runs_in_turn`: a colour written a fragment), than its keys written
-        # and every sample shaded after.
+        # Objects in a painter's order with little overdraw: the RGBA image alone is
+        # cheaper shaded as each object is written, far to near (`runs_in_turn`: a colour
+        # written a fragment), than its keys written and every sample shaded after — for
+        # Gouraud's colours (a packed row of 16 numbers read once a run, not once a sample:
+        # 100k triangles before a wall at 1024², 13.3 → 11.2 ms; 1M, 30.5 → 27.0) however
+        # long its spans; GL_FLAT's only where they are long (`turn_long`: at 1M with
+        # short spans, 20.7 → 23.5 ms were it shaded in turn).
         self.in_turn = (not self.disjoint and self.layers is not None and len(self.layers) == 1
-                        and self.T2 <= TURN_MAX * self.covered and self.T2 >= TURN_RUNS * self.T3["depth"])
+                        and self.T2 <= TURN_MAX * self.covered)
+        self.turn_long = self.T2 >= TURN_RUNS * self.T3["depth"]
 
     def _objects(self, tri: dict, count, frag: dict) -> dict | None:
         """The first frame's census of the objects (the same numbers in every frame), in
@@ -753,7 +758,7 @@ class Scanline:
                    at=idx if by_fragment else None)
         if normals:
             out["n"] = xp.Vector3f(*(dr.dot(d, N) for N in n))
-        out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, d, rs, hit)
+        out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, d, hit)
         out["shown"], out["provoking"] = self.faces_jit, self.corners[2]
         out["faces"] = lambda values: self.of_faces(values, t, hit)
         return out
@@ -838,31 +843,29 @@ class Scanline:
                        at=sample)
             if normals:
                 out["n"] = xp.Vector3f(dr.dot(d, G("nx")), dr.dot(d, G("ny")), dr.dot(d, G("nz")))
-            out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, d, rs, hit,
+            out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, d, hit,
                                                                          gather, make)
             return out
 
         return at
 
-    def through_planes(self, tri: dict, values: list, two_side: bool, t, d, rs, hit, gather=None,
-                       make=None) -> list:
+    def through_planes(self, tri: dict, values: list, two_side: bool, t, d, hit, gather=None, make=None) -> list:
         """Per-vertex arrays (Float or Vector3f, over the vertices, and with `two_side`
-        their back sides after them) interpolated at fragments (triangle t, ray d, rs =
-        1/(d·Σe), `hit`): v_0 + b_1·(v_1 − v_0) + b_2·(v_2 − v_0) with b_k = (d·e_k)·rs
-        is v_0 + d·P·rs with the plane P = e_1·(v_1 − v_0) + e_2·(v_2 − v_0) of each
-        channel, made per triangle in one small kernel: a fragment gathers four numbers a
-        channel, not the corners' indices, their three values and the barycentrics'.
-        (Relative to v_0, so that d·P's rounding scales with the differences across the
-        triangle, as the barycentrics' does: a constant is interpolated exactly.) With
-        `gather` and `make` as `runs` has them, each number is read through `gather`;
-        without (one fragment a lane), a value's planes and s lie in one packed row per
-        triangle (`packed`; 16 numbers for a vector, 8 for a scalar), read with one packet
-        gather masked by `hit`, and rs is worked out from that row's s, as `fragments`
-        works it out — the same numbers."""
+        their back sides after them) interpolated at fragments (triangle t, ray d, masked by
+        `hit`): v_0 + b_1·(v_1 − v_0) + b_2·(v_2 − v_0) with b_k = (d·e_k)·rs and
+        rs = 1/(d·Σe) is v_0 + d·P·rs with the plane P = e_1·(v_1 − v_0) + e_2·(v_2 − v_0)
+        of each channel, made per triangle in one small kernel: a fragment reads four
+        numbers a channel, not the corners' indices, their three values and the
+        barycentrics'. (Relative to v_0, so that d·P's rounding scales with the differences
+        across the triangle, as the barycentrics' does: a constant is interpolated
+        exactly.) A value's planes and s lie in one packed row per triangle (`packed`; 16
+        numbers for a vector, 8 for a scalar), read with one packet gather — masked by
+        `hit`, or through `gather` and `make` as `runs` has them (once a run: a gather of
+        its own a number costs 10–16% more of a Gouraud frame shaded along runs) — and rs
+        is worked out from that row's s, as `fragments` works it out: the same numbers."""
         xp = jit_ops()
         dr, UInt32 = xp.dr, xp.UInt32
         j = self.st.jit()
-        one_a_lane = gather is None
 
         def per_triangle():
             i = dr.arange(UInt32, self.M)
@@ -881,11 +884,9 @@ class Scanline:
                 a = [dr.gather(type(v), v, c) for c in corner]
                 channels = [(a[0][c], a[1][c], a[2][c]) for c in range(3)] if dr.size_v(v) == 3 else [tuple(a)]
                 value = [(v0, e1 * (v1 - v0) + e2 * (v2 - v0)) for v0, v1, v2 in channels]
-                # one a lane, a value's planes and s side by side in a row of its own (`packed`)
-                planes.append(packed([x for v0, P in value for x in (v0, *P)] + [*s], self.M)
-                              if one_a_lane else value)
-            dr.eval(*(x for v in planes if v is not None
-                      for x in ([v[0]] if one_a_lane else [y for pair in v for y in pair])))
+                # a value's planes and s side by side in a row of its own (`packed`)
+                planes.append(packed([x for v0, P in value for x in (v0, *P)] + [*s], self.M))
+            dr.eval(*(v[0] for v in planes if v is not None))
             return planes
 
         key = ("planes", two_side, tuple(id(v) for v in values))
@@ -895,13 +896,10 @@ class Scanline:
             if v is None:
                 out.append(None)
                 continue
-            if one_a_lane:
-                r = row_of(value, t, hit)
-                k = 4 * (3 if dr.size_v(v) == 3 else 1)
-                rs_row = xp.safe_rcp(dr.dot(d, xp.Vector3f(*r[k:k + 3])))  # rs, as the row has s
-                at = [r[c] + dr.dot(d, xp.Vector3f(*r[c + 1:c + 4])) * rs_row for c in range(0, k, 4)]
-            else:
-                at = [gather(xp.Float, v0, t) + dr.dot(d, gather(xp.Vector3f, P, t)) * rs for v0, P in value]
+            r = row_of(value, t, hit, gather)
+            k = 4 * (3 if dr.size_v(v) == 3 else 1)
+            rs = xp.safe_rcp(dr.dot(d, xp.Vector3f(*r[k:k + 3])))  # rs, as the row has s
+            at = [r[c] + dr.dot(d, xp.Vector3f(*r[c + 1:c + 4])) * rs for c in range(0, k, 4)]
             out.append(xp.Vector3f(*at) if len(at) == 3 else at[0])
         return out
 
@@ -996,10 +994,12 @@ def packed(columns: list, n: int):
     return flat, width
 
 
-def row_of(rows: tuple, index, active) -> list:
-    """Row `index` of `packed` rows (flat, width) for each lane (masked by `active`): its
-    values, a Float each."""
+def row_of(rows: tuple, index, active, gather=None) -> list:
+    """Row `index` of `packed` rows (flat, width) for each lane (masked by `active`; or
+    through `gather(T, array, index, shape=…)`, unmasked): its values, a Float each."""
     xp = jit_ops()
     flat, width = rows
-    row = xp.dr.gather(xp.ArrayXf, flat, index, active, shape=(width, xp.dr.width(index)))
+    shape = (width, xp.dr.width(index))
+    row = xp.dr.gather(xp.ArrayXf, flat, index, active, shape=shape) if gather is None else \
+        gather(xp.ArrayXf, flat, index, shape=shape)
     return [row[k] for k in range(width)]

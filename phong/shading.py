@@ -683,9 +683,11 @@ def _scanline_frame(st, sl, mode_of_object, wanted, S: int, shadows: bool) -> di
     where those are disjoint and the RGBA image is all the frame makes; for that image
     alone, along the fragments' runs where spans are long: `_runs_frame`)."""
     per_pixel = SHADINGS.index("phong") in mode_of_object
-    if not wanted and not shadows and (sl.in_runs or (sl.in_turn and not per_pixel)):
+    gouraud = bool(np.all(mode_of_object == SHADINGS.index("smooth")))
+    if not wanted and not shadows and (sl.in_runs or (sl.in_turn and not per_pixel and (sl.turn_long or gouraud))):
         # (per-pixel lighting, costly a fragment, is not made for the fragments of the
-        # objects behind: in turn only flat and smooth)
+        # objects behind: in turn only flat and smooth, flat only on long spans —
+        # `Scanline.in_turn`)
         return _runs_frame(st, sl, mode_of_object, S, per_pixel, in_turn=not sl.in_runs)
     compact = shadows or per_pixel
     f = sl.fragments(compact, normals=per_pixel, rgba_only=not wanted)
@@ -726,8 +728,8 @@ def _runs_frame(st, sl, mode_of_object, S: int, per_pixel: bool, in_turn: bool =
     for count, at in objects:
         taken = []
 
-        def take(T, array, index):  # outside the loop: the gather, kept
-            v = dr.gather(T, array, index)
+        def take(T, array, index, **kw):  # outside the loop: the gather, kept
+            v = dr.gather(T, array, index, **kw)
             taken.append((array, v))
             return v
 
@@ -742,7 +744,7 @@ def _runs_frame(st, sl, mode_of_object, S: int, per_pixel: bool, in_turn: bool =
         def step(c, taken=taken, shaded=shaded):
             kept = iter(taken)
 
-            def again(T, array, index):  # inside: the one made outside, the same array in the same order
+            def again(T, array, index, **kw):  # inside: the one made outside, the same array in the same order
                 a, v = next(kept, (None, None))
                 if a is not array:
                     raise RuntimeError("shading along runs: the loop's gathers are not those made before it")

@@ -905,8 +905,8 @@ def test_objects_in_a_painters_order_are_shaded_as_they_are_written(wall, monkey
     fragment's colour written and no depth test (`Scanline.in_turn`) — the same image,
     bit for bit, as the depth test's and the shading of every sample after it, flat
     and smooth (per-pixel is not made in turn), whether the wall fills the frame (no
-    background written first) or the background shows around it; and not where the
-    spans are short."""
+    background written first) or the background shows around it; where the spans are
+    short, Gouraud's still (its planes read once a run), GL_FLAT's not."""
     import dataclasses
 
     from phong import scanline, shading
@@ -937,9 +937,15 @@ tessellation = 1
     assert len(np.unique(frames[True][1].rgba[..., 0])) > 100  # lit, smooth: not one colour
     assert (wall == 4.0) == (frames[True][0].alpha > 0).all()
     monkeypatch.setattr(scanline, "TURN_RUNS", 1e9)  # as where the spans are short
+    in_turn = []
+    runs_frame = shading._runs_frame
+    monkeypatch.setattr(shading, "_runs_frame", lambda *a, **k: in_turn.append(k["in_turn"]) or runs_frame(*a, **k))
     s = dataclasses.replace(sc)
-    np.testing.assert_array_equal(phong.render(s, shading="smooth", layers=()).rgba, frames[False][1].rgba)
-    assert not shading.scene_state(s).scanline(1, s.render.cull).in_turn
+    for sh, k in (("smooth", 1), ("flat", 0)):
+        np.testing.assert_array_equal(phong.render(s, shading=sh, layers=()).rgba, frames[False][k].rgba)
+        assert set(in_turn) == ({True} if sh == "smooth" else set())  # (recorded, then replayed)
+        in_turn.clear()
+    assert not shading.scene_state(s).scanline(1, s.render.cull).turn_long
 
 
 @pytest.mark.parametrize("name", ["emissive-object", "stress-peter-panning", "positional-vs-directional",
