@@ -60,7 +60,12 @@ worked out every frame). A triangle that has no fragment in the first frame (sma
 than a sample and between samples, or out of the frame) has none in any: where more
 than `1 − TRIM_BELOW` of them are such, the triangle list is the others alone (at 1M
 triangles and 512², three in five). So with rows: where many have no sample (a third
-at 1M triangles and 1024²), stage 2 runs over a list of the others, made once.
+at 1M triangles and 1024²), stage 2 runs over a list of the others, made once. And a
+triangle that is no sample's nearest in the first frame (hidden wherever it has
+fragments: the back faces of a mesh that is not closed, a teapot's; what stands behind
+a wall) is none's in any: where more than `1 − HIDDEN_BELOW` are such, the list is the
+others alone — every sample keeps its nearest fragment, its depth and draw order (the
+suite's teapots: 10186 → 4212 triangles, frames 1.6× faster).
 """
 
 from __future__ import annotations
@@ -80,6 +85,7 @@ ROW_SLACK = 1e-3  # rows whose centre lies this close (in pixels) outside a tria
 OVERDRAW_MAX = 1.25  # fragments per covered sample up to which the covered samples' work runs on the fragments
 DENSE_MIN = 0.8  # the covered share of the samples from which their work runs on every sample, unscanned
 NARROW = 6  # bounding ranges up to this many samples wide: a row's samples tested one by one (`_rows`)
+HIDDEN_BELOW = 0.95  # the share of triangles some sample's nearest below which the others are left out
 TRIM_BELOW = 0.95  # the share of triangles with fragments (rows with samples) below which the others are left out
 PAINTER_MAX = 8  # objects up to which the first frame looks for a painter's order (`Scanline._painter`)
 # The RGBA image alone shaded as the painter's order writes its objects (`Scanline.in_turn`),
@@ -150,13 +156,23 @@ class Scanline:
                 # and every per-triangle kernel (set-up, rows, planes, faces) skips them.
                 keep = self._with_fragments(tri, count)
                 if keep.sum() < TRIM_BELOW * self.M:
-                    self.__init__(st, self.face_ids[keep], n, trimmed=True)
+                    self.__init__(st, self.face_ids[keep], n)
                     return
             if self.T2:
                 count = self._rows_with_samples(tri, count)
             self.T3 = {kind: total(runs_of(count, L)) for kind, L in RUN.items()}
         if self.T2:
             buf, _, frag = self.nearest(census=True)
+            if not trimmed:
+                # Likewise a triangle that is no sample's nearest (behind others wherever
+                # it has fragments: the half of a sphere behind the wall through it) is
+                # none's in any frame: where such are many, the rasterizer is made of the
+                # others alone — every sample keeps its nearest (the largest of its keys,
+                # the rest left out), the triangles their order.
+                keep = self._nearest_somewhere(buf)
+                if keep.sum() < HIDDEN_BELOW * self.M:
+                    self.__init__(st, self.face_ids[keep], n, trimmed=True)
+                    return
             self.covered = total(xp.UInt32(buf != 0))
             # No sample has two fragments (one convex closed mesh, say): then there is no
             # depth test to make — every fragment is its sample's nearest — and a frame
@@ -282,6 +298,15 @@ class Scanline:
             return 0
         a, b = objects["runs"][last]
         return b - a
+
+    def _nearest_somewhere(self, buf) -> np.ndarray:
+        """Per triangle (NumPy Bool): whether it is the nearest at some sample of the
+        depth buffer `buf`."""
+        xp = jit_ops()
+        dr = xp.dr
+        won = dr.zeros(xp.Bool, self.M)
+        dr.scatter(won, True, NONE - xp.UInt32(buf & 0xFFFFFFFF), buf != 0)
+        return np.array(won)
 
     def _with_fragments(self, tri: dict, count) -> np.ndarray:
         """Per triangle (NumPy Bool): whether any of its rows (stage 2's `count`, the

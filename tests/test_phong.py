@@ -719,10 +719,12 @@ def test_depth_test_keeps_the_nearest_whatever_the_draw_order(monkeypatch):
     """Two overlapping walls, the nearer drawn first or last: the nearer one shows
     where they overlap (drawn first it is written first and the farther one's plain
     write must be undone by the second pass); at one depth the first drawn (GL_LESS).
-    The depth test itself: no painter's order (`test_objects_apart_in_depth_...`)."""
+    The depth test itself: no painter's order (`test_objects_apart_in_depth_...`), no
+    hidden triangle left out (`test_triangles_that_are_no_samples_nearest_...`)."""
     from phong import scanline, shading
 
     monkeypatch.setattr(scanline, "PAINTER_MAX", 0)
+    monkeypatch.setattr(scanline, "HIDDEN_BELOW", 0.0)
     for near_first in (True, False):
         walls = [sheet("red", 0.5), sheet("green", -0.5, size=1.5)]
         sc = scene(WALLS + "".join(walls if near_first else walls[::-1]))
@@ -780,10 +782,12 @@ def test_a_frame_every_sample_of_which_is_covered_needs_no_zeroed_depth_buffer(m
     frame is the one made on a zeroed buffer, every layer, bit for bit, though the
     memory it is given held large keys just before: a wall through a sphere, by the
     full depth test and in two buffers (the wall's first: it covers every sample);
-    behind it: the painter's order, one buffer."""
+    behind it: the painter's order, one buffer. (The wall's triangles hidden behind the
+    sphere kept: `test_triangles_that_are_no_samples_nearest_...`.)"""
     from phong import scanline, shading
     from phong.lighting import jit_ops
 
+    monkeypatch.setattr(scanline, "HIDDEN_BELOW", 0.0)
     xp = jit_ops()
     for tilt, buffers in ((40.0, 1), (40.0, 2), (0.0, 1)):
         wall = f"""
@@ -822,8 +826,11 @@ def test_objects_apart_in_depth_are_written_far_to_near_as_the_depth_test(monkey
     wall's runs first) and the frames write them so, with no second pass — the same
     frame, every layer, bit for bit, as the full depth test's. Coplanar walls (one
     depth: the key's draw order apart) keep the first drawn. No such order where one
-    object covers a sample twice, or where depths interleave (a floor under a teapot)."""
+    object covers a sample twice, or where depths interleave (a floor under a teapot).
+    (Every triangle kept, the hidden ones too: `test_triangles_that_are_no_samples_...`.)"""
+    from phong import scanline
 
+    monkeypatch.setattr(scanline, "HIDDEN_BELOW", 0.0)
     for near_first in (True, False):
         walls = [sheet("red", 0.5), sheet("green", -0.5, size=1.5)]
         f, layers, general = _painted_and_tested(scene(WALLS + "".join(walls if near_first else walls[::-1])),
@@ -1128,12 +1135,42 @@ def test_triangles_without_a_fragment_are_left_out_of_the_rasterizer(monkeypatch
             sl = shading.scene_state(sc).scanline(1, sc.render.cull)
             with monkeypatch.context() as m:
                 m.setattr(scanline, "TRIM_BELOW", 0.0)
+                m.setattr(scanline, "HIDDEN_BELOW", 0.0)  # (which would leave them out too)
                 other = dataclasses.replace(sc)
                 whole = phong.render(other, **kw)
                 full = shading.scene_state(other).scanline(1, sc.render.cull)
             assert sl.M < 0.75 * full.M and sl.T2 == full.T2, kw
             assert (sl.row_list is not None) == rows and full.row_list is None and sl.T1 < full.T1, kw
             _assert_identical(trimmed, whole)
+
+
+def test_triangles_that_are_no_samples_nearest_are_left_out_of_the_rasterizer(monkeypatch):
+    """A teapot (not closed: its back faces are rasterized, hidden behind its front) and
+    a sphere cut by a wall (the part behind it hidden): the rasterizer is made of the
+    triangles that are some sample's nearest on the first frame alone
+    (`scanline.HIDDEN_BELOW`) — exactly those of the whole list, in its order — and
+    every frame, every shading and layer, supersampled too, is the frame made with all
+    of them, bit for bit."""
+    import dataclasses
+
+    from phong import scanline, shading
+
+    lit_cut = SPHERE_LAMBERT.split("[[objects]]")[0] + CUT.replace('"red"', '"m"').replace('"green"', '"m"')
+    for sc, most in ((_suite("teapot-tessellation"), 0.6), (scene(lit_cut, res=(96, 96)), 0.95)):
+        for kw in (dict(shading="flat"), dict(shading="smooth"), dict(shading="phong"),
+                   dict(shading="smooth", layers=()), dict(shading="smooth", supersampling=2)):
+            n = kw.get("supersampling", 1)
+            kept = phong.render(sc, **kw)
+            sl = shading.scene_state(sc).scanline(n, sc.render.cull)
+            with monkeypatch.context() as m:
+                m.setattr(scanline, "HIDDEN_BELOW", 0.0)
+                other = dataclasses.replace(sc)
+                whole = phong.render(other, **kw)
+                full = shading.scene_state(other).scanline(n, sc.render.cull)
+            _assert_identical(kept, whole)
+            winners = full.face_ids[full._nearest_somewhere(full.nearest(fragments=False)[0])]
+            np.testing.assert_array_equal(sl.face_ids, winners)
+            assert sl.M < most * full.M, (kw, sl.M, full.M)
 
 
 def test_disjoint_fragments_skip_the_depth_test_and_give_the_same_frame():
