@@ -65,7 +65,8 @@ triangle that is no sample's nearest in the first frame (hidden wherever it has
 fragments: the back faces of a mesh that is not closed, a teapot's; what stands behind
 a wall) is none's in any: where more than `1 − HIDDEN_BELOW` are such, the list is the
 others alone — every sample keeps its nearest fragment, its depth and draw order (the
-suite's teapots: 10186 → 4212 triangles, frames 1.6× faster).
+suite's teapots: 10186 → 4212 triangles, frames 1.6× faster). The vertex stage then
+lights only the vertices these triangles read (`Scanline.vertices_read`).
 """
 
 from __future__ import annotations
@@ -93,6 +94,7 @@ PAINTER_MAX = 8  # objects up to which the first frame looks for a painter's ord
 # there are TURN_RUNS a depth-test run too (`Scanline.turn_long`; Gouraud's with any)
 TURN_MAX = 2.0
 TURN_RUNS = 8.0
+VERTICES_READ = True
 BUFFERS_MAX = 3  # depth buffers, at most, a painter's order may take (objects whose depths overlap in separate ones)
 
 
@@ -143,6 +145,7 @@ class Scanline:
         self.unchecked = 0  # depth-test runs at the end of the write order that need no check (`_unchecked`)
         self.row_list = None  # the rows that have samples, (triangle, row of it), where many have none
         self.row_tris = None  # then how many of them each triangle has (NumPy)
+        self._read = {}  # two_side → the vertex-stage entries the triangles read (`vertices_read`)
         if self.M:
             tri = self._triangles()
             self.T1 = total(tri["rows"])
@@ -299,6 +302,21 @@ class Scanline:
         a, b = objects["runs"][last]
         return b - a
 
+    def vertices_read(self, two_side: bool):
+        """The vertex-stage entries this rasterizer's triangles read (UInt32, sorted, each
+        once; with `two_side` the side each face shows, V … 2V − 1 for back faces): the
+        only vertices a frame of it needs lit. Where that is every entry, None."""
+        if two_side not in self._read:
+            st = self.st
+            corners = st.geom.faces[self.face_ids].astype(np.int64)
+            nv = len(st.p_eye)
+            if two_side:
+                corners += np.where(st.facing_back[self.face_ids], nv, 0)[:, None]
+            read = np.unique(corners)
+            whole = len(read) == (2 if two_side else 1) * nv
+            self._read[two_side] = None if whole or not VERTICES_READ else jit_ops().UInt32(read.astype(np.uint32))
+        return self._read[two_side]
+
     def _nearest_somewhere(self, buf) -> np.ndarray:
         """Per triangle (NumPy Bool): whether it is the nearest at some sample of the
         depth buffer `buf`."""
@@ -339,8 +357,9 @@ class Scanline:
 
     def inputs(self) -> dict:
         """What the frozen frame reads that exists before it (see `SceneState.replayed`)."""
-        return dict(faces=self.faces_jit, corners=self.corners, **({} if self.row_list is None else
-                                                                     {"rows": self.row_list}))
+        read = {k: v for k in (False, True) if (v := self.vertices_read(k)) is not None}
+        return dict(faces=self.faces_jit, corners=self.corners, read=read,
+                    **({} if self.row_list is None else {"rows": self.row_list}))
 
     # -- the sample rays ------------------------------------------------------------
 

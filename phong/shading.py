@@ -310,6 +310,9 @@ class Fragments:
     shown: object = None
     provoking: object = None  # each shown face's provoking (last) vertex, where `shown` is
     faces: object = None
+    # where the visibility can say: two_side → the vertex-stage entries its triangles read
+    # (UInt32, sorted; `Scanline.vertices_read`), the only ones the vertex stage lights
+    read: object = None
     # the opaque surfaces alone, whose frame's alpha is its coverage: the surfaces' own
     # alpha is not interpolated (None)
     opaque: bool = False
@@ -433,9 +436,10 @@ def stage_flat(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded:
         # FLAT_FROM_VERTICES vertices a face, it is the cheaper (every vertex in order,
         # measured 2–3× faster a vertex than a face whose point, normal and material
         # are gathered), and the faces gather their vertex's values.
-        sides = 2 if model.two_side else 1
-        if sides * len(st.p_eye) <= FLAT_FROM_VERTICES * dr.width(fr.shown):
-            lit = fr.make(("vertices", shadows, terms), lambda: vertex_stage(st, model, shadows, terms))
+        read = None if fr.read is None else fr.read(model.two_side)
+        lit_count = (2 if model.two_side else 1) * len(st.p_eye) if read is None else dr.width(read)
+        if lit_count <= FLAT_FROM_VERTICES * dr.width(fr.shown):
+            lit = fr.make(("vertices", shadows, terms), lambda: vertex_stage(st, model, shadows, terms, read))
             v = fr.provoking
             if model.two_side:
                 facing = dr.gather(xp.Bool, st.jit()["facing_back"], fr.shown)
@@ -459,13 +463,15 @@ def stage_flat(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded:
     return _finish(xp, _light_faces(st, fr.face, fr.gather, model, shadows, terms), lambda vs: vs, shadow, terms)
 
 
-def vertex_stage(st, model, shadows: bool, terms: bool = True) -> list:
+def vertex_stage(st, model, shadows: bool, terms: bool = True, read=None) -> list:
     """GL_SMOOTH's vertex stage: light every vertex on its front side and, with
-    two-sided lighting, on its back side too (entries V … 2V−1); evaluated."""
+    two-sided lighting, on its back side too (entries V … 2V−1); evaluated. With
+    `read` (UInt32, the entries the fragments read: `Fragments.read`) only those are
+    lit, each in its place; the others are left undefined."""
     xp, dr, j = jit_ops(), jit_ops().dr, st.jit()
     nv = len(st.p_eye)
     sides = 2 if model.two_side else 1
-    k = dr.arange(xp.UInt32, sides * nv)
+    k = dr.arange(xp.UInt32, sides * nv) if read is None else read
     back = k >= nv
     v = dr.select(back, k - nv, k)
     obj = dr.gather(xp.UInt32, j["vertex_object"], v)
@@ -473,6 +479,11 @@ def vertex_stage(st, model, shadows: bool, terms: bool = True) -> list:
                 dr.gather(xp.UInt32, j["front_row"], obj), dr.gather(xp.UInt32, j["back_row"], obj), back,
                 st.lights, model, per_light=shadows, xp=xp)
     values = _lit_values(xp, lit, shadows, terms)
+    if read is not None:
+        placed = [dr.empty(type(x), sides * nv) for x in values]
+        for into, x in zip(placed, values):
+            dr.scatter(into, x, read)
+        values = placed
     dr.eval(*values)
     return values
 
@@ -482,7 +493,8 @@ def stage_smooth(st, fr: Fragments, shadow, model, terms: bool = True) -> Shaded
     there, interpolate the colours."""
     xp, dr = jit_ops(), jit_ops().dr
     shadows = shadow is not None
-    values = fr.make(("vertices", shadows, terms), lambda: vertex_stage(st, model, shadows, terms))
+    read = None if fr.read is None else fr.read(model.two_side)
+    values = fr.make(("vertices", shadows, terms), lambda: vertex_stage(st, model, shadows, terms, read))
     if fr.planes is not None:
         if fr.opaque:  # (no planes made nor read for it)
             values = [None if k == 1 else v for k, v in enumerate(values)]
@@ -692,7 +704,7 @@ def _scanline_frame(st, sl, mode_of_object, wanted, S: int, shadows: bool) -> di
     compact = shadows or per_pixel
     f = sl.fragments(compact, normals=per_pixel, rgba_only=not wanted)
     fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"], shown=f["shown"],
-                   provoking=f["provoking"], faces=f["faces"], opaque=True)
+                   provoking=f["provoking"], faces=f["faces"], read=sl.vertices_read, opaque=True)
     t, slot, at = f["t"], f["slot"], f["at"]
     frag = shade(st, fr, mode_of_object, shadow_factors(st, fr) if shadows else None,
                  any(k in TERMS for k in wanted))
@@ -736,7 +748,7 @@ def _runs_frame(st, sl, mode_of_object, S: int, per_pixel: bool, in_turn: bool =
         def shaded(c, gather, make, at=at):
             f = at(c, gather, make)
             fr = Fragments(f["face"], f["b1"], f["b2"], f["hit"], f["p"], f.get("n"), f["planes"], take=gather,
-                           made=make, opaque=True)
+                           made=make, read=sl.vertices_read, opaque=True)
             return f, shade(st, fr, mode_of_object, None, False)
 
         shaded(dr.zeros(xp.UInt32, dr.width(count)), take, make)

@@ -1173,6 +1173,36 @@ def test_triangles_that_are_no_samples_nearest_are_left_out_of_the_rasterizer(mo
             assert sl.M < most * full.M, (kw, sl.M, full.M)
 
 
+def test_the_vertex_stage_lights_only_the_vertices_the_rasterizer_reads(monkeypatch):
+    """A sphere cut by a wall, its hidden part left out, and the two-sided suite scene:
+    the vertex stage lights the entries the rasterizer's triangles read alone
+    (`Scanline.vertices_read`: their corners, on the side each face shows) — and every
+    frame, flat (from the vertices) and smooth, every layer, shadow-mapped too, is the
+    frame made with every vertex lit, bit for bit."""
+    import dataclasses
+
+    from phong import scanline, shading
+
+    lit_cut = SPHERE_LAMBERT.split("[[objects]]")[0] + CUT.replace('"red"', '"m"').replace('"green"', '"m"')
+    for sc in (scene(lit_cut, res=(96, 96)), _suite("two-sided")):
+        two_side = sc.light_model.two_side
+        for kw in (dict(shading="flat"), dict(shading="smooth"), dict(shading="smooth", layers=()),
+                   dict(shading="smooth", shadows="map")):
+            some = phong.render(sc, **kw)
+            st = shading.scene_state(sc)
+            sl = st.scanline(1, sc.render.cull)
+            with monkeypatch.context() as m:
+                m.setattr(scanline, "VERTICES_READ", False)
+                every = phong.render(dataclasses.replace(sc), **kw)
+            _assert_identical(some, every)
+            corners = st.geom.faces[sl.face_ids].astype(np.int64)
+            if two_side:
+                corners += np.where(st.facing_back[sl.face_ids], len(st.p_eye), 0)[:, None]
+            read = sl.vertices_read(two_side)
+            assert read is not None and len(np.array(read)) < (1 + two_side) * len(st.p_eye)
+            np.testing.assert_array_equal(np.array(read), np.unique(corners))
+
+
 def test_disjoint_fragments_skip_the_depth_test_and_give_the_same_frame():
     """One closed convex mesh: no sample has two fragments, so the scene's frames make
     no depth test (`Scanline.disjoint`) — and are the frames the depth test gives, bit
