@@ -39,11 +39,11 @@ d·e_k, the perspective-correct ones) and its depth (det / Σ d·e_k), as
 `Fragments` for the shading stages — for the RGBA image alone, where spans are long,
 along the runs too (`runs`): every fragment of a run reads the same triangle, whose
 numbers are then read once a run (a gather of 16 lanes costs a dozen
-multiplications) — and, where the objects lie in a painter's order in one buffer, their
-spans are long and they overdraw little, as each object is written, far to near, with no
-depth test at all (`runs_in_turn`: the last colour written at a sample is its nearest's;
-a colour written a fragment is cheaper there than a key a fragment and a shading of
-every sample after). Where no sample has two fragments (a closed convex mesh, say:
+multiplications) — and, where the objects lie in a painter's order in one buffer and
+overdraw little (for flat shading, their spans long too), as each object is written, far
+to near, with no depth test at all (`runs_in_turn`: the last colour written at a sample
+is its nearest's; a colour written a fragment is cheaper there than a key a fragment and
+a shading of every sample after). Where no sample has two fragments (a closed convex mesh, say:
 `Scanline.disjoint`, found on the scene's first frame) there is no depth test to
 make, and the frames make none. The rays are those of `phong.shading`'s camera
 (sample centres nudged by `raster.EDGE_NUDGE`), in eye space.
