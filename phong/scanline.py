@@ -357,8 +357,8 @@ class Scanline:
 
     def inputs(self) -> dict:
         """What the frozen frame reads that exists before it (see `SceneState.replayed`)."""
-        read = {k: v for k in (False, True) if (v := self.vertices_read(k)) is not None}
-        return dict(faces=self.faces_jit, corners=self.corners, read=read,
+        read = self.vertices_read(self.st.scene.light_model.two_side)  # (what `shade` lights with)
+        return dict(faces=self.faces_jit, corners=self.corners, **({} if read is None else {"read": read}),
                     **({} if self.row_list is None else {"rows": self.row_list}))
 
     # -- the sample rays ------------------------------------------------------------

@@ -1191,6 +1191,9 @@ def test_the_vertex_stage_lights_only_the_vertices_the_rasterizer_reads(monkeypa
             some = phong.render(sc, **kw)
             st = shading.scene_state(sc)
             sl = st.scanline(1, sc.render.cull)
+            for _ in range(2):  # replayed (dr.freeze: the entries read among its inputs), the same
+                np.testing.assert_array_equal(phong.render(sc, **kw).rgba, some.rgba)
+            assert all(isinstance(e, tuple) for k, e in st._frozen.items() if k[0] == "scanline"), st._frozen
             with monkeypatch.context() as m:
                 m.setattr(scanline, "VERTICES_READ", False)
                 every = phong.render(dataclasses.replace(sc), **kw)
