@@ -94,7 +94,7 @@ PAINTER_MAX = 8  # objects up to which the first frame looks for a painter's ord
 # there are TURN_RUNS a depth-test run too (`Scanline.turn_long`; Gouraud's with any)
 TURN_MAX = 2.0
 TURN_RUNS = 8.0
-VERTICES_READ = True
+VERTICES_READ = True  # the vertex stage lights only the vertices the triangles read (`Scanline.vertices_read`)
 BUFFERS_MAX = 3  # depth buffers, at most, a painter's order may take (objects whose depths overlap in separate ones)
 
 
@@ -168,7 +168,7 @@ class Scanline:
             buf, _, frag = self.nearest(census=True)
             if not trimmed:
                 # Likewise a triangle that is no sample's nearest (behind others wherever
-                # it has fragments: the half of a sphere behind the wall through it) is
+                # it has fragments: the part of a sphere behind a wall through it) is
                 # none's in any frame: where such are many, the rasterizer is made of the
                 # others alone — every sample keeps its nearest (the largest of its keys,
                 # the rest left out), the triangles their order.
