@@ -43,7 +43,8 @@ multiplications) — and, where the objects lie in a painter's order in one buff
 overdraw little (for flat shading, their spans long too), as each object is written, far
 to near, with no depth test at all (`runs_in_turn`: the last colour written at a sample
 is its nearest's; a colour written a fragment is cheaper there than a key a fragment and
-a shading of every sample after). Where no sample has two fragments (a closed convex mesh, say:
+a shading of every sample after); in two buffers, the second's fragments tested against
+the first's 1/depth, kept as it is written. Where no sample has two fragments (a closed convex mesh, say:
 `Scanline.disjoint`, found on the scene's first frame) there is no depth test to
 make, and the frames make none. The rays are those of `phong.shading`'s camera
 (sample centres nudged by `raster.EDGE_NUDGE`), in eye space.
@@ -89,11 +90,12 @@ NARROW = 6  # bounding ranges up to this many samples wide: a row's samples test
 HIDDEN_BELOW = 0.95  # the share of triangles some sample's nearest below which the others are left out
 TRIM_BELOW = 0.95  # the share of triangles with fragments (rows with samples) below which the others are left out
 PAINTER_MAX = 8  # objects up to which the first frame looks for a painter's order (`Scanline._painter`)
-# The RGBA image alone shaded as the painter's order writes its objects (`Scanline.in_turn`),
-# where there are up to TURN_MAX fragments a covered sample — for flat shading only where
-# there are TURN_RUNS a depth-test run too (`Scanline.turn_long`; Gouraud's with any)
+# The RGBA image alone shaded as the painter's order writes its objects (`Scanline.in_turn`,
+# one depth buffer or two), where there are up to TURN_MAX fragments a covered sample —
+# for flat shading only where there are TURN_RUNS a depth-test run too (`turn_long`)
 TURN_MAX = 2.0
 TURN_RUNS = 8.0
+TURN_TWO = True  # in turn with two depth buffers too (the second's fragments tested against the first's 1/depth)
 VERTICES_READ = True  # the vertex stage lights only the vertices the triangles read (`Scanline.vertices_read`)
 BUFFERS_MAX = 3  # depth buffers, at most, a painter's order may take (objects whose depths overlap in separate ones)
 
@@ -140,6 +142,7 @@ class Scanline:
         self.T1 = self.T2 = self.covered = 0
         self.T3 = dict.fromkeys(RUN, 0)  # how many runs of each kind
         self.disjoint = self.reverse = self.in_runs = self.in_turn = False
+        self.painted = None  # per buffer of those its objects (their indices in draw order)
         self.layers = None  # the depth test as plain writes, far to near, into one buffer or a few (`_painter`)
         self.first_full = False  # the first of those is written at every sample (no zeros needed first)
         self.unchecked = 0  # depth-test runs at the end of the write order that need no check (`_unchecked`)
@@ -211,9 +214,15 @@ class Scanline:
         # Gouraud's colours (a packed row of 16 numbers read once a run, not once a sample:
         # 100k triangles before a wall at 1024², 13.3 → 11.2 ms; 1M, 30.5 → 27.0) however
         # long its spans; GL_FLAT's only where they are long (`turn_long`: at 1M with
-        # short spans, 20.7 → 23.5 ms were it shaded in turn).
-        self.in_turn = (not self.disjoint and self.layers is not None and len(self.layers) == 1
-                        and self.T2 <= TURN_MAX * self.covered)
+        # short spans, 20.7 → 23.5 ms were it shaded in turn). With two depth buffers too
+        # (a wall through a sphere), where their objects' draw orders lie apart (`ties`):
+        # the first's objects keep their 1/depth as they are written, 32 bits a sample, and
+        # the second's fragments are tested against it — the cut at 1024², 100k 14.7 →
+        # 13.8 ms, 1M 31.6 → 27.6, 1k 10.3 → 9.3. (With 64-bit keys, as the buffers keep
+        # them, no faster than the keys and every sample shaded after.)
+        self.ties = None if self.layers is None or len(self.layers) != 2 else self._ties()
+        self.in_turn = (not self.disjoint and self.layers is not None and self.T2 <= TURN_MAX * self.covered
+                        and (len(self.layers) == 1 or (self.ties is not None and TURN_TWO)))
         self.turn_long = self.T2 >= TURN_RUNS * self.T3["depth"]
 
     def _objects(self, tri: dict, count, frag: dict) -> dict | None:
@@ -286,7 +295,18 @@ class Scanline:
         most = lambda b: max(int(objects["n"][i]) for i in b[1])  # noqa: E731 (samples its largest covers)
         buffers.sort(key=most, reverse=True)
         self.first_full = most(buffers[0]) == self.W * self.H
+        self.painted = [b[1] for b in buffers]
         return [[objects["runs"][i] for i in b[1]] for b in buffers]
+
+    def _ties(self) -> bool | None:
+        """With two depth buffers: whether the second buffer's fragment beats the first's
+        at one depth (True: its objects are all drawn before the first's — GL_LESS keeps
+        the first drawn; False: all after), so that 1/depth alone decides between them
+        (`runs_in_turn`); None where their draw orders interleave."""
+        first, second = self.painted
+        if max(second) < min(first):
+            return True
+        return False if min(second) > max(first) else None
 
     def _unchecked(self, objects: dict | None) -> int:
         """How many depth-test runs at the end of the write order need no check: the
@@ -855,26 +875,50 @@ class Scanline:
 
     def runs_in_turn(self, normals: bool):
         """The frame's fragments as the depth test's runs, object after object far to near
-        as the painter's order writes them into its one buffer (`_painter`), for shading
-        each as it is written, with no depth test: per object (count, at) as `runs`
-        gives them, every fragment one — the last written at a sample is its nearest.
-        Each object's shading must be evaluated before the next object's."""
+        as the painter's order writes them (`_painter`), for shading each as it is
+        written: per object (count, at, into) as `runs` gives them (`into` below). In one
+        depth buffer every fragment is one — the last written at a sample is its
+        nearest. In two (their draw orders apart: `ties`), the first buffer's objects
+        write their 1/depth as they are shaded (into `into`, 32 bits a sample; None
+        elsewhere), and a fragment of the second's is one where it is nearer than that
+        (at one depth, where its objects are drawn first) — what the 64-bit keys' maximum
+        decides. Each object's shading (and depths) must be evaluated before the next
+        object's."""
+        xp = jit_ops()
+        dr, UInt32 = xp.dr, xp.UInt32
         _, tri, rows, _ = self._visible(normals, depth_test=False)
-        (ranges,) = self.layers
-        for run in self._run_list(rows, "depth", ranges):
-            yield run["count"], self._run_fragments(tri, run, normals, lambda key, sample, inside: inside)
+        listed = iter(self._run_list(rows, "depth", [r for ranges in self.layers for r in ranges]))
+        into = None
+        if len(self.layers) == 2:
+            S = self.W * self.H
+            into = dr.empty(UInt32, S) if self.first_full else cleared(UInt32, S)
 
-    def _run_fragments(self, tri: dict, run: dict, normals: bool, hits):
+        def every(depth, sample, inside):
+            return inside
+
+        def nearer(depth, sample, inside):  # than the first buffer's fragment at the sample
+            there = dr.gather(UInt32, into, sample, inside)
+            return inside & ((depth >= there) if self.ties else (depth > there))
+
+        for k, ranges in enumerate(self.layers):
+            for _ in ranges:
+                run = next(listed)
+                yield run["count"], self._run_fragments(tri, run, normals, nearer if k else every, True), \
+                    into if k == 0 else None
+
+    def _run_fragments(self, tri: dict, run: dict, normals: bool, hits, by_depth: bool = False):
         """`at(c, gather, make)` for the runs `run` (`_run_list`): sample c of every run as
-        `fragments` gives it, `hits(key, sample, inside)` saying which are fragments to
-        shade (see `runs`)."""
+        `fragments` gives it (and its 1/depth's bits, inv_bits), `hits(key, sample,
+        inside)` saying which are fragments to shade (see `runs`; with `by_depth`,
+        hits(inv_bits, sample, inside))."""
         xp = jit_ops()
         dr, UInt32, Float = xp.dr, xp.UInt32, xp.Float
         t = run["t"]
 
         def at(c, gather, make):
             px, key, sample, inside = self._fragment_of_run(tri, run, c)
-            hit = hits(key, sample, inside)
+            inv_bits = dr.reinterpret_array(UInt32, run["i0"] + Float(px) * run["i1"])  # (the key's high half)
+            hit = hits(inv_bits if by_depth else key, sample, inside)
             d = self.direction(px, run["py"])
             G = lambda name, T=xp.Vector3f: gather(T, tri[name], t)  # noqa: E731
             E = lambda k: gather(Float, tri["edges"], 16 * t + k)  # noqa: E731 (a number of t's row)
@@ -884,7 +928,7 @@ class Scanline:
             depth = E(rows["det"]) * rs
             out = dict(face=gather(UInt32, self.faces_jit, t), b1=dr.dot(d, V(rows["e"][1])) * rs,
                        b2=dr.dot(d, V(rows["e"][2])) * rs, hit=hit, t=depth - self.near, p=d * depth, slot=None,
-                       at=sample)
+                       at=sample, inv_bits=inv_bits, inside=inside)
             if normals:
                 out["n"] = xp.Vector3f(dr.dot(d, G("nx")), dr.dot(d, G("ny")), dr.dot(d, G("nz")))
             out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, d, hit,

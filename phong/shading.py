@@ -726,7 +726,7 @@ def _runs_frame(st, sl, mode_of_object, S: int, per_pixel: bool, in_turn: bool =
     if in_turn:
         objects = sl.runs_in_turn(normals=per_pixel)
     else:
-        objects = [sl.runs(normals=per_pixel, depth_test=not sl.disjoint)]
+        objects = [(*sl.runs(normals=per_pixel, depth_test=not sl.disjoint), None)]
     # (where one of the objects covers every sample, each is written: no background first)
     full = in_turn and sl.first_full
     rgba = dr.empty(xp.Float, 4 * S) if full else _filled(xp, [*st.scene.camera.background, 0.0], S)
@@ -737,7 +737,7 @@ def _runs_frame(st, sl, mode_of_object, S: int, per_pixel: bool, in_turn: bool =
             made[key] = make()
         return made[key]
 
-    for count, at in objects:
+    for count, at, into in objects:
         taken = []
 
         def take(T, array, index, **kw):  # outside the loop: the gather, kept
@@ -766,10 +766,12 @@ def _runs_frame(st, sl, mode_of_object, S: int, per_pixel: bool, in_turn: bool =
             if next(kept, None) is not None:
                 raise RuntimeError("shading along runs: the loop made fewer gathers than before it")
             dr.scatter(rgba, _rgba(frag), f["at"], f["hit"])  # a vector's channels side by side: [4·at + c]
+            if into is not None:  # (in turn, the 1/depth a second depth buffer's objects are tested against)
+                dr.scatter(into, f["inv_bits"], f["at"], f["inside"])
             return (c + 1,)
 
         dr.while_loop((dr.zeros(xp.UInt32, dr.width(count)),), lambda c: c < count, step, label="shading runs")
-        dr.eval(rgba)
+        dr.eval(rgba, *(() if into is None else (into,)))
     return {"rgba": rgba}
 
 

@@ -955,6 +955,59 @@ tessellation = 1
     assert not shading.scene_state(s).scanline(1, s.render.cull).turn_long
 
 
+def test_two_depth_buffers_in_turn_test_the_second_against_the_first(monkeypatch):
+    """A sphere cut by a wall, drawn either way round (two depth buffers, the wall's
+    first: it covers every sample): the RGBA image is shaded as the objects are written
+    (`Scanline.in_turn`), the wall's 1/depth kept as it is shaded and the sphere's
+    fragments tested against it — flat and smooth, the same image bit for bit as the two
+    buffers' keys and every sample shaded after, and as the full depth test. At one
+    depth the first drawn wins, as GL_LESS keeps it: two tilted walls, one over the
+    other exactly (each in a buffer of its own, every sample a tie), show the first
+    drawn's colour either way round (`Scanline.ties`), the background around them."""
+    import dataclasses
+
+    from phong import scanline, shading
+
+    wall = """
+[[objects]]
+shape = "plane"
+material = "{m}"
+rotate = [[40.0, 0.0, 1.0, 0.0], [90.0, 1.0, 0.0, 0.0]]
+scale = {size}
+tessellation = 1
+"""
+    lit = SPHERE_LAMBERT.split("[[objects]]")[0]
+    ball = '[[objects]]\nshape = "sphere"\nmaterial = "m"\ntessellation = 12\n'
+    big = wall.format(m="m", size=8.0)  # (filling the frame)
+    for text, ties in ((lit + ball + big, True), (lit + big + ball, False)):
+        sc = scene(text, res=(96, 96))
+        for sh in ("flat", "smooth"):
+            frames = {}
+            for way in ("in turn", "keys", "full"):
+                with monkeypatch.context() as m:
+                    if way == "keys":
+                        m.setattr(scanline, "TURN_TWO", False)
+                    if way == "full":
+                        m.setattr(scanline, "BUFFERS_MAX", 1)
+                    s = dataclasses.replace(sc)
+                    frames[way] = phong.render(s, shading=sh, layers=())
+                    sl = shading.scene_state(s).scanline(1, s.render.cull)
+                    assert sl.in_turn == (way == "in turn"), (way, sh)
+                    if way != "full":
+                        assert len(sl.layers) == 2 and sl.ties == ties and sl.first_full
+            for way in ("keys", "full"):
+                np.testing.assert_array_equal(frames["in turn"].rgba, frames[way].rgba, err_msg=f"{sh} {way}")
+            assert len(np.unique(frames["in turn"].rgba[..., 0])) > 10
+    monkeypatch.setattr(scanline, "HIDDEN_BELOW", 0.0)  # (the wall under the other is hidden everywhere)
+    for first, second in (("red", "green"), ("green", "red")):
+        sc = scene(WALLS + wall.format(m=first, size=1.0) + wall.format(m=second, size=1.0))
+        f = phong.render(sc, shading="smooth", layers=())
+        sl = shading.scene_state(sc).scanline(1, sc.render.cull)
+        assert sl.in_turn and len(sl.layers) == 2 and sl.ties is True and not sl.first_full
+        shown = f.rgba[f.alpha > 0][:, :3]
+        assert len(shown) > 1000 and np.all(shown == {"red": (1, 0, 0), "green": (0, 1, 0)}[first]), first
+
+
 @pytest.mark.parametrize("name", ["emissive-object", "stress-peter-panning", "positional-vs-directional",
                                   "foley-room"])
 def test_covered_samples_worked_on_the_fragments_after_a_scan_or_all_alike(name, monkeypatch):
