@@ -142,7 +142,7 @@ class Scanline:
         self.T1 = self.T2 = self.covered = 0
         self.T3 = dict.fromkeys(RUN, 0)  # how many runs of each kind
         self.disjoint = self.reverse = self.in_runs = self.in_turn = False
-        self.painted = None  # per buffer of those its objects (their indices in draw order)
+        self.painted = None  # per buffer of the painter's order, its objects (indices in draw order)
         self.layers = None  # the depth test as plain writes, far to near, into one buffer or a few (`_painter`)
         self.first_full = False  # the first of those is written at every sample (no zeros needed first)
         self.unchecked = 0  # depth-test runs at the end of the write order that need no check (`_unchecked`)
@@ -893,12 +893,12 @@ class Scanline:
             S = self.W * self.H
             into = dr.empty(UInt32, S) if self.first_full else cleared(UInt32, S)
 
-        def every(depth, sample, inside):
+        def every(inv_bits, sample, inside):
             return inside
 
-        def nearer(depth, sample, inside):  # than the first buffer's fragment at the sample
+        def nearer(inv_bits, sample, inside):  # than the first buffer's fragment at the sample
             there = dr.gather(UInt32, into, sample, inside)
-            return inside & ((depth >= there) if self.ties else (depth > there))
+            return inside & ((inv_bits >= there) if self.ties else (inv_bits > there))
 
         for k, ranges in enumerate(self.layers):
             for _ in ranges:
