@@ -822,7 +822,7 @@ class Scanline:
                    at=idx if by_fragment else None)
         if normals:
             out["n"] = xp.Vector3f(*(dr.dot(d, N) for N in n))
-        out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, d, hit)
+        out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, col, row, hit)
         out["shown"], out["provoking"] = self.faces_jit, self.corners[2]
         out["faces"] = lambda values: self.of_faces(values, t, hit)
         return out
@@ -931,29 +931,38 @@ class Scanline:
                        at=sample, inv_bits=inv_bits, inside=inside)
             if normals:
                 out["n"] = xp.Vector3f(dr.dot(d, G("nx")), dr.dot(d, G("ny")), dr.dot(d, G("nz")))
-            out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, d, hit,
-                                                                         gather, make)
+            out["planes"] = lambda values, two_side: self.through_planes(tri, values, two_side, t, px, run["py"],
+                                                                         hit, gather, make)
             return out
 
         return at
 
-    def through_planes(self, tri: dict, values: list, two_side: bool, t, d, hit, gather=None, make=None) -> list:
+    def through_planes(self, tri: dict, values: list, two_side: bool, t, px, py, hit, gather=None,
+                       make=None) -> list:
         """Per-vertex arrays (Float or Vector3f, over the vertices, and with `two_side`
-        their back sides after them) interpolated at fragments (triangle t, ray d, masked by
-        `hit`): v_0 + b_1·(v_1 − v_0) + b_2·(v_2 − v_0) with b_k = (d·e_k)·rs and
-        rs = 1/(d·Σe) is v_0 + d·P·rs with the plane P = e_1·(v_1 − v_0) + e_2·(v_2 − v_0)
+        their back sides after them) interpolated at fragments (triangle t, sample (px, py),
+        masked by `hit`): v_0 + b_1·(v_1 − v_0) + b_2·(v_2 − v_0) with b_k = (d·e_k)·rs and
+        rs = 1/(d·Σe) is v_0 + (d·P)·rs with the plane P = e_1·(v_1 − v_0) + e_2·(v_2 − v_0)
         of each channel, made per triangle in one small kernel: a fragment reads four
         numbers a channel, not the corners' indices, their three values and the
         barycentrics'. (Relative to v_0, so that d·P's rounding scales with the differences
         across the triangle, as the barycentrics' does: a constant is interpolated
-        exactly.) A value's planes and s lie in one packed row per triangle (`packed`; 16
-        numbers for a vector, 8 for a scalar), read with one packet gather — masked by
-        `hit`, or through `gather` and `make` as `runs` has them (once a run: a gather of
-        its own a number costs 10–16% more of a Gouraud frame shaded along runs) — and rs
-        is worked out from that row's s, as `fragments` works it out: the same numbers."""
+        exactly.) The ray d = (x_0 + px·dx, y, −1) makes d·P affine along a row and in y,
+        d·P = px·(P_x·dx) + (y·P_y + (x_0·P_x − P_z)): a plane is kept as those three
+        numbers, and d·P is two fused multiply-adds (the edges' form, `edge_line`), the
+        ray itself never made. A value's planes and Σe lie in one packed row per triangle
+        (`packed`; 16 numbers for a vector, 8 for a scalar), read with one packet gather —
+        masked by `hit`, or through `gather` and `make` as `runs` has them (once a run: a
+        gather of its own a number costs 10–16% more of a Gouraud frame shaded along
+        runs). Every path (fragments, runs) works a fragment's numbers out alike: the same
+        numbers."""
         xp = jit_ops()
         dr, UInt32 = xp.dr, xp.UInt32
         j = self.st.jit()
+        x0, dx = self.direction(xp.Int32(0), xp.Int32(0)).x, xp.scalar(self.dx)
+
+        def affine(P):  # P as (the growth a sample along a row, the growth with y, the rest)
+            return [P.x * dx, P.y, x0 * P.x - P.z]
 
         def per_triangle():
             i = dr.arange(UInt32, self.M)
@@ -971,14 +980,16 @@ class Scanline:
                     continue
                 a = [dr.gather(type(v), v, c) for c in corner]
                 channels = [(a[0][c], a[1][c], a[2][c]) for c in range(3)] if dr.size_v(v) == 3 else [tuple(a)]
-                value = [(v0, e1 * (v1 - v0) + e2 * (v2 - v0)) for v0, v1, v2 in channels]
-                # a value's planes and s side by side in a row of its own (`packed`)
-                planes.append(packed([x for v0, P in value for x in (v0, *P)] + [*s], self.M))
+                value = [(v0, affine(e1 * (v1 - v0) + e2 * (v2 - v0))) for v0, v1, v2 in channels]
+                # a value's planes and Σe side by side in a row of its own (`packed`)
+                planes.append(packed([x for v0, P in value for x in (v0, *P)] + affine(s), self.M))
             dr.eval(*(v[0] for v in planes if v is not None))
             return planes
 
         key = ("planes", two_side, tuple(id(v) for v in values))
         planes = per_triangle() if make is None else make(key, per_triangle)
+        fx, y = xp.Float(px), self.direction(xp.Int32(0), py).y
+        dot = lambda P: dr.fma(fx, P[0], dr.fma(y, P[1], P[2]))  # noqa: E731 (d·P)
         out = []
         for v, value in zip(values, planes):
             if v is None:
@@ -986,8 +997,8 @@ class Scanline:
                 continue
             r = row_of(value, t, hit, gather)
             k = 4 * (3 if dr.size_v(v) == 3 else 1)
-            rs = xp.safe_rcp(dr.dot(d, xp.Vector3f(*r[k:k + 3])))  # rs, as the row has s
-            at = [r[c] + dr.dot(d, xp.Vector3f(*r[c + 1:c + 4])) * rs for c in range(0, k, 4)]
+            rs = xp.safe_rcp(dot(r[k:k + 3]))
+            at = [dr.fma(dot(r[c + 1:c + 4]), rs, r[c]) for c in range(0, k, 4)]
             out.append(xp.Vector3f(*at) if len(at) == 3 else at[0])
         return out
 
