@@ -216,9 +216,9 @@ class Scanline:
         # long its spans; GL_FLAT's only where they are long (`turn_long`: at 1M with
         # short spans, 20.7 → 23.5 ms were it shaded in turn). With two depth buffers too
         # (a wall through a sphere), where their objects' draw orders lie apart (`ties`):
-        # the first's objects keep their 1/depth as they are written, 32 bits a sample, and
-        # the second's fragments are tested against it — the cut at 1024², 100k 14.7 →
-        # 13.8 ms, 1M 31.6 → 27.6, 1k 10.3 → 9.3. (With 64-bit keys, as the buffers keep
+        # one's objects keep their 1/depth as they are written, 32 bits a sample, and the
+        # other's fragments are tested against it — the cut at 1024², 100k 14.7 → 13.8 ms,
+        # 1M 31.6 → 27.6, 1k 10.3 → 9.3. (With 64-bit keys, as the buffers keep
         # them, no faster than the keys and every sample shaded after.)
         self.ties = None if self.layers is None or len(self.layers) != 2 else self._ties()
         self.in_turn = (not self.disjoint and self.layers is not None and self.T2 <= TURN_MAX * self.covered
@@ -878,29 +878,30 @@ class Scanline:
         as the painter's order writes them (`_painter`), for shading each as it is
         written: per object (count, at, into) as `runs` gives them (`into` below). In one
         depth buffer every fragment is one — the last written at a sample is its
-        nearest. In two (their draw orders apart: `ties`), the first buffer's objects
-        write their 1/depth as they are shaded (into `into`, 32 bits a sample; None
-        elsewhere), and a fragment of the second's is one where it is nearer than that
-        (at one depth, where its objects are drawn first) — what the 64-bit keys' maximum
-        decides. Each object's shading (and depths) must be evaluated before the next
-        object's."""
+        nearest. In two (their draw orders apart: `ties`), the second buffer's objects
+        are shaded first and write their 1/depth as they are (into `into`, 32 bits a
+        sample; None elsewhere), and a fragment of the first's is one where it is nearer
+        than that (at one depth, where its objects are drawn first) — what the 64-bit
+        keys' maximum decides. Each object's shading (and depths) must be evaluated
+        before the next object's."""
         xp = jit_ops()
         dr, UInt32 = xp.dr, xp.UInt32
         _, tri, rows, _ = self._visible(normals, depth_test=False)
-        listed = iter(self._run_list(rows, "depth", [r for ranges in self.layers for r in ranges]))
-        into = None
-        if len(self.layers) == 2:
-            S = self.W * self.H
-            into = dr.empty(UInt32, S) if self.first_full else cleared(UInt32, S)
+        # (with two, the buffer of the object covering the most samples last: its writes
+        # and reads run along long spans, in order, where the other's scattered ones would
+        # meet memory the first had already left — the cut at 1024² 2–7% faster)
+        layers = self.layers[::-1]
+        listed = iter(self._run_list(rows, "depth", [r for ranges in layers for r in ranges]))
+        into = None if len(layers) == 1 else cleared(UInt32, self.W * self.H)
 
         def every(inv_bits, sample, inside):
             return inside
 
-        def nearer(inv_bits, sample, inside):  # than the first buffer's fragment at the sample
+        def nearer(inv_bits, sample, inside):  # than the first-shaded buffer's fragment at the sample
             there = dr.gather(UInt32, into, sample, inside)
-            return inside & ((inv_bits >= there) if self.ties else (inv_bits > there))
+            return inside & ((inv_bits > there) if self.ties else (inv_bits >= there))
 
-        for k, ranges in enumerate(self.layers):
+        for k, ranges in enumerate(layers):
             for _ in ranges:
                 run = next(listed)
                 yield run["count"], self._run_fragments(tri, run, normals, nearer if k else every, True), \

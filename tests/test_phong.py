@@ -955,10 +955,10 @@ tessellation = 1
     assert not shading.scene_state(s).scanline(1, s.render.cull).turn_long
 
 
-def test_two_depth_buffers_in_turn_test_the_second_against_the_first(monkeypatch):
+def test_two_depth_buffers_in_turn_test_one_against_the_other(monkeypatch):
     """A sphere cut by a wall, drawn either way round (two depth buffers, the wall's
     first: it covers every sample): the RGBA image is shaded as the objects are written
-    (`Scanline.in_turn`), the wall's 1/depth kept as it is shaded and the sphere's
+    (`Scanline.in_turn`), the sphere's 1/depth kept as it is shaded and the wall's
     fragments tested against it — flat and smooth, the same image bit for bit as the two
     buffers' keys and every sample shaded after, and as the full depth test. At one
     depth the first drawn wins, as GL_LESS keeps it: two tilted walls, one over the
