@@ -448,6 +448,8 @@ class JitOps:
         return p * dr.reinterpret_array(Float, self.UInt32(Int32(k) + 127) << 23)
 
     def clamp01(self, x):
+        """x clamped to [0, 1], NaN to 0 (`maximum` keeps its second argument where the
+        comparison fails): what every colour a frame writes is made finite by."""
         return self.clip(x, 0.0, 1.0)
 
     def select_rows(self, b, x, y):

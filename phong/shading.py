@@ -776,10 +776,10 @@ def _runs_frame(st, sl, mode_of_object, S: int, per_pixel: bool, in_turn: bool =
 
 
 def _rgba(frag: Shaded):
-    """The fragments' RGBA (A = 1: covered), nothing non-finite."""
-    xp, dr = jit_ops(), jit_ops().dr
-    color = dr.select(dr.isfinite(frag.color), frag.color, 0.0)
-    return xp.Vector4f(color.x, color.y, color.z, 1.0)
+    """The fragments' RGBA (A = 1: covered). (Nothing non-finite: the colour is clamped,
+    and Dr.Jit's clamp, `select(x > lo, x, lo)` then `select(x < hi, x, hi)`, makes NaN 0.)"""
+    xp = jit_ops()
+    return xp.Vector4f(frag.color.x, frag.color.y, frag.color.z, 1.0)
 
 
 def _frame_of(st, r, a: dict, wanted, S: int, t_start) -> Frame:

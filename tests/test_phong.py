@@ -190,6 +190,20 @@ def test_no_nan_or_inf_from_degenerate_inputs():
         assert (r.primary >= 0).all() and (r.primary <= 1).all()
 
 
+def test_the_frames_clamp_makes_every_colour_finite():
+    """Dr.Jit's clamp of a colour (`JitOps.clamp01`) is what keeps a frame finite (the
+    RGBA writer adds no test of its own): NaN → 0, +inf → 1, −inf → 0, the rest clamped."""
+    import drjit as dr
+
+    from phong.lighting import jit_ops
+
+    xp = jit_ops()
+    x = xp.Float(np.array([np.nan, np.inf, -np.inf, -0.5, 0.25, 1.5], np.float32))
+    np.testing.assert_array_equal(np.asarray(xp.clamp01(x)), [0.0, 1.0, 0.0, 0.0, 0.25, 1.0])
+    v = np.asarray(dr.ravel(xp.clamp01(xp.Vector3f(x, -x, x))))
+    assert np.isfinite(v).all() and ((v >= 0) & (v <= 1)).all()
+
+
 # -- rendering: visibility and the three shadings ---------------------------------------------
 
 SPHERE_LAMBERT = """
