@@ -399,7 +399,8 @@ class Scanline:
         j = self.st.jit()
         i = dr.arange(xp.UInt32, self.M)
         vi = [dr.gather(xp.UInt32, c, i) for c in self.corners]
-        p = [dr.gather(xp.Vector3f, j["p_eye"], v) for v in vi]
+        corner = lambda name, v: xp.Vector3f(*row_of((j[name], 4), v, True)[:3])  # noqa: E731 (a packed row)
+        p = [corner("p_eye_rows", v) for v in vi]
         q = [V64(v) for v in p]
         cross = lambda a, b: V64(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x)  # noqa: E731
         e = [cross(q[1], q[2]), cross(q[2], q[0]), cross(q[0], q[1])]
@@ -412,7 +413,7 @@ class Scanline:
         s = xp.Vector3f(e[0] + e[1] + e[2])
         out = {}
         if normals:  # Σ_k (d·e_k)·n_k = N·d, rows N_i = Σ_k n_k,i·e_k: the normal along d, unnormalized
-            n = [V64(dr.gather(xp.Vector3f, j["n_eye"], v)) for v in vi]
+            n = [V64(corner("n_eye_rows", v)) for v in vi]
             for i, c in enumerate("xyz"):
                 out[f"n{c}"] = xp.Vector3f(getattr(n[0], c) * e[0] + getattr(n[1], c) * e[1] + getattr(n[2], c) * e[2])
             if pixel_rows:  # what a lit fragment reads of its triangle, one row (`packed`), not 13 gathers

@@ -231,6 +231,10 @@ class SceneState:
             self._jit.update(
                 p_eye=xp.Vector3f(np.ascontiguousarray(self.p_eye.T)),
                 n_eye=xp.Vector3f(np.ascontiguousarray(self.n_eye.T)),
+                # the same, a vertex's numbers side by side in a row of 4 (x, y, z, 0): a
+                # triangle's corner read with one packet load, not three gathers
+                p_eye_rows=xp.Float(np.pad(self.p_eye, ((0, 0), (0, 1))).astype(F32).ravel()),
+                n_eye_rows=xp.Float(np.pad(self.n_eye, ((0, 0), (0, 1))).astype(F32).ravel()),
                 faces=xp.UInt32(np.ascontiguousarray(g.faces, np.uint32).ravel()),
                 face_object=xp.UInt32(g.face_object.astype(np.uint32)),
                 facing_back=xp.Bool(self.facing_back),
@@ -475,7 +479,8 @@ def vertex_stage(st, model, shadows: bool, terms: bool = True, read=None) -> lis
     back = k >= nv
     v = dr.select(back, k - nv, k)
     obj = dr.gather(xp.UInt32, j["vertex_object"], v)
-    lit = light(dr.gather(xp.Vector3f, j["p_eye"], v), dr.gather(xp.Vector3f, j["n_eye"], v), st.table,
+    vertex = lambda name: xp.Vector3f(*scanline.row_of((j[name], 4), v, True)[:3])  # noqa: E731 (one packet load)
+    lit = light(vertex("p_eye_rows"), vertex("n_eye_rows"), st.table,
                 dr.gather(xp.UInt32, j["front_row"], obj), dr.gather(xp.UInt32, j["back_row"], obj), back,
                 st.lights, model, per_light=shadows, xp=xp)
     values = _lit_values(xp, lit, shadows, terms)
