@@ -399,8 +399,7 @@ class Scanline:
         j = self.st.jit()
         i = dr.arange(xp.UInt32, self.M)
         vi = [dr.gather(xp.UInt32, c, i) for c in self.corners]
-        corner = lambda name, v: xp.Vector3f(*row_of((j[name], 4), v, True)[:3])  # noqa: E731 (a packed row)
-        p = [corner("p_eye_rows", v) for v in vi]
+        p = [vector_of(j["p_eye_rows"], v) for v in vi]
         q = [V64(v) for v in p]
         cross = lambda a, b: V64(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x)  # noqa: E731
         e = [cross(q[1], q[2]), cross(q[2], q[0]), cross(q[0], q[1])]
@@ -413,7 +412,7 @@ class Scanline:
         s = xp.Vector3f(e[0] + e[1] + e[2])
         out = {}
         if normals:  # Σ_k (d·e_k)·n_k = N·d, rows N_i = Σ_k n_k,i·e_k: the normal along d, unnormalized
-            n = [V64(corner("n_eye_rows", v)) for v in vi]
+            n = [V64(vector_of(j["n_eye_rows"], v)) for v in vi]
             for i, c in enumerate("xyz"):
                 out[f"n{c}"] = xp.Vector3f(getattr(n[0], c) * e[0] + getattr(n[1], c) * e[1] + getattr(n[2], c) * e[2])
             if pixel_rows:  # what a lit fragment reads of its triangle, one row (`packed`), not 13 gathers
@@ -888,9 +887,10 @@ class Scanline:
         xp = jit_ops()
         dr, UInt32 = xp.dr, xp.UInt32
         _, tri, rows, _ = self._visible(normals, depth_test=False)
-        # (with two, the buffer of the object covering the most samples last: its writes
-        # and reads run along long spans, in order, where the other's scattered ones would
-        # meet memory the first had already left — the cut at 1024² 2–7% faster)
+        # (with two, the buffer of the object covering the most samples last, its long
+        # spans read and written in order, and the other's scattered writes first: the cut
+        # at 1024² 2–7% faster, measured, the same images; why this order is the faster
+        # is not settled — the stores are not bound by memory, README)
         layers = self.layers[::-1]
         listed = iter(self._run_list(rows, "depth", [r for ranges in layers for r in ranges]))
         into = None if len(layers) == 1 else cleared(UInt32, self.W * self.H)
@@ -1093,6 +1093,13 @@ def packed(columns: list, n: int):
     flat = dr.empty(xp.Float, width * n)  # every entry written: the padding with zeros
     dr.scatter(flat, xp.ArrayXf(*columns, *([0.0] * (width - len(columns)))), dr.arange(xp.UInt32, n))
     return flat, width
+
+
+def vector_of(flat, index):
+    """The Vector3f at entries `index` of rows of 4 (x, y, z, 0: the scene's `p_eye_rows`,
+    `n_eye_rows`), one packet load a lane where a Vector3f's three arrays are three
+    gathers."""
+    return jit_ops().Vector3f(*row_of((flat, 4), index, True)[:3])
 
 
 def row_of(rows: tuple, index, active, gather=None) -> list:

@@ -479,8 +479,7 @@ def vertex_stage(st, model, shadows: bool, terms: bool = True, read=None) -> lis
     back = k >= nv
     v = dr.select(back, k - nv, k)
     obj = dr.gather(xp.UInt32, j["vertex_object"], v)
-    vertex = lambda name: xp.Vector3f(*scanline.row_of((j[name], 4), v, True)[:3])  # noqa: E731 (one packet load)
-    lit = light(vertex("p_eye_rows"), vertex("n_eye_rows"), st.table,
+    lit = light(scanline.vector_of(j["p_eye_rows"], v), scanline.vector_of(j["n_eye_rows"], v), st.table,
                 dr.gather(xp.UInt32, j["front_row"], obj), dr.gather(xp.UInt32, j["back_row"], obj), back,
                 st.lights, model, per_light=shadows, xp=xp)
     values = _lit_values(xp, lit, shadows, terms)
