@@ -43,8 +43,8 @@ multiplications) — and, where the objects lie in a painter's order in one buff
 overdraw little (for flat shading, their spans long too), as each object is written, far
 to near, with no depth test at all (`runs_in_turn`: the last colour written at a sample
 is its nearest's; a colour written a fragment is cheaper there than a key a fragment and
-a shading of every sample after); in two buffers, the second's fragments tested against
-the first's 1/depth, kept as it is written. Where no sample has two fragments (a closed convex mesh, say:
+a shading of every sample after); in two buffers, one buffer's objects shaded first,
+their 1/depth kept as it is written, and the other's fragments tested against it. Where no sample has two fragments (a closed convex mesh, say:
 `Scanline.disjoint`, found on the scene's first frame) there is no depth test to
 make, and the frames make none. The rays are those of `phong.shading`'s camera
 (sample centres nudged by `raster.EDGE_NUDGE`), in eye space.
@@ -95,7 +95,7 @@ PAINTER_MAX = 8  # objects up to which the first frame looks for a painter's ord
 # for flat shading only where there are TURN_RUNS a depth-test run too (`turn_long`)
 TURN_MAX = 2.0
 TURN_RUNS = 8.0
-TURN_TWO = True  # in turn with two depth buffers too (the second's fragments tested against the first's 1/depth)
+TURN_TWO = True  # in turn with two depth buffers too (one buffer's fragments tested against the other's 1/depth)
 VERTICES_READ = True  # the vertex stage lights only the vertices the triangles read (`Scanline.vertices_read`)
 BUFFERS_MAX = 3  # depth buffers, at most, a painter's order may take (objects whose depths overlap in separate ones)
 

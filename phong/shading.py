@@ -770,7 +770,7 @@ def _runs_frame(st, sl, mode_of_object, S: int, per_pixel: bool, in_turn: bool =
             if next(kept, None) is not None:
                 raise RuntimeError("shading along runs: the loop made fewer gathers than before it")
             dr.scatter(rgba, _rgba(frag), f["at"], f["hit"])  # a vector's channels side by side: [4·at + c]
-            if into is not None:  # (in turn, the 1/depth a second depth buffer's objects are tested against)
+            if into is not None:  # (in turn, the 1/depth the other depth buffer's objects are tested against)
                 dr.scatter(into, f["inv_bits"], f["at"], f["inside"])
             return (c + 1,)
 
